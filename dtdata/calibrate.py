@@ -1,0 +1,187 @@
+"""Ground calibration: the homography from reference-frame pixels to metres.
+
+Ground control points (GCPs) link pixels of the flight's reference frame to
+positions on the road plane. Four points give an exact homography, more give
+a least-squares fit; per-GCP residuals and their RMS say how well the points
+agree with one plane.
+
+Example:
+    >>> import numpy as np
+    >>> px = [(0, 0), (100, 0), (100, 50), (0, 50)]
+    >>> m = [(0, 0), (10, 0), (10, -5), (0, -5)]
+    >>> cal = fit_homography(px, m)
+    >>> np.round(cal.to_ground([[50, 25]]), 6).tolist()
+    [[5.0, -2.5]]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from dtdata.errors import CalibrationError
+
+__all__ = ["Calibration", "fit_homography", "gcp_geometry_problems", "box_anchor"]
+
+# Points closer than this (pixels or metres) count as the same point.
+_SAME_POINT = 1e-6
+# Smallest singular value / largest of the centred point cloud below which
+# points count as lying on one line.
+_COLLINEAR = 1e-3
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A fitted pixel-to-ground homography and how well the GCPs agree with it.
+
+    Attributes:
+        H: 3x3 homography mapping reference pixels (u, v, 1) to metres (x, y, 1).
+        pixels: GCP pixel coordinates, shape (N, 2).
+        world: GCP ground coordinates in metres, shape (N, 2).
+        residuals_m: Distance between each GCP's projected pixel and its
+            ground position, in metres, shape (N,).
+    """
+
+    H: np.ndarray
+    pixels: np.ndarray
+    world: np.ndarray
+    residuals_m: np.ndarray
+
+    @property
+    def rmse_m(self) -> float:
+        """Root mean square of the GCP residuals in metres."""
+        return float(np.sqrt(np.mean(self.residuals_m**2)))
+
+    def to_ground(self, points_px: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        """Map reference pixels (N, 2) to ground metres (N, 2)."""
+        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2)
+        if pts.size == 0:
+            return np.zeros((0, 2))
+        return cv2.perspectiveTransform(pts, self.H).reshape(-1, 2)
+
+    def metres_per_pixel(self, at_px: Sequence[float]) -> float:
+        """Local ground size of one reference pixel near ``at_px`` (mean of x and y)."""
+        u, v = float(at_px[0]), float(at_px[1])
+        g = self.to_ground([[u, v], [u + 1, v], [u, v + 1]])
+        return float((np.linalg.norm(g[1] - g[0]) + np.linalg.norm(g[2] - g[0])) / 2)
+
+
+def gcp_geometry_problems(
+    pixels: Sequence[Sequence[float]], world: Sequence[Sequence[float]]
+) -> list[tuple[str, str]]:
+    """Find GCP sets that cannot define a homography.
+
+    Returns a list of ``(field suffix, message)``: the suffix is like
+    ``[2].world`` so callers can name the recipe field. Empty when usable.
+    """
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    wd = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+    problems: list[tuple[str, str]] = []
+    if len(px) < 4:
+        return [("", f"expected at least 4 ground control points, got {len(px)}")]
+    for name, pts in (("pixel", px), ("world", wd)):
+        for i in range(len(pts)):
+            for j in range(i):
+                if np.linalg.norm(pts[i] - pts[j]) < _SAME_POINT:
+                    problems.append(
+                        (
+                            f"[{i}].{name}",
+                            f"repeats gcps[{j}].{name} {pts[j].tolist()}; "
+                            "expected distinct points",
+                        )
+                    )
+        centred = pts - pts.mean(axis=0)
+        s = np.linalg.svd(centred, compute_uv=False)
+        if s[0] == 0 or s[-1] / s[0] < _COLLINEAR:
+            problems.append(
+                ("", f"the {name} points lie on one line; expected points spread over an area")
+            )
+        elif len(pts) == 4:
+            for k in range(4):
+                tri = np.delete(pts, k, axis=0)
+                a, b = tri[1] - tri[0], tri[2] - tri[0]
+                area = abs(a[0] * b[1] - a[1] * b[0]) / 2
+                scale = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1])) ** 2
+                if area < _COLLINEAR * scale:
+                    problems.append(
+                        (
+                            "",
+                            f"three of the four {name} points lie on one line; "
+                            "expected no three collinear (or more than four points)",
+                        )
+                    )
+                    break
+    return problems
+
+
+def fit_homography(
+    pixels: Sequence[Sequence[float]], world: Sequence[Sequence[float]]
+) -> Calibration:
+    """Fit the pixel-to-ground homography from four or more GCPs.
+
+    Args:
+        pixels: (N, 2) reference-frame pixels.
+        world: (N, 2) ground positions in metres.
+
+    Raises:
+        CalibrationError: Too few, repeated or collinear points, or a fit
+            that OpenCV cannot compute.
+    """
+    problems = gcp_geometry_problems(pixels, world)
+    if problems:
+        where, msg = problems[0]
+        raise CalibrationError(f"gcps{where}: {msg}")
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    wd = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+    if len(px) == 4:
+        H = cv2.getPerspectiveTransform(px.astype(np.float32), wd.astype(np.float32))
+        H = _refine_exact(H, px, wd)
+    else:
+        H, _ = cv2.findHomography(px, wd, 0)
+    if H is None or not np.all(np.isfinite(H)):
+        raise CalibrationError("GCPs do not define a homography; check that pixels match world")
+    proj = cv2.perspectiveTransform(px.reshape(-1, 1, 2), H).reshape(-1, 2)
+    residuals = np.linalg.norm(proj - wd, axis=1)
+    return Calibration(H=H, pixels=px, world=wd, residuals_m=residuals)
+
+
+def _refine_exact(H: np.ndarray, px: np.ndarray, wd: np.ndarray) -> np.ndarray:
+    """Solve the 8x8 system of four correspondences in float64 (OpenCV uses float32 input)."""
+    A, b = [], []
+    for (u, v), (x, y) in zip(px, wd, strict=True):
+        A.append([u, v, 1, 0, 0, 0, -u * x, -v * x])
+        A.append([0, 0, 0, u, v, 1, -u * y, -v * y])
+        b.extend([x, y])
+    try:
+        h = np.linalg.solve(np.array(A), np.array(b))
+    except np.linalg.LinAlgError:
+        return H
+    return np.append(h, 1.0).reshape(3, 3)
+
+
+def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:
+    """The image point of each box that sits on the road.
+
+    Args:
+        boxes_xyxy: (N, 4) boxes ``x1, y1, x2, y2`` in reference pixels.
+        anchor: ``center``, ``bottom-center`` or ``auto`` (centre for a
+            top-down view, bottom centre for an oblique one).
+        view: ``top-down`` or ``oblique``.
+
+    Returns:
+        (N, 2) anchor points in reference pixels.
+    """
+    b = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
+    if anchor == "auto":
+        anchor = "center" if view == "top-down" else "bottom-center"
+    u = (b[:, 0] + b[:, 2]) / 2
+    if anchor == "center":
+        v = (b[:, 1] + b[:, 3]) / 2
+    elif anchor == "bottom-center":
+        v = b[:, 3]
+    else:
+        raise ValueError(f"anchor: expected auto, center or bottom-center, got {anchor!r}")
+    return np.stack([u, v], axis=1)

@@ -1,0 +1,131 @@
+"""Accuracy of a build against exact ground truth.
+
+:func:`evaluate_kinematics` matches the rows of a recording to the true
+vehicles of a synthetic flight frame by frame (Hungarian assignment on
+ground distance, gated at ``max_distance_m``) and reports how many true
+vehicles were found and how far positions, speeds and headings are off.
+
+Example:
+    >>> m = evaluate_kinematics("build/demo/demo01")  # doctest: +SKIP
+    >>> m["speedErrorMedianKmh"]  # doctest: +SKIP
+    0.41
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+from scipy.optimize import linear_sum_assignment
+
+from dtdata.errors import InputError
+from dtdata.io import load
+
+__all__ = ["evaluate_kinematics", "match_rows"]
+
+# A true vehicle counts when it is fully in view for at least this many
+# frames, and counts as found when it is matched on at least half of them.
+_MIN_VISIBLE_FRAMES = 15
+_FULLY_VISIBLE = 0.99
+
+
+def match_rows(pred: pd.DataFrame, truth: pd.DataFrame, max_distance_m: float) -> pd.DataFrame:
+    """Match predicted rows to truth rows per frame by ground distance.
+
+    Both frames need ``frame``, ``xCenter``, ``yCenter`` (same frame
+    numbering). Returns one row per match with the index of each side
+    (``pred_index``, ``truth_index``) and the distance in metres.
+    """
+    out: list[tuple[int, int, float]] = []
+    pred_groups = dict(tuple(pred.groupby("frame")))
+    for frame, t in truth.groupby("frame"):
+        p = pred_groups.get(frame)
+        if p is None or len(p) == 0:
+            continue
+        tp = t[["xCenter", "yCenter"]].to_numpy()
+        pp = p[["xCenter", "yCenter"]].to_numpy()
+        d = np.linalg.norm(tp[:, None, :] - pp[None, :, :], axis=2)
+        cost = np.where(d <= max_distance_m, d, 1e6)
+        r, c = linear_sum_assignment(cost)
+        for i, j in zip(r, c, strict=True):
+            if d[i, j] <= max_distance_m:
+                out.append((int(p.index[j]), int(t.index[i]), float(d[i, j])))
+    return pd.DataFrame(out, columns=["pred_index", "truth_index", "distance"])
+
+
+def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def evaluate_kinematics(
+    recording: str | Path, truth: str | Path | None = None, max_distance_m: float = 2.0
+) -> dict[str, Any]:
+    """Compare a built recording with a synthetic flight's ``truth.parquet``.
+
+    Args:
+        recording: A recording folder of a build.
+        truth: The truth table; default: the one named in the manifest.
+        max_distance_m: Gate for matching a row to a true vehicle.
+
+    Returns:
+        A dict of metrics: ``trueVehicles``, ``foundVehicles``,
+        ``foundFraction``, ``rowRecall``, ``rowPrecision``,
+        ``positionErrorMedianM``, ``positionErrorP95M``,
+        ``speedErrorMedianKmh``, ``speedErrorP95Kmh``, ``speedBiasKmh``,
+        ``headingErrorMedianDeg``.
+
+    Raises:
+        InputError: No truth can be found or read.
+    """
+    recording = Path(recording)
+    tables = load(recording)
+    if truth is None:
+        manifest = recording / "manifest.json"
+        info = json.loads(manifest.read_text()) if manifest.is_file() else {}
+        named = ((info.get("inputs") or {}).get("truth") or {}).get("path")
+        if not named:
+            raise InputError(f"{recording}: no ground truth named in manifest.json; pass --truth")
+        truth = Path(named)
+    truth = Path(truth)
+    if not truth.is_file():
+        raise InputError(f"{truth}: ground truth file not found")
+    gt = pq.read_table(truth).to_pandas()
+    rec = tables.recordingMeta.iloc[0]
+    offset = int(round(float(rec["videoStart"]) * float(rec["frameRate"])))
+    pred = tables.tracks.copy()
+    pred["frame"] = pred["frame"] + offset
+    hi = offset + int(rec["numFrames"]) - 1
+    gt = gt[(gt["frame"] >= offset) & (gt["frame"] <= hi)]
+    full = gt[gt["visibility"] >= _FULLY_VISIBLE]
+    pred_in = pred[pred["bboxLeft"].notna()]
+    m = match_rows(pred_in, full, max_distance_m)
+    matched_truth = full.loc[m["truth_index"]]
+    matched_pred = pred_in.loc[m["pred_index"]]
+    vis_counts = full.groupby("trackId").size()
+    counted = vis_counts[vis_counts >= _MIN_VISIBLE_FRAMES]
+    hit_counts = matched_truth.groupby("trackId").size().reindex(counted.index, fill_value=0)
+    found = int((hit_counts >= 0.5 * counted).sum())
+    speed_err = (matched_pred["speed"].to_numpy() - matched_truth["speed"].to_numpy()) * 3.6
+    head_err = _angle_diff(matched_pred["heading"].to_numpy(), matched_truth["heading"].to_numpy())
+    m_all = match_rows(pred_in, gt, max_distance_m)
+
+    def q(a: np.ndarray, p: float) -> float:
+        return float(np.percentile(a, p)) if len(a) else float("nan")
+
+    return {
+        "trueVehicles": int(len(counted)),
+        "foundVehicles": found,
+        "foundFraction": found / len(counted) if len(counted) else float("nan"),
+        "rowRecall": len(m) / len(full) if len(full) else float("nan"),
+        "rowPrecision": len(m_all) / len(pred_in) if len(pred_in) else float("nan"),
+        "positionErrorMedianM": q(m["distance"].to_numpy(), 50),
+        "positionErrorP95M": q(m["distance"].to_numpy(), 95),
+        "speedErrorMedianKmh": q(np.abs(speed_err), 50),
+        "speedErrorP95Kmh": q(np.abs(speed_err), 95),
+        "speedBiasKmh": float(np.mean(speed_err)) if len(speed_err) else float("nan"),
+        "headingErrorMedianDeg": q(head_err, 50),
+    }

@@ -1,0 +1,163 @@
+"""Smoothed kinematics of one ground trajectory.
+
+Two methods:
+
+- ``rts`` (default): a constant-acceleration Kalman filter over x and y
+  (filterpy ``KalmanFilter``, white-noise jerk) run forward, then a
+  Rauch-Tung-Striebel smoother backward. Frames without a detection are
+  predicted by the filter and smoothed like the rest, and flagged.
+- ``moving-average``: gaps filled linearly, positions averaged over a
+  centred window, velocities and accelerations by central differences of
+  the averaged signal, each averaged again.
+
+Example:
+    >>> import numpy as np
+    >>> t = np.arange(30)
+    >>> k = smooth_track(t, np.stack([t * 1.0, t * 0.0], 1), fps=10.0)
+    >>> round(float(k.speed[15]), 3)
+    10.0
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+
+__all__ = ["Kinematics", "smooth_track"]
+
+# Below this speed (m/s) the heading is held from the last faster frame.
+_HEADING_MIN_SPEED = 0.5
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Smoothed states of one track on every frame from its first to its last.
+
+    All arrays have one entry per frame in ``frames``; positions in metres,
+    velocities in m/s, accelerations in m/s², heading in degrees.
+    """
+
+    frames: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    interpolated: np.ndarray
+
+    @property
+    def speed(self) -> np.ndarray:
+        """Speed in m/s."""
+        return np.hypot(self.vx, self.vy)
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Heading in degrees, counter-clockwise from the ground x axis, in (-180, 180]."""
+        return heading_deg(self.vx, self.vy)
+
+
+def heading_deg(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+    """Heading of velocity vectors, held through slow frames."""
+    h = np.degrees(np.arctan2(vy, vx))
+    h = np.where(h <= -180.0, 180.0, h)
+    fast = np.hypot(vx, vy) >= _HEADING_MIN_SPEED
+    if fast.any() and not fast.all():
+        idx = np.where(fast, np.arange(len(h)), -1)
+        idx = np.maximum.accumulate(idx)
+        first = int(np.argmax(fast))
+        idx[idx < 0] = first
+        h = h[idx]
+    return h
+
+
+def smooth_track(
+    frames: np.ndarray,
+    xy: np.ndarray,
+    fps: float,
+    method: str = "rts",
+    position_noise_m: float = 0.15,
+    jerk_std: float = 1.0,
+    window: int = 5,
+) -> Kinematics:
+    """Smooth one track's ground positions into positions, velocities, accelerations.
+
+    Args:
+        frames: (N,) increasing frame indices with a measurement.
+        xy: (N, 2) measured ground positions in metres.
+        fps: Frame rate in Hz.
+        method: ``rts`` or ``moving-average``.
+        position_noise_m: Standard deviation of a measured position (rts).
+        jerk_std: Standard deviation of the white-noise jerk in m/s³ (rts):
+            larger follows manoeuvres faster, smaller smooths more.
+        window: Moving-average window in frames (moving-average).
+
+    Returns:
+        Kinematics on every frame from ``frames[0]`` to ``frames[-1]``.
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(frames) != len(xy) or len(frames) == 0:
+        raise ValueError("smooth_track: expected as many positions as frames, at least one")
+    if np.any(np.diff(frames) <= 0):
+        raise ValueError("smooth_track: frames must be strictly increasing")
+    full = np.arange(frames[0], frames[-1] + 1)
+    have = np.zeros(len(full), dtype=bool)
+    have[frames - frames[0]] = True
+    if method == "rts":
+        states = _rts(full, frames, xy, 1.0 / fps, position_noise_m, jerk_std)
+    elif method == "moving-average":
+        states = _moving_average(full, frames, xy, 1.0 / fps, window)
+    else:
+        raise ValueError(f"smoothing method: expected 'rts' or 'moving-average', got {method!r}")
+    x, vx, ax, y, vy, ay = states
+    return Kinematics(full, x, y, vx, vy, ax, ay, ~have)
+
+
+def _rts(
+    full: np.ndarray, frames: np.ndarray, xy: np.ndarray, dt: float, sigma: float, jerk: float
+) -> tuple[np.ndarray, ...]:
+    kf = KalmanFilter(dim_x=6, dim_z=2)
+    f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    kf.F = np.kron(np.eye(2), f1)
+    kf.H = np.zeros((2, 6))
+    kf.H[0, 0] = kf.H[1, 3] = 1.0
+    kf.R = np.eye(2) * sigma**2
+    kf.Q = Q_discrete_white_noise(dim=3, dt=dt, var=jerk**2, block_size=2)
+    v0 = np.zeros(2)
+    if len(frames) >= 2:
+        k = min(len(frames) - 1, 5)
+        v0 = (xy[k] - xy[0]) / ((frames[k] - frames[0]) * dt)
+    kf.x = np.array([[xy[0, 0]], [v0[0]], [0.0], [xy[0, 1]], [v0[1]], [0.0]])
+    kf.P = np.diag([sigma**2, 25.0, 25.0, sigma**2, 25.0, 25.0])
+    zs: list[np.ndarray | None] = [None] * len(full)
+    for f, p in zip(frames, xy, strict=True):
+        zs[f - full[0]] = p.reshape(2, 1)
+    means, covs, _, _ = kf.batch_filter(zs)
+    xs, _, _, _ = kf.rts_smoother(means, covs)
+    s = xs[:, :, 0]
+    return s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]
+
+
+def _centred_mean(a: np.ndarray, window: int) -> np.ndarray:
+    if window <= 1 or len(a) < 3:
+        return a.copy()
+    w = min(window, len(a) if len(a) % 2 else len(a) - 1)
+    half = w // 2
+    padded = np.pad(a, half, mode="edge")
+    return np.convolve(padded, np.ones(w) / w, mode="valid")
+
+
+def _moving_average(
+    full: np.ndarray, frames: np.ndarray, xy: np.ndarray, dt: float, window: int
+) -> tuple[np.ndarray, ...]:
+    out = []
+    for axis in (0, 1):
+        p = _centred_mean(np.interp(full, frames, xy[:, axis]), window)
+        v = _centred_mean(np.gradient(p, dt) if len(p) > 1 else np.zeros_like(p), window)
+        a = _centred_mean(np.gradient(v, dt) if len(v) > 1 else np.zeros_like(v), window)
+        out.extend([p, v, a])
+    return tuple(out)

@@ -1,0 +1,134 @@
+"""Safe output folders: staged writes, atomic swaps, and ownership checks.
+
+A build folder carries a marker file, ``.dtdata-build.json``. dtdata refuses
+to write into a non-empty folder without it, so it never mixes its files
+with someone else's. Each recording is written into a staging folder inside
+the build folder and swapped into place only when complete: a failed build
+leaves the earlier recording untouched.
+
+Example:
+    >>> out = BuildFolder("build/demo", dataset="demo")  # doctest: +SKIP
+    >>> with out.stage("demo01") as tmp:  # doctest: +SKIP
+    ...     (tmp / "tracks.parquet").write_bytes(b"...")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from dtdata import __version__
+from dtdata.errors import OutputError, UsageError
+
+__all__ = ["BuildFolder", "write_json_atomic", "MARKER"]
+
+MARKER = ".dtdata-build.json"
+RECORDING_MARKER = "manifest.json"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` through a temporary file in the same folder."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=str) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class BuildFolder:
+    """The output folder of a build.
+
+    Args:
+        path: The folder; created if missing.
+        dataset: Dataset name, recorded in the marker file.
+
+    Raises:
+        UsageError: The folder exists, is not empty, and was not written by
+            dtdata; or it is a file.
+    """
+
+    def __init__(self, path: str | Path, dataset: str) -> None:
+        self.path = Path(path)
+        self.dataset = dataset
+        self._check_ownership()
+
+    def _check_ownership(self) -> None:
+        p = self.path
+        if p.exists() and not p.is_dir():
+            raise UsageError(f"{p}: output path is a file; expected a folder for the build")
+        if not p.exists() or (p / MARKER).is_file():
+            return
+        entries = [e.name for e in p.iterdir()]
+        if entries:
+            shown = ", ".join(sorted(entries)[:3]) + (", ..." if len(entries) > 3 else "")
+            raise UsageError(
+                f"{p}: output folder holds files that dtdata did not write ({shown}); "
+                "expected an empty folder or an earlier dtdata build (choose another --out)"
+            )
+
+    def ensure(self) -> None:
+        """Create the folder and its marker file."""
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            if not (self.path / MARKER).is_file():
+                write_json_atomic(
+                    self.path / MARKER,
+                    {
+                        "dataset": self.dataset,
+                        "dtdataVersion": __version__,
+                        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                    },
+                )
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot create the output folder: {exc.strerror}") from None
+
+    def check_recording_slot(self, recording_id: str) -> None:
+        """Refuse to replace a recording folder that dtdata did not write."""
+        target = self.path / recording_id
+        if target.exists() and not (target / RECORDING_MARKER).is_file():
+            raise UsageError(
+                f"{target}: folder exists but is not a dtdata recording (no {RECORDING_MARKER}); "
+                "expected to replace only recordings that dtdata wrote"
+            )
+
+    @property
+    def cache(self) -> Path:
+        """Folder for intermediate files (synthetic renders, caches)."""
+        return self.path / ".cache"
+
+    @contextlib.contextmanager
+    def stage(self, recording_id: str) -> Iterator[Path]:
+        """Stage a recording folder; swap it into place when the block succeeds."""
+        self.ensure()
+        self.check_recording_slot(recording_id)
+        tag = uuid.uuid4().hex[:8]
+        staging = self.path / f".staging-{recording_id}-{tag}"
+        staging.mkdir()
+        try:
+            yield staging
+            self._swap(staging, self.path / recording_id, tag)
+        finally:
+            if staging.exists():
+                shutil.rmtree(staging, ignore_errors=True)
+
+    def _swap(self, staging: Path, target: Path, tag: str) -> None:
+        trash = self.path / f".old-{target.name}-{tag}"
+        try:
+            if target.exists():
+                os.replace(target, trash)
+            os.replace(staging, target)
+        except OSError as exc:
+            if trash.exists() and not target.exists():
+                os.replace(trash, target)
+            raise OutputError(f"{target}: cannot move the finished recording into place: {exc}") from None
+        if trash.exists():
+            shutil.rmtree(trash, ignore_errors=True)

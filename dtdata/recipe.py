@@ -1,0 +1,465 @@
+"""Recipes: YAML validated against ``schemas/recipe.schema.json``, then typed.
+
+A recipe names a dataset, its output folder, default processing settings and
+a list of flights. Loading checks the YAML against the JSON Schema (unknown
+keys, wrong types, ranges), then the things a schema cannot say (one of
+``video``/``synthetic``, unique flight ids, usable GCPs), and raises
+:class:`~dtdata.errors.RecipeError` naming the file, the field path and what
+was expected.
+
+Example:
+    >>> from dtdata.recipe import load_recipe
+    >>> recipe = load_recipe("recipes/demo.yaml")  # doctest: +SKIP
+    >>> recipe.flights[0].id  # doctest: +SKIP
+    'demo01'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+from dtdata.calibrate import gcp_geometry_problems
+from dtdata.errors import RecipeError
+from dtdata.resources import load_json_schema
+
+__all__ = [
+    "DetectorSettings",
+    "TrackerSettings",
+    "SmoothingSettings",
+    "StabilizationSettings",
+    "Settings",
+    "GCP",
+    "Location",
+    "SyntheticSettings",
+    "Flight",
+    "Recipe",
+    "load_recipe",
+    "parse_recipe",
+]
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Built-in motion detector settings (see docs/recipe.md)."""
+
+    name: str = "motion"
+    background_frames: int = 41
+    threshold: float = 30.0
+    min_area_px: float = 60.0
+    max_area_fraction: float = 0.05
+    morph_kernel_px: int = 3
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """SORT tracker settings (see docs/recipe.md)."""
+
+    name: str = "sort"
+    iou_threshold: float = 0.1
+    max_age: int = 10
+    min_hits: int = 3
+    min_track_frames: int = 10
+
+
+@dataclass(frozen=True)
+class SmoothingSettings:
+    """Trajectory smoothing settings (see docs/recipe.md)."""
+
+    method: str = "rts"
+    position_noise_m: float = 0.15
+    jerk_std: float = 1.0
+    window: int = 5
+
+
+@dataclass(frozen=True)
+class StabilizationSettings:
+    """Frame-to-reference registration settings (see docs/recipe.md)."""
+
+    enabled: bool = True
+    max_width_px: int = 960
+    max_features: int = 800
+    ransac_px: float = 2.0
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Processing settings of one flight: the recipe defaults plus overrides."""
+
+    detector: DetectorSettings = field(default_factory=DetectorSettings)
+    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+    smoothing: SmoothingSettings = field(default_factory=SmoothingSettings)
+    stabilization: StabilizationSettings = field(default_factory=StabilizationSettings)
+    anchor: str = "auto"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, used for hashing and provenance."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class GCP:
+    """A ground control point: reference-frame pixel and ground position in metres."""
+
+    pixel: tuple[float, float]
+    world: tuple[float, float]
+    id: str | None = None
+
+
+@dataclass(frozen=True)
+class Location:
+    """Where and when a flight was made; lands in recordingMeta."""
+
+    id: str | None = None
+    speed_limit_kmh: float | None = None
+    date: str | None = None
+    start_time: str | None = None
+
+
+@dataclass(frozen=True)
+class SyntheticSettings:
+    """A synthetic flight rendered by :mod:`dtdata.synth` instead of a video."""
+
+    altitude: float = 50.0
+    view: str = "top-down"
+    pitch: float | None = None
+    seconds: float = 10.0
+    fps: float = 30.0
+    resolution: tuple[int, int] = (1280, 720)
+    density: str = "moderate"
+    lanes_per_direction: int = 3
+    seed: int = 0
+    jitter: float = 1.0
+    noise: float = 2.0
+    gcp_noise_px: float = 0.0
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One flight of the recipe, with paths resolved against the recipe file."""
+
+    id: str
+    index: int
+    altitude: float
+    view: str
+    settings: Settings
+    video: Path | None = None
+    synthetic: SyntheticSettings | None = None
+    truth: Path | None = None
+    start: float | None = None
+    end: float | None = None
+    reference_frame: int = 0
+    roi: tuple[tuple[float, float], ...] | None = None
+    gcps: tuple[GCP, ...] = ()
+    location: Location = field(default_factory=Location)
+
+    @property
+    def field_path(self) -> str:
+        """The recipe field path of this flight, e.g. ``flights[1]``."""
+        return f"flights[{self.index}]"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A validated recipe."""
+
+    path: Path | None
+    name: str
+    output: Path
+    description: str
+    flights: tuple[Flight, ...]
+    sha256: str
+
+    def flight(self, flight_id: str) -> Flight:
+        """Return the flight with this id."""
+        for f in self.flights:
+            if f.id == flight_id:
+                return f
+        raise KeyError(flight_id)
+
+
+def load_recipe(path: str | Path) -> Recipe:
+    """Read and validate a recipe YAML file.
+
+    Args:
+        path: The recipe file. Relative paths inside it (video, truth,
+            output) are resolved against the folder holding it.
+
+    Returns:
+        The typed, validated recipe.
+
+    Raises:
+        RecipeError: The file is missing, is not YAML, or breaks the schema.
+
+    Example:
+        >>> recipe = load_recipe("recipes/demo.yaml")  # doctest: +SKIP
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise RecipeError(f"{path}: recipe file not found") from None
+    except OSError as exc:
+        raise RecipeError(f"{path}: cannot read recipe: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise RecipeError(f"{path}: not a UTF-8 text file; expected a YAML recipe") from None
+    except yaml.YAMLError as exc:
+        where = ""
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:
+            where = f" at line {mark.line + 1}, column {mark.column + 1}"
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise RecipeError(f"{path}: invalid YAML{where}: {problem}") from None
+    return parse_recipe(data, base_dir=path.parent, source=str(path), sha256=_sha256(raw))
+
+
+def parse_recipe(
+    data: Any,
+    base_dir: str | Path = ".",
+    source: str = "<recipe>",
+    sha256: str | None = None,
+) -> Recipe:
+    """Validate already-parsed recipe data and build the typed recipe.
+
+    Args:
+        data: The recipe as loaded from YAML (dicts, lists, scalars).
+        base_dir: Folder against which relative paths are resolved.
+        source: Name used in error messages (usually the file path).
+        sha256: Hash of the recipe bytes; computed from ``data`` if omitted.
+
+    Raises:
+        RecipeError: Naming ``source``, the field path and what was expected.
+    """
+    _check_schema(data, source)
+    base_dir = Path(base_dir)
+    defaults = _settings_from(data.get("defaults", {}), Settings())
+    flights = tuple(
+        _flight_from(item, i, defaults, base_dir, source)
+        for i, item in enumerate(data["flights"])
+    )
+    seen: dict[str, int] = {}
+    for f in flights:
+        if f.id in seen:
+            raise RecipeError(
+                f"{source}: {f.field_path}.id: flight id '{f.id}' is already used by "
+                f"flights[{seen[f.id]}]; expected a unique id per flight"
+            )
+        seen[f.id] = f.index
+    ds = data["dataset"]
+    if sha256 is None:
+        sha256 = _sha256(json.dumps(data, sort_keys=True, default=str).encode())
+    return Recipe(
+        path=Path(source) if source != "<recipe>" else None,
+        name=ds["name"],
+        output=(base_dir / ds.get("output", "build")),
+        description=ds.get("description", ""),
+        flights=flights,
+        sha256=sha256,
+    )
+
+
+# -- schema check -------------------------------------------------------------
+
+
+def _validator() -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(load_json_schema("recipe"))
+
+
+def _check_schema(data: Any, source: str) -> None:
+    if not isinstance(data, Mapping):
+        raise RecipeError(
+            f"{source}: expected a mapping with 'dataset' and 'flights' at the top level, "
+            f"got {_describe(data)}"
+        )
+    errors = sorted(_validator().iter_errors(data), key=_error_rank)
+    if errors:
+        first = errors[0]
+        more = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
+        raise RecipeError(f"{source}: {_format_error(first)}{more if len(errors) > 1 else ''}")
+
+
+def _error_rank(err: jsonschema.ValidationError) -> tuple[Any, ...]:
+    # Report errors in document order, deepest first within a path.
+    return (tuple(str(p) for p in err.absolute_path), -len(err.absolute_path))
+
+
+def field_path(parts: Iterable[Any]) -> str:
+    """Format a JSON path as ``flights[1].gcps[2].world``."""
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out or "<top level>"
+
+
+def _format_error(err: jsonschema.ValidationError) -> str:
+    path = list(err.absolute_path)
+    where = field_path(path)
+    v = err.validator
+    schema = err.schema if isinstance(err.schema, Mapping) else {}
+    if v == "additionalProperties":
+        allowed = sorted(schema.get("properties", {}))
+        extra = sorted(set(err.instance) - set(allowed)) if isinstance(err.instance, Mapping) else []
+        key = extra[0] if extra else "?"
+        return (
+            f"{field_path([*path, key])}: unknown key '{key}'; expected one of: "
+            + ", ".join(allowed)
+        )
+    if v == "required":
+        missing = err.message.split("'")[1] if "'" in err.message else err.message
+        return f"{field_path([*path, missing])}: required field is missing"
+    if v == "type":
+        expected = schema.get("type")
+        if isinstance(expected, list):
+            expected = " or ".join(expected)
+        return f"{where}: expected {expected}, got {_describe(err.instance)}"
+    if v == "enum":
+        choices = ", ".join(repr(c) for c in schema.get("enum", []))
+        return f"{where}: expected one of {choices}, got {_describe(err.instance)}"
+    if v in ("minItems", "maxItems") and schema.get("minItems") == schema.get("maxItems") == 2:
+        return f"{where}: expected a pair [a, b] of 2 numbers, got {_describe(err.instance)}"
+    if v in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+        words = {
+            "minimum": ">=",
+            "maximum": "<=",
+            "exclusiveMinimum": ">",
+            "exclusiveMaximum": "<",
+        }
+        return f"{where}: expected a value {words[v]} {err.validator_value}, got {err.instance!r}"
+    if v == "minItems":
+        return f"{where}: expected at least {err.validator_value} items, got {len(err.instance)}"
+    if v == "pattern":
+        return f"{where}: {err.instance!r} does not have the expected form ({err.validator_value})"
+    if v == "minLength":
+        return f"{where}: expected a non-empty string"
+    return f"{where}: {err.message}"
+
+
+def _describe(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"boolean {value!r}"
+    if isinstance(value, int | float):
+        return f"number {value!r}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    return type(value).__name__
+
+
+# -- typed objects --------------------------------------------------------------
+
+
+def _merge(cls: type, base: Any, data: Mapping[str, Any] | None) -> Any:
+    if not data:
+        return base
+    return dataclasses.replace(base, **dict(data))
+
+
+def _settings_from(data: Mapping[str, Any], base: Settings) -> Settings:
+    return Settings(
+        detector=_merge(DetectorSettings, base.detector, data.get("detector")),
+        tracker=_merge(TrackerSettings, base.tracker, data.get("tracker")),
+        smoothing=_merge(SmoothingSettings, base.smoothing, data.get("smoothing")),
+        stabilization=_merge(StabilizationSettings, base.stabilization, data.get("stabilization")),
+        anchor=data.get("anchor", base.anchor),
+    )
+
+
+def _flight_from(
+    d: Mapping[str, Any], index: int, defaults: Settings, base_dir: Path, source: str
+) -> Flight:
+    where = f"{source}: flights[{index}]"
+    has_video, has_synth = "video" in d, "synthetic" in d
+    if has_video == has_synth:
+        raise RecipeError(
+            f"{where}: expected exactly one of 'video' (a file) or 'synthetic' (a block), "
+            f"got {'both' if has_video else 'neither'}"
+        )
+    synthetic = None
+    if has_synth:
+        s = dict(d["synthetic"])
+        if "resolution" in s:
+            w, h = (int(x) for x in s["resolution"].split("x"))
+            if w < 64 or h < 64 or w > 7680 or h > 4320 or w % 2 or h % 2:
+                raise RecipeError(
+                    f"{where}.synthetic.resolution: expected even WIDTHxHEIGHT between 64x64 "
+                    f"and 7680x4320, got {s['resolution']!r}"
+                )
+            s["resolution"] = (w, h)
+        synthetic = SyntheticSettings(**s)
+    for key in ("altitude", "view"):
+        if key not in d and synthetic is None:
+            raise RecipeError(f"{where}.{key}: required for a video flight")
+    altitude = float(d.get("altitude", synthetic.altitude if synthetic else 0.0))
+    view = d.get("view", synthetic.view if synthetic else "top-down")
+    if synthetic is not None and ("altitude" in d or "view" in d):
+        if altitude != synthetic.altitude or view != synthetic.view:
+            raise RecipeError(
+                f"{where}: altitude/view disagree with the synthetic block; "
+                "expected them only in 'synthetic' or equal in both"
+            )
+    start, end = d.get("start"), d.get("end")
+    if start is not None and end is not None and end <= start:
+        raise RecipeError(f"{where}.end: expected end > start ({start}), got {end}")
+    gcps = tuple(
+        GCP(
+            pixel=(float(g["pixel"][0]), float(g["pixel"][1])),
+            world=(float(g["world"][0]), float(g["world"][1])),
+            id=None if g.get("id") is None else str(g["id"]),
+        )
+        for g in d.get("gcps", [])
+    )
+    if gcps or synthetic is None:
+        if len(gcps) < 4:
+            raise RecipeError(
+                f"{where}.gcps: expected at least 4 ground control points, got {len(gcps)}"
+            )
+        problems = gcp_geometry_problems([g.pixel for g in gcps], [g.world for g in gcps])
+        if problems:
+            field_, msg = problems[0]
+            raise RecipeError(f"{where}.gcps{field_}: {msg}")
+    loc = d.get("location", {})
+    location = Location(
+        id=None if loc.get("id") is None else str(loc["id"]),
+        speed_limit_kmh=loc.get("speed_limit_kmh"),
+        date=loc.get("date"),
+        start_time=loc.get("start_time"),
+    )
+    roi = tuple((float(p[0]), float(p[1])) for p in d["roi"]) if "roi" in d else None
+    return Flight(
+        id=d["id"],
+        index=index,
+        altitude=altitude,
+        view=view,
+        settings=_settings_from(d, defaults),
+        video=(base_dir / d["video"]) if has_video else None,
+        synthetic=synthetic,
+        truth=(base_dir / d["truth"]) if "truth" in d else None,
+        start=None if start is None else float(start),
+        end=None if end is None else float(end),
+        reference_frame=int(d.get("reference_frame", 0)),
+        roi=roi,
+        gcps=gcps,
+        location=location,
+    )
+
+
+def _sha256(raw: bytes) -> str:
+    return hashlib.sha256(raw).hexdigest()

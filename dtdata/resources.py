@@ -1,0 +1,43 @@
+"""Files that ship with dtdata: the JSON Schemas in ``schemas/``.
+
+In a source checkout they live in the top-level ``schemas/`` folder; an
+installed wheel carries the same files as package data of ``dtdata.schemas``.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from dtdata.errors import SchemaError
+
+
+def schema_file(name: str) -> Path:
+    """Path of ``schemas/<name>.schema.json``, from a wheel or a checkout."""
+    filename = f"{name}.schema.json"
+    try:
+        candidate = Path(str(resources.files("dtdata.schemas") / filename))
+        if candidate.is_file():
+            return candidate
+    except (ModuleNotFoundError, TypeError):
+        pass
+    candidate = Path(__file__).resolve().parent.parent / "schemas" / filename
+    if candidate.is_file():
+        return candidate
+    raise SchemaError(f"schema file {filename} not found in the dtdata installation")
+
+
+@lru_cache(maxsize=None)
+def _load(name: str) -> str:
+    return schema_file(name).read_text(encoding="utf-8")
+
+
+def load_json_schema(name: str) -> dict[str, Any]:
+    """Parsed ``schemas/<name>.schema.json`` (a fresh copy each call)."""
+    try:
+        return json.loads(_load(name))
+    except json.JSONDecodeError as exc:
+        raise SchemaError(f"{schema_file(name)}: invalid JSON: {exc}") from None

@@ -1,0 +1,67 @@
+"""GCP homography: exact with four points, least squares with more, honest residuals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtdata.calibrate import box_anchor, fit_homography, gcp_geometry_problems
+from dtdata.errors import CalibrationError
+
+
+def _true_h() -> np.ndarray:
+    return np.array([[0.05, 0.002, -10.0], [0.001, -0.048, 20.0], [1e-6, 2e-6, 1.0]])
+
+
+def _project(H: np.ndarray, px: np.ndarray) -> np.ndarray:
+    p = np.c_[px, np.ones(len(px))] @ H.T
+    return p[:, :2] / p[:, 2:]
+
+
+def test_four_points_are_exact() -> None:
+    px = np.array([[100, 80], [1800, 120], [1700, 1000], [150, 950.0]])
+    cal = fit_homography(px, _project(_true_h(), px))
+    assert cal.rmse_m < 1e-9
+    q = np.array([[960, 540.0], [300, 300]])
+    np.testing.assert_allclose(cal.to_ground(q), _project(_true_h(), q), atol=1e-9)
+
+
+def test_least_squares_with_noisy_points_reports_residuals() -> None:
+    rng = np.random.default_rng(0)
+    px = rng.uniform([0, 0], [1920, 1080], size=(12, 2))
+    world = _project(_true_h(), px) + rng.normal(0, 0.05, size=(12, 2))
+    cal = fit_homography(px, world)
+    assert 0.01 < cal.rmse_m < 0.1
+    assert cal.residuals_m.shape == (12,)
+    # Fit stays close to the truth away from the GCPs too.
+    q = np.array([[960, 540.0]])
+    assert np.linalg.norm(cal.to_ground(q) - _project(_true_h(), q)) < 0.1
+
+
+def test_metres_per_pixel() -> None:
+    px = np.array([[0, 0], [100, 0], [100, 100], [0, 100.0]])
+    cal = fit_homography(px, px / 20.0)
+    assert cal.metres_per_pixel((50, 50)) == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(
+    "pixels, message",
+    [
+        ([(0, 0), (1, 1), (2, 2), (3, 3), (4, 4)], "one line"),
+        ([(0, 0), (10, 0), (20, 0), (5, 10)], "three of the four"),
+        ([(0, 0), (10, 0), (10, 10), (0, 0)], "repeats"),
+        ([(0, 0), (10, 0), (10, 10)], "at least 4"),
+    ],
+)
+def test_unusable_gcps_are_refused(pixels: list, message: str) -> None:
+    world = [(x * 0.1, y * 0.1) for x, y in pixels]
+    assert any(message in m for _, m in gcp_geometry_problems(pixels, world))
+    with pytest.raises(CalibrationError, match=message):
+        fit_homography(pixels, world)
+
+
+def test_box_anchor_by_view() -> None:
+    boxes = np.array([[10, 20, 30, 60.0]])
+    np.testing.assert_allclose(box_anchor(boxes, "auto", "top-down"), [[20, 40]])
+    np.testing.assert_allclose(box_anchor(boxes, "auto", "oblique"), [[20, 60]])
+    np.testing.assert_allclose(box_anchor(boxes, "center", "oblique"), [[20, 40]])

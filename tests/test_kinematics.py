@@ -1,0 +1,64 @@
+"""Smoothing recovers speed and acceleration from noisy positions and fills gaps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtdata.kinematics import heading_deg, smooth_track
+
+
+def _accelerating_track(noise: float, seed: int = 0):
+    fps = 30.0
+    f = np.arange(150)
+    t = f / fps
+    x = 20 * t + 0.5 * 1.5 * t**2  # 20 m/s, accelerating at 1.5 m/s^2
+    y = 3.0 + 0 * t
+    rng = np.random.default_rng(seed)
+    xy = np.stack([x, y], 1) + rng.normal(0, noise, (len(f), 2))
+    return f, xy, t, fps
+
+
+@pytest.mark.parametrize("method", ["rts", "moving-average"])
+def test_speed_from_noisy_positions(method: str) -> None:
+    f, xy, t, fps = _accelerating_track(noise=0.1)
+    k = smooth_track(f, xy, fps, method=method)
+    true_speed = 20 + 1.5 * t
+    inner = slice(15, -15)
+    err_kmh = np.abs(k.speed[inner] - true_speed[inner]) * 3.6
+    assert np.median(err_kmh) < (1.0 if method == "rts" else 3.0)
+
+
+def test_rts_beats_moving_average_on_acceleration() -> None:
+    f, xy, t, fps = _accelerating_track(noise=0.1)
+    inner = slice(15, -15)
+    err = {}
+    for method in ("rts", "moving-average"):
+        k = smooth_track(f, xy, fps, method=method)
+        err[method] = np.median(np.abs(k.ax[inner] - 1.5))
+    assert err["rts"] < err["moving-average"]
+    assert err["rts"] < 0.5
+
+
+def test_gaps_are_filled_and_flagged() -> None:
+    f, xy, t, fps = _accelerating_track(noise=0.02)
+    keep = np.ones(len(f), bool)
+    keep[40:55] = False
+    k = smooth_track(f[keep], xy[keep], fps)
+    assert len(k.frames) == len(f)
+    assert k.interpolated[40:55].all() and not k.interpolated[keep].any()
+    true_x = 20 * t + 0.75 * t**2
+    assert np.max(np.abs(k.x[40:55] - true_x[40:55])) < 0.3
+
+
+def test_heading_follows_direction_and_holds_when_slow() -> None:
+    vx = np.array([-10.0, -10.0, 0.0, 0.0])
+    vy = np.array([0.0, 0.0, 0.0, 0.0])
+    h = heading_deg(vx, vy)
+    assert h[0] == 180.0 and h[2] == 180.0  # held through the stop
+    assert heading_deg(np.array([0.0]), np.array([5.0]))[0] == pytest.approx(90.0)
+
+
+def test_bad_input_is_refused() -> None:
+    with pytest.raises(ValueError, match="strictly increasing"):
+        smooth_track(np.array([0, 0, 1]), np.zeros((3, 2)), 30.0)

@@ -1,0 +1,133 @@
+"""Recipes: valid files load into typed objects; bad ones name file and field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dtdata.errors import RecipeError
+from dtdata.recipe import load_recipe
+from tests.conftest import REPO, square_gcps, write_recipe
+
+
+def test_demo_recipe_loads() -> None:
+    r = load_recipe(REPO / "recipes" / "demo.yaml")
+    assert r.name == "demo"
+    f = r.flights[0]
+    assert f.id == "demo01" and f.synthetic is not None
+    assert f.altitude == 50 and f.view == "top-down"
+    assert f.synthetic.resolution == (1280, 720)
+    assert r.output.resolve() == (REPO / "build" / "demo").resolve()
+
+
+def test_paths_are_relative_to_the_recipe(tmp_path: Path, video_recipe_dict: dict) -> None:
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    r = load_recipe(write_recipe(sub, video_recipe_dict))
+    assert r.flights[0].video == sub / "clip.mp4"
+    assert r.output == sub / "out"
+
+
+def test_defaults_and_flight_overrides_merge(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["defaults"] = {"tracker": {"max_age": 20}, "smoothing": {"method": "moving-average"}}
+    video_recipe_dict["flights"][0]["tracker"] = {"min_hits": 5}
+    f = load_recipe(write_recipe(tmp_path, video_recipe_dict)).flights[0]
+    assert f.settings.tracker.max_age == 20
+    assert f.settings.tracker.min_hits == 5
+    assert f.settings.tracker.iou_threshold == 0.1  # untouched default
+    assert f.settings.smoothing.method == "moving-average"
+
+
+def _error(tmp_path: Path, data: dict) -> str:
+    path = write_recipe(tmp_path, data)
+    with pytest.raises(RecipeError) as info:
+        load_recipe(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)), msg
+    assert info.value.exit_code == 2
+    return msg
+
+
+def test_wrong_type_names_the_field_path(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"].append(dict(video_recipe_dict["flights"][0], id="f2"))
+    video_recipe_dict["flights"][1]["gcps"] = square_gcps()
+    video_recipe_dict["flights"][1]["gcps"][2]["world"] = ["a", 3]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[1].gcps[2].world[0]" in msg and "expected number" in msg
+
+
+def test_world_pair_must_have_two_numbers(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["gcps"][1]["world"] = [1.0]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].gcps[1].world" in msg and "2 numbers" in msg
+
+
+def test_unknown_key_is_named_with_allowed_keys(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["vidoe"] = "x.mp4"
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].vidoe: unknown key" in msg and "video" in msg
+
+
+def test_missing_required_field(tmp_path: Path, video_recipe_dict: dict) -> None:
+    del video_recipe_dict["flights"][0]["altitude"]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].altitude" in msg
+
+
+def test_duplicate_flight_id(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"].append(dict(video_recipe_dict["flights"][0]))
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[1].id" in msg and "already used" in msg
+
+
+def test_fewer_than_four_gcps(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["gcps"] = square_gcps()[:3]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].gcps" in msg and "at least 4" in msg
+
+
+def test_collinear_gcps(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["gcps"] = [
+        {"pixel": [10 * i, 5 * i], "world": [i, 0.5 * i]} for i in range(1, 6)
+    ]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "one line" in msg
+
+
+def test_repeated_gcp(tmp_path: Path, video_recipe_dict: dict) -> None:
+    g = square_gcps()
+    g[3] = dict(g[0])
+    video_recipe_dict["flights"][0]["gcps"] = g
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "gcps[3].pixel" in msg and "repeats gcps[0]" in msg
+
+
+def test_video_and_synthetic_are_exclusive(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["synthetic"] = {"seconds": 2}
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "exactly one of 'video'" in msg
+
+
+def test_end_before_start(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0].update(start=5, end=2)
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].end" in msg
+
+
+def test_invalid_yaml_names_the_line(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("dataset:\n  name: [unclosed\n")
+    with pytest.raises(RecipeError, match=r"bad.yaml: invalid YAML at line"):
+        load_recipe(path)
+
+
+def test_missing_recipe_file(tmp_path: Path) -> None:
+    with pytest.raises(RecipeError, match="recipe file not found"):
+        load_recipe(tmp_path / "nope.yaml")
+
+
+def test_bad_enum_lists_choices(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["view"] = "sideways"
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].view" in msg and "'top-down'" in msg and "'oblique'" in msg

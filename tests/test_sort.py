@@ -1,0 +1,44 @@
+"""SORT keeps identities of crossing-free moving boxes and starts ids at 1."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dtdata.track.sort import SortTracker, iou_matrix
+from dtdata.types import Detections
+
+
+def test_iou_matrix() -> None:
+    a = np.array([[0, 0, 10, 10.0]])
+    b = np.array([[0, 0, 10, 10.0], [5, 0, 15, 10], [20, 20, 30, 30]])
+    np.testing.assert_allclose(iou_matrix(a, b), [[1.0, 50 / 150, 0.0]])
+
+
+def _run(tracker: SortTracker, n: int, gap: set[int] = frozenset()):
+    rows = []
+    for f in range(n):
+        boxes = []
+        if f not in gap:
+            boxes.append([10 + 8 * f, 100, 60 + 8 * f, 125])  # moving right
+        boxes.append([400, 50 + 6 * f, 420, 90 + 6 * f])  # moving down
+        d = Detections(f, np.array(boxes, float), np.ones(len(boxes)), space="reference")
+        rows.extend(tracker.update(d))
+    return rows
+
+
+def test_two_vehicles_keep_their_ids() -> None:
+    rows = _run(SortTracker(min_hits=3), 30)
+    ids = {r[1] for r in rows}
+    assert ids == {1, 2}
+    assert len(rows) == 60  # tentative rows are reported once confirmed
+
+
+def test_track_survives_a_short_gap() -> None:
+    rows = _run(SortTracker(max_age=5), 30, gap={12, 13, 14})
+    assert {r[1] for r in rows} == {1, 2}
+
+
+def test_ids_restart_per_instance() -> None:
+    a = {r[1] for r in _run(SortTracker(), 10)}
+    b = {r[1] for r in _run(SortTracker(), 10)}
+    assert a == b == {1, 2}
