@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
     from dtdata.io import Tables
     from dtdata.pipeline import BuildResult, Progress
-    from dtdata.schema import Report
+    from dtdata.validation import Report
 
 
 def build(recipe: Any, out: str | Path | None = None, progress: Progress | None = None) -> BuildResult:
@@ -44,7 +44,7 @@ def load(path: str | Path) -> Tables:
 
 
 def validate(path: str | Path) -> Report:
-    """Validate a recording or dataset folder; see :func:`dtdata.schema.validate_path`."""
-    from dtdata.schema import validate_path
+    """Validate a recording or dataset folder; see :func:`dtdata.validation.validate_path`."""
+    from dtdata.validation import validate_path
 
     return validate_path(path)

@@ -163,7 +163,7 @@ def validate(ctx: click.Context, path: Path, json_out: Path | None, limit: int) 
     Prints every failure (table, column, row, rule); exits 0 when all
     checks hold and 1 otherwise.
     """
-    from dtdata.schema import validate_path
+    from dtdata.validation import validate_path
 
     report = validate_path(path)
     if json_out is not None:

@@ -46,6 +46,7 @@ from dtdata.stabilize import Registrar, identity_transform
 from dtdata.tables import TrackInput, tracks_meta_table, tracks_table
 from dtdata.track.sort import SortTracker
 from dtdata.types import FrameTransform, TrackedBoxes
+from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
 __all__ = ["build", "BuildResult", "RecordingResult", "Progress"]
@@ -181,7 +182,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
-        report = schema.validate_recording(staging)
+        report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
         timer.add("write", t0)

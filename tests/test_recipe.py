@@ -131,3 +131,28 @@ def test_bad_enum_lists_choices(tmp_path: Path, video_recipe_dict: dict) -> None
     video_recipe_dict["flights"][0]["view"] = "sideways"
     msg = _error(tmp_path, video_recipe_dict)
     assert "flights[0].view" in msg and "'top-down'" in msg and "'oblique'" in msg
+
+
+def _schema_fields(node: dict, defs: dict, seen: set[str]) -> set[str]:
+    names: set[str] = set()
+    if "$ref" in node:
+        ref = node["$ref"].split("/")[-1]
+        if ref in seen:
+            return names
+        return _schema_fields(defs[ref], defs, seen | {ref})
+    for key, sub in node.get("properties", {}).items():
+        names.add(key)
+        names |= _schema_fields(sub, defs, seen)
+    if "items" in node and isinstance(node["items"], dict):
+        names |= _schema_fields(node["items"], defs, seen)
+    return names
+
+
+def test_docs_describe_every_recipe_field() -> None:
+    from dtdata.resources import load_json_schema
+
+    schema = load_json_schema("recipe")
+    names = _schema_fields(schema, schema["$defs"], set())
+    doc = (REPO / "docs" / "recipe.md").read_text()
+    missing = sorted(n for n in names if f"`{n}`" not in doc and f".{n}`" not in doc)
+    assert not missing, f"docs/recipe.md does not describe: {missing}"
