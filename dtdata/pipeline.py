@@ -56,6 +56,9 @@ log = logging.getLogger(__name__)
 #: ``progress(flight id, stage, done, total)``; total is 0 when unknown.
 Progress = Callable[[str, str, int, int], None]
 
+# Boxes within this many pixels of the frame edge count as cut by it.
+_BORDER_MARGIN_PX = 2
+
 _CLASS_COUNTS = {
     "car": "numCars",
     "van": "numVans",
@@ -171,7 +174,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
-    inputs = _kinematics(flight, tracked, cal, info.fps, first)
+    inputs = _kinematics(flight, tracked, cal, info, first)
     timer.add("kinematics", t0)
 
     t0 = time.perf_counter()
@@ -334,11 +337,25 @@ def _box_to_frame(box: np.ndarray, H: np.ndarray) -> np.ndarray:
     return np.array([p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()])
 
 
+def _cut_by_border(boxes_frame: np.ndarray, info: VideoInfo) -> np.ndarray:
+    """True for boxes that touch the frame border: the vehicle is only partly in view."""
+    b = boxes_frame
+    m = _BORDER_MARGIN_PX
+    return (b[:, 0] <= m) | (b[:, 1] <= m) | (b[:, 2] >= info.width - m) | (b[:, 3] >= info.height - m)
+
+
 def _kinematics(
-    flight: Flight, tracked: TrackedBoxes, cal: Calibration, fps: float, first: int
+    flight: Flight, tracked: TrackedBoxes, cal: Calibration, info: VideoInfo, first: int
 ) -> list[TrackInput]:
-    """Per track: ground anchor -> smoothed kinematics, size estimate, final id."""
+    """Per track: ground anchor -> smoothed kinematics, size estimate, final id.
+
+    Boxes cut by the frame border do not measure where the vehicle is (the
+    visible part moves at a different speed), so they are left out; a track
+    spans its first to its last whole box.
+    """
+    fps = info.fps
     sm, tr = flight.settings.smoothing, flight.settings.tracker
+    whole = ~_cut_by_border(tracked.boxes_frame, info)
     anchors = box_anchor(tracked.boxes_ref, flight.settings.anchor, flight.view)
     ground = cal.to_ground(anchors)
     H_inv = np.linalg.inv(cal.H)
@@ -350,7 +367,7 @@ def _kinematics(
     by_first = sorted(ids, key=lambda i: (tracked.frame[tracked.track_id == i].min(), i))
     next_id = 1
     for tid in by_first:
-        sel = tracked.track_id == tid
+        sel = (tracked.track_id == tid) & whole
         if sel.sum() < tr.min_track_frames:
             continue
         frames = tracked.frame[sel] - first

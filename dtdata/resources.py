@@ -7,7 +7,7 @@ installed wheel carries the same files as package data of ``dtdata.schemas``.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,7 @@ def schema_file(name: str) -> Path:
     raise SchemaError(f"schema file {filename} not found in the dtdata installation")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(name: str) -> str:
     return schema_file(name).read_text(encoding="utf-8")
 

@@ -1,0 +1,252 @@
+"""Render a synthetic drone flight: video, exact truth, MOT boxes and a recipe.
+
+Ground frame: metres, right-handed, x along the road, y across it, z up,
+road surface at z = 0, origin on the road centre line where the frame-0
+camera's optical axis meets the road (straight below it for pitch 90).
+The camera looks across the road towards +y with image u along +x; an
+oblique camera stands back from the road along -y, at
+``y = -altitude / tan(pitch)``. Traffic towards +x uses the y < 0 side.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dtdata.synth.camera import Camera
+from dtdata.synth.drawing import draw_vehicles, project_vehicles
+from dtdata.synth.encode import VideoWriter
+from dtdata.synth.gcps import GCP, select_gcps
+from dtdata.synth.ground import build_ground, far_distance
+from dtdata.synth.motion import CameraPath
+from dtdata.synth.recipe_file import recipe_dict, write_recipe
+from dtdata.synth.road import RoadLayout
+from dtdata.synth.sensor import SensorNoise
+from dtdata.synth.spec import SynthSpec
+from dtdata.synth.traffic import TrafficSim
+from dtdata.synth.truth import TruthWriter
+from dtdata.synth.vehicles import MOT_CLASS_IDS
+
+log = logging.getLogger(__name__)
+
+WARM_UP_SECONDS = 20.0
+MAX_SIM_STEP = 0.02
+_MAX_PATH_SAMPLES = 40
+_VEHICLE_TOP = 4.0
+
+
+@dataclass(frozen=True, eq=False)
+class SynthResult:
+    """What :func:`render_flight` wrote.
+
+    Attributes:
+        out_dir: The output folder.
+        video: ``video.mp4``.
+        truth: ``truth.parquet``.
+        gt: ``gt.txt`` (MOTChallenge).
+        recipe: ``recipe.yaml``.
+        gcps: ``((u, v), (x, y))`` pairs as written to the recipe.
+        num_frames: Frames in the video.
+        fps: Frame rate.
+        resolution: ``(width, height)``.
+        camera: The reference (frame-0) camera.
+    """
+
+    out_dir: Path
+    video: Path
+    truth: Path
+    gt: Path
+    recipe: Path
+    gcps: tuple[GCP, ...]
+    num_frames: int
+    fps: float
+    resolution: tuple[int, int]
+    camera: Camera
+
+
+def reference_camera(spec: SynthSpec) -> tuple[Camera, tuple[float, float, float]]:
+    """The frame-0 camera of ``spec`` and its centre in world metres."""
+    pitch = spec.camera_pitch
+    back = 0.0 if pitch >= 90.0 else spec.altitude / math.tan(math.radians(pitch))
+    position = (0.0, -back, spec.altitude)
+    return Camera.from_pose(spec.resolution, position, pitch), position
+
+
+def _path_times(seconds: float) -> np.ndarray:
+    n = int(min(max(math.ceil(seconds / 0.5), 2), _MAX_PATH_SAMPLES))
+    return np.linspace(0.0, seconds, n + 1)
+
+
+def visible_road_range(
+    road: RoadLayout, cameras: list[Camera], max_distance: float
+) -> tuple[float, float]:
+    """x range of the road (and of vehicle tops over it) that any of ``cameras`` sees."""
+    xs = np.arange(-max_distance, max_distance + 1.0, 1.0)
+    ys = np.linspace(-road.paved_half_width, road.paved_half_width, 9)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.concatenate(
+        [np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, z)] for z in (0.0, _VEHICLE_TOP)]
+    )
+    lo, hi = math.inf, -math.inf
+    for cam in cameras:
+        w, h = cam.resolution
+        depth = cam.to_camera(pts)[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            px = cam.project(pts)
+        seen = (
+            (depth > 0.1)
+            & (px[:, 0] >= -0.5)
+            & (px[:, 0] <= w - 0.5)
+            & (px[:, 1] >= -0.5)
+            & (px[:, 1] <= h - 0.5)
+        )
+        if np.any(seen):
+            lo, hi = min(lo, float(pts[seen, 0].min())), max(hi, float(pts[seen, 0].max()))
+    if not math.isfinite(lo):
+        raise ValueError("the camera does not see the road")
+    return lo - 2.0, hi + 2.0
+
+
+def _substeps(fps: float) -> int:
+    return max(1, math.ceil((1.0 / fps) / MAX_SIM_STEP - 1e-9))
+
+
+def render_flight(
+    spec: SynthSpec,
+    out_dir: str | Path,
+    progress: Callable[[int, int], None] | None = None,
+    dataset_name: str | None = None,
+    flight_id: str = "synth",
+) -> SynthResult:
+    """Render a synthetic flight into ``out_dir``.
+
+    Writes ``video.mp4`` (H.264), ``truth.parquet`` (exact per-frame truth),
+    ``gt.txt`` (MOTChallenge boxes) and ``recipe.yaml`` (a recipe that builds
+    the flight from the video with GCPs from road markings). Frames are made
+    and encoded one at a time; each file is written under a temporary name
+    and renamed when complete.
+
+    Args:
+        spec: What to render.
+        out_dir: Output folder, created if needed.
+        progress: Called as ``progress(done_frames, total_frames)`` after each frame.
+        dataset_name: ``dataset.name`` in the recipe; default
+            ``synth-<altitude>m-<view>-<density>-s<seed>``.
+        flight_id: The flight id in the recipe.
+
+    Returns:
+        Paths, GCPs, frame count and the reference camera.
+
+    Example:
+        >>> import tempfile
+        >>> res = render_flight(SynthSpec(seconds=0.5, resolution=(320, 180)), tempfile.mkdtemp())
+        >>> res.num_frames, res.video.name
+        (15, 'video.mp4')
+    """
+    started = _time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = np.random.SeedSequence(spec.seed).spawn(6)
+    rng_camera, rng_road, rng_ground, rng_traffic, rng_noise, rng_gcp = (
+        np.random.default_rng(s) for s in seeds
+    )
+
+    ref, position = reference_camera(spec)
+    path = CameraPath.create(ref, position, spec.camera_pitch, spec.jitter, rng_camera)
+    cameras = [ref] + [path.camera_at(float(t)) for t in _path_times(spec.seconds)[1:]]
+    far = far_distance(spec.altitude)
+    ref_range = visible_road_range(
+        RoadLayout(spec.lanes_per_direction, (0.0, 0.0), (0.0, 0.0)), [ref], far
+    )
+    road = RoadLayout.create(spec.lanes_per_direction, ref_range, rng_road)
+    x_visible = visible_road_range(road, cameras, far)
+    ground = build_ground(road, cameras, spec.altitude, rng_ground)
+    substeps = _substeps(spec.fps)
+    sim = TrafficSim(
+        road,
+        spec.density_per_km,
+        x_visible,
+        1.0 / (spec.fps * substeps),
+        WARM_UP_SECONDS,
+        rng_traffic,
+    )
+    noise = SensorNoise(spec.resolution, spec.noise, rng_noise)
+    gcps = select_gcps(road, ref, ref_range, spec.gcp_noise_px, rng_gcp)
+    log.debug(
+        "scene ready in %.2f s; road seen over x in [%.1f, %.1f] m",
+        _time.perf_counter() - started,
+        *x_visible,
+    )
+
+    final = {name: out / name for name in ("video.mp4", "truth.parquet", "gt.txt", "recipe.yaml")}
+    partial = {name: out / f".{name}.partial" for name in final}
+    metadata = {
+        "dtdata.synth.spec": json.dumps({**spec.to_dict(), "camera_pitch": spec.camera_pitch}),
+        "dtdata.synth.camera": json.dumps(ref.to_dict()),
+        "dtdata.synth.mot_classes": json.dumps(MOT_CLASS_IDS),
+        "dtdata.synth.road": json.dumps(
+            {
+                "lanes_per_direction": road.lanes_per_direction,
+                "lane_width_m": 3.5,
+                "lanes_half_width_m": road.lanes_half_width,
+                "laneIndex": "1 to 2N in order of increasing y; traffic towards +x in lanes 1 to N",
+            }
+        ),
+    }
+    n = spec.num_frames
+    try:
+        with (
+            VideoWriter(partial["video.mp4"], spec.resolution, spec.fps, spec.crf) as video,
+            TruthWriter(partial["truth.parquet"], partial["gt.txt"], metadata) as truth,
+        ):
+            for frame in range(n):
+                t = frame / spec.fps
+                cam = path.camera_at(t)
+                state = sim.snapshot()
+                boxes = project_vehicles(cam, state)
+                image = ground.render(cam)
+                draw_vehicles(image, cam, state, boxes)
+                noise.apply(image)
+                video.write(image)
+                truth.add(frame, t, state, boxes, ref, road)
+                if progress is not None:
+                    progress(frame + 1, n)
+                if frame + 1 < n:
+                    sim.run_steps(substeps)
+        name = dataset_name or spec.default_dataset_name()
+        write_recipe(
+            partial["recipe.yaml"], recipe_dict(name, flight_id, spec.altitude, spec.view, gcps)
+        )
+        for key in final:
+            os.replace(partial[key], final[key])
+    finally:
+        for p in partial.values():
+            p.unlink(missing_ok=True)
+    log.info(
+        "rendered %d frames (%dx%d, %d vehicles) in %.1f s",
+        n,
+        spec.resolution[0],
+        spec.resolution[1],
+        truth.num_tracks,
+        _time.perf_counter() - started,
+    )
+    return SynthResult(
+        out_dir=out,
+        video=final["video.mp4"],
+        truth=final["truth.parquet"],
+        gt=final["gt.txt"],
+        recipe=final["recipe.yaml"],
+        gcps=gcps,
+        num_frames=n,
+        fps=spec.fps,
+        resolution=spec.resolution,
+        camera=ref,
+    )
