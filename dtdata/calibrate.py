@@ -24,7 +24,26 @@ import numpy as np
 
 from dtdata.errors import CalibrationError
 
-__all__ = ["Calibration", "fit_homography", "gcp_geometry_problems", "box_anchor"]
+__all__ = [
+    "Calibration",
+    "fit_homography",
+    "gcp_geometry_problems",
+    "box_anchor",
+    "parallax_scale",
+    "CLASS_HEIGHT_M",
+]
+
+#: Typical vehicle height by class, in metres, for the parallax correction.
+CLASS_HEIGHT_M = {
+    "car": 1.5,
+    "van": 2.1,
+    "truck": 3.5,
+    "bus": 3.2,
+    "motorcycle": 1.3,
+    "bicycle": 1.6,
+    "person": 1.7,
+    "unknown": 1.5,
+}
 
 # Points closer than this (pixels or metres) count as the same point.
 _SAME_POINT = 1e-6
@@ -185,3 +204,23 @@ def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:
     else:
         raise ValueError(f"anchor: expected auto, center or bottom-center, got {anchor!r}")
     return np.stack([u, v], axis=1)
+
+
+def parallax_scale(height_m: float, altitude_m: float) -> float:
+    """Scale about the nadir that moves a straight-down box centre onto its footprint.
+
+    Seen straight down from altitude ``H``, a vehicle of height ``h`` shows
+    its roof farther from the nadir than its footprint: the roof's offset is
+    ``H / (H - h)`` times the footprint's. The centre of the box around
+    both sits at the mean of the two scales, so offsets from the nadir are
+    multiplied by ``2 (H - h) / (2H - h)`` to land on the footprint centre.
+    Without this, speeds come out ``h / (2 (H - h))`` too high: 1.5 % for a
+    car and 3.6 % for a truck at 50 m.
+
+    Example:
+        >>> round(parallax_scale(1.5, 50.0), 5)
+        0.98477
+    """
+    if not 0 <= height_m < altitude_m:
+        raise ValueError(f"height {height_m} m must be below the altitude {altitude_m} m")
+    return 2 * (altitude_m - height_m) / (2 * altitude_m - height_m)

@@ -36,14 +36,14 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__, schema
-from dtdata.calibrate import Calibration, box_anchor, fit_homography
+from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, identity_transform
-from dtdata.tables import TrackInput, tracks_meta_table, tracks_table
+from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.track.sort import SortTracker
 from dtdata.types import FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
@@ -57,7 +57,7 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, str, int, int], None]
 
 # Boxes within this many pixels of the frame edge count as cut by it.
-_BORDER_MARGIN_PX = 2
+_BORDER_MARGIN_PX = 8
 
 _CLASS_COUNTS = {
     "car": "numCars",
@@ -356,13 +356,10 @@ def _kinematics(
     fps = info.fps
     sm, tr = flight.settings.smoothing, flight.settings.tracker
     whole = ~_cut_by_border(tracked.boxes_frame, info)
-    anchors = box_anchor(tracked.boxes_ref, flight.settings.anchor, flight.view)
-    ground = cal.to_ground(anchors)
     H_inv = np.linalg.inv(cal.H)
+    nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
     out: list[TrackInput] = []
-    ids, starts = np.unique(tracked.track_id, return_index=True)
-    order = np.argsort(starts, kind="stable")
-    ids = ids[order]
+    ids = np.unique(tracked.track_id)
     # Final ids follow the order in which tracks first appear.
     by_first = sorted(ids, key=lambda i: (tracked.frame[tracked.track_id == i].min(), i))
     next_id = 1
@@ -371,23 +368,42 @@ def _kinematics(
         if sel.sum() < tr.min_track_frames:
             continue
         frames = tracked.frame[sel] - first
-        kin = smooth_track(frames, ground[sel], fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
+        boxes_ref = tracked.boxes_ref[sel]
+        anchors = box_anchor(boxes_ref, flight.settings.anchor, flight.view)
+        if flight.view == "top-down":
+            # Roofs sit farther from the nadir than footprints: undo the parallax
+            # with the height typical of the vehicle's class.
+            length, width = _size_on_ground(boxes_ref, cal, None)
+            k = parallax_scale(CLASS_HEIGHT_M[classify_size(length, width)], flight.altitude)
+            anchors = nadir + (anchors - nadir) * k
+            boxes_ref = np.concatenate([nadir + (boxes_ref[:, :2] - nadir) * k, nadir + (boxes_ref[:, 2:] - nadir) * k], 1)
+        ground = cal.to_ground(anchors)
+        kin = smooth_track(frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
         n = len(kin.frames)
         pos = frames - kin.frames[0]
         boxes = np.full((n, 4), np.nan)
         boxes[pos] = tracked.boxes_frame[sel]
         anchor_ref = cv2.perspectiveTransform(np.stack([kin.x, kin.y], 1).reshape(-1, 1, 2), H_inv).reshape(-1, 2)
-        length, width = _size_on_ground(tracked.boxes_ref[sel], cal, kin.heading[pos])
+        length, width = _size_on_ground(boxes_ref, cal, kin.heading[pos])
         out.append(TrackInput(next_id, kin, boxes, anchor_ref, length, width))
         next_id += 1
     return out
 
 
-def _size_on_ground(boxes_ref: np.ndarray, cal: Calibration, heading_deg: np.ndarray) -> tuple[float, float]:
-    """Median extent of the boxes' ground footprints along and across the heading."""
+def _size_on_ground(
+    boxes_ref: np.ndarray, cal: Calibration, heading_deg: np.ndarray | None
+) -> tuple[float, float]:
+    """Median extent of the boxes' ground footprints along and across the heading.
+
+    Without a heading, the direction of travel from the first to the last box is used.
+    """
     b = boxes_ref
     corners = np.stack([b[:, [0, 1]], b[:, [2, 1]], b[:, [2, 3]], b[:, [0, 3]]], axis=1)
     g = cal.to_ground(corners.reshape(-1, 2)).reshape(-1, 4, 2)
+    if heading_deg is None:
+        c = g.mean(axis=1)
+        d = c[-1] - c[0]
+        heading_deg = np.full(len(b), np.degrees(np.arctan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0)
     h = np.radians(heading_deg)
     d = np.stack([np.cos(h), np.sin(h)], 1)[:, None, :]
     nrm = np.stack([-np.sin(h), np.cos(h)], 1)[:, None, :]

@@ -65,7 +65,7 @@ class MotionDetector:
         self.max_area_px = max_area_fraction * h * w
         k = max(1, int(morph_kernel_px))
         self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-        c = max(3, 2 * k + 1)
+        c = max(3, k)
         self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c, c))
         self.roi_mask = roi_mask
 
