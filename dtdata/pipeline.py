@@ -200,10 +200,10 @@ def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> t
     if flight.synthetic is None:
         assert flight.video is not None
         return flight, flight.video, flight.truth
-    from dtdata.synth import SynthSpec, render_flight
+    from dtdata.synth import render_flight
 
-    spec = SynthSpec(**dataclasses.asdict(flight.synthetic))
-    key = hashlib.sha256(json.dumps(dataclasses.asdict(spec), sort_keys=True).encode()).hexdigest()[:12]
+    spec = flight.synthetic
+    key = hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
     cache = folder.cache / "synth" / f"{flight.id}-{key}"
     done = cache / "done.json"
     if not done.is_file():
@@ -492,7 +492,7 @@ def _manifest(
         "recipe": {"path": str(recipe.path) if recipe.path else None, "sha256": recipe.sha256},
         "settings": settings,
         "settingsSha256": hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest(),
-        "synthetic": dataclasses.asdict(flight.synthetic) if flight.synthetic else None,
+        "synthetic": flight.synthetic.to_dict() if flight.synthetic else None,
         "inputs": {
             "video": {"path": str(video), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
             "truth": None if truth is None else {"path": str(truth), "sha256": _sha256_file(truth)},

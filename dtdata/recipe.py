@@ -30,6 +30,7 @@ import yaml
 from dtdata.calibrate import gcp_geometry_problems
 from dtdata.errors import RecipeError
 from dtdata.resources import load_json_schema
+from dtdata.synth.spec import SynthSpec
 
 __all__ = [
     "DetectorSettings",
@@ -39,7 +40,6 @@ __all__ = [
     "Settings",
     "GCP",
     "Location",
-    "SyntheticSettings",
     "Flight",
     "Recipe",
     "load_recipe",
@@ -125,24 +125,6 @@ class Location:
 
 
 @dataclass(frozen=True)
-class SyntheticSettings:
-    """A synthetic flight rendered by :mod:`dtdata.synth` instead of a video."""
-
-    altitude: float = 50.0
-    view: str = "top-down"
-    pitch: float | None = None
-    seconds: float = 10.0
-    fps: float = 30.0
-    resolution: tuple[int, int] = (1280, 720)
-    density: str = "moderate"
-    lanes_per_direction: int = 3
-    seed: int = 0
-    jitter: float = 1.0
-    noise: float = 2.0
-    gcp_noise_px: float = 0.0
-
-
-@dataclass(frozen=True)
 class Flight:
     """One flight of the recipe, with paths resolved against the recipe file."""
 
@@ -152,7 +134,7 @@ class Flight:
     view: str
     settings: Settings
     video: Path | None = None
-    synthetic: SyntheticSettings | None = None
+    synthetic: SynthSpec | None = None
     truth: Path | None = None
     start: float | None = None
     end: float | None = None
@@ -394,16 +376,10 @@ def _flight_from(
         )
     synthetic = None
     if has_synth:
-        s = dict(d["synthetic"])
-        if "resolution" in s:
-            w, h = (int(x) for x in s["resolution"].split("x"))
-            if w < 64 or h < 64 or w > 7680 or h > 4320 or w % 2 or h % 2:
-                raise RecipeError(
-                    f"{where}.synthetic.resolution: expected even WIDTHxHEIGHT between 64x64 "
-                    f"and 7680x4320, got {s['resolution']!r}"
-                )
-            s["resolution"] = (w, h)
-        synthetic = SyntheticSettings(**s)
+        try:
+            synthetic = SynthSpec(**d["synthetic"])
+        except ValueError as exc:
+            raise RecipeError(f"{where}.synthetic: {exc}") from None
     for key in ("altitude", "view"):
         if key not in d and synthetic is None:
             raise RecipeError(f"{where}.{key}: required for a video flight")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import click
 import pytest
 from click.testing import CliRunner
 
@@ -11,18 +12,19 @@ from dtdata.cli import main
 from tests.conftest import write_recipe
 
 
-def _commands(group, prefix=()):
-    for name, cmd in group.commands.items():
+def _commands(group, prefix=(), ctx=None):
+    for name in group.list_commands(ctx):
+        cmd = group.get_command(ctx, name)
         yield (*prefix, name), cmd
-        if hasattr(cmd, "commands"):
-            yield from _commands(cmd, (*prefix, name))
+        if isinstance(cmd, click.Group):
+            yield from _commands(cmd, (*prefix, name), ctx)
 
 
 def test_every_command_explains_its_options() -> None:
     runner = CliRunner()
     top = runner.invoke(main, ["--help"])
     assert top.exit_code == 0 and "build" in top.output and "validate" in top.output
-    for path, cmd in _commands(main):
+    for path, cmd in _commands(main, ctx=None):
         res = runner.invoke(main, [*path, "--help"])
         assert res.exit_code == 0, path
         assert cmd.help and cmd.help.split("\n")[0] in res.output

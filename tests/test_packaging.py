@@ -40,8 +40,8 @@ def test_installed_wheel_finds_its_schemas(wheel: Path, tmp_path: Path) -> None:
     )
     code = (
         "import dtdata.resources as r, dtdata.schema as s;"
-        "p = r.schema_file('recipe'); assert str(p).startswith(%r), p;"
-        "print(len(s.columns('tracks')))" % str(target)
+        f"p = r.schema_file('recipe'); assert str(p).startswith({str(target)!r}), p;"
+        "print(len(s.columns('tracks')))"
     )
     res = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, env={"PYTHONPATH": str(target)}, capture_output=True, text=True

@@ -1,0 +1,1 @@
+"""One module per `dtdata` command; `dtdata.cli` loads them lazily."""
