@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import __version__, schema
+from dtdata import __version__, registry, schema
 from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
@@ -44,7 +44,6 @@ from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, identity_transform
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
-from dtdata.track.sort import SortTracker
 from dtdata.types import FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
@@ -305,7 +304,7 @@ def _detect_and_track(
     detector = MotionDetector(
         background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px, roi_mask
     )
-    tracker = SortTracker(tr.iou_threshold, tr.max_age, tr.min_hits)
+    tracker = registry.resolve("tracker", tr.name)(tr.iou_threshold, tr.max_age, tr.min_hits)
     size = (info.width, info.height)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
