@@ -173,14 +173,14 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
-    inputs = _kinematics(flight, tracked, cal, info, first)
+    inputs = _kinematics(flight, tracked, cal, info, first, transforms)
     timer.add("kinematics", t0)
 
     t0 = time.perf_counter()
     num_frames = len(transforms)
     tracks = tracks_table(inputs, info.fps)
-    meta = tracks_meta_table(inputs)
-    rec = _recording_meta(recipe, flight, info, cal, meta, tracks, num_frames, first)
+    meta = tracks_meta_table(inputs, info.fps)
+    rec = _recording_meta(recipe, flight, info, cal, meta, tracks, transforms, first)
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
@@ -344,7 +344,12 @@ def _cut_by_border(boxes_frame: np.ndarray, info: VideoInfo) -> np.ndarray:
 
 
 def _kinematics(
-    flight: Flight, tracked: TrackedBoxes, cal: Calibration, info: VideoInfo, first: int
+    flight: Flight,
+    tracked: TrackedBoxes,
+    cal: Calibration,
+    info: VideoInfo,
+    first: int,
+    transforms: list[FrameTransform],
 ) -> list[TrackInput]:
     """Per track: ground anchor -> smoothed kinematics, size estimate, final id.
 
@@ -354,7 +359,9 @@ def _kinematics(
     """
     fps = info.fps
     sm, tr = flight.settings.smoothing, flight.settings.tracker
-    whole = ~_cut_by_border(tracked.boxes_frame, info)
+    cut = _cut_by_border(tracked.boxes_frame, info)
+    whole = ~cut
+    degraded_frames = np.array([not t.ok for t in transforms])
     H_inv = np.linalg.inv(cal.H)
     nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
     out: list[TrackInput] = []
@@ -382,9 +389,17 @@ def _kinematics(
         pos = frames - kin.frames[0]
         boxes = np.full((n, 4), np.nan)
         boxes[pos] = tracked.boxes_frame[sel]
+        # Cut boxes are not measurements, but inside the track's span they
+        # still show where the vehicle is in the video.
+        in_span = (tracked.track_id == tid) & cut
+        span_frames = tracked.frame[in_span] - first
+        inside = (span_frames >= kin.frames[0]) & (span_frames <= kin.frames[-1])
+        at_border = np.zeros(n, bool)
+        at_border[span_frames[inside] - kin.frames[0]] = True
         anchor_ref = cv2.perspectiveTransform(np.stack([kin.x, kin.y], 1).reshape(-1, 1, 2), H_inv).reshape(-1, 2)
         length, width = _size_on_ground(boxes_ref, cal, kin.heading[pos])
-        out.append(TrackInput(next_id, kin, boxes, anchor_ref, length, width))
+        degraded = degraded_frames[kin.frames]
+        out.append(TrackInput(next_id, kin, boxes, anchor_ref, length, width, at_border, degraded))
         next_id += 1
     return out
 
@@ -422,9 +437,10 @@ def _recording_meta(
     cal: Calibration,
     meta: pd.DataFrame,
     tracks: pd.DataFrame,
-    num_frames: int,
+    transforms: list[FrameTransform],
     first: int,
 ) -> pd.DataFrame:
+    num_frames = len(transforms)
     counts = meta["class"].value_counts().to_dict() if len(meta) else {}
     loc = flight.location
     row: dict[str, Any] = {
@@ -451,6 +467,11 @@ def _recording_meta(
             "frameHeight": info.height,
             "numGcps": len(cal.pixels),
             "gcpRmse": cal.rmse_m,
+            "latOrigin": None,
+            "lonOrigin": None,
+            "numLanes": None,
+            "medianPositionStd": None,
+            "numDegradedFrames": int(sum(not t.ok for t in transforms)),
             "videoStart": first / info.fps,
             "dtdataVersion": __version__,
         }

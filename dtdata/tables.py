@@ -17,7 +17,18 @@ import pandas as pd
 
 from dtdata.kinematics import Kinematics
 
-__all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "classify_size"]
+__all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "classify_size", "NEIGHBOUR_COLUMNS"]
+
+NEIGHBOUR_COLUMNS = (
+    "precedingId",
+    "followingId",
+    "leftPrecedingId",
+    "leftAlongsideId",
+    "leftFollowingId",
+    "rightPrecedingId",
+    "rightAlongsideId",
+    "rightFollowingId",
+)
 
 
 @dataclass(frozen=True)
@@ -31,6 +42,8 @@ class TrackInput:
             row was interpolated; N = len(kin.frames).
         anchor_ref: (N, 2) ground anchor in reference pixels.
         length, width: Estimated vehicle size in metres (NaN if unknown).
+        at_border: (N,) True where the box touches the frame border.
+        degraded: (N,) True where the frame's registration was not trusted.
     """
 
     track_id: int
@@ -39,6 +52,8 @@ class TrackInput:
     anchor_ref: np.ndarray
     length: float
     width: float
+    at_border: np.ndarray
+    degraded: np.ndarray
 
 
 def classify_size(length: float, width: float) -> str:
@@ -59,12 +74,37 @@ def classify_size(length: float, width: float) -> str:
     return "truck"
 
 
+#: Row-level plausibility limits (road vehicles): |acceleration| in m/s², |jerk| in m/s³.
+MAX_ACCELERATION = 9.0
+MAX_JERK = 15.0
+#: Track-level limits: shortest track (s) and plausible mean speed range (km/h).
+MIN_TRACK_SECONDS = 2.0
+SPEED_RANGE_KMH = (10.0, 200.0)
+
+
+def implausible_motion(kin: Kinematics, fps: float) -> np.ndarray:
+    """Rows whose acceleration or jerk exceeds what a road vehicle can do."""
+    acc = np.hypot(kin.ax, kin.ay)
+    if len(acc) > 1:
+        jerk = np.hypot(np.gradient(kin.ax), np.gradient(kin.ay)) * fps
+    else:
+        jerk = np.zeros_like(acc)
+    return (acc > MAX_ACCELERATION) | (jerk > MAX_JERK)
+
+
 def tracks_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
-    """One row per track and frame, ordered by trackId then frame."""
+    """One row per track and frame, ordered by trackId then frame.
+
+    Columns that a later stage fills (lanes, neighbours, geo-reference) are
+    null here.
+    """
     parts = []
     for t in tracks:
         k = t.kin
         b = t.boxes_frame
+        n = len(k.frames)
+        null_f = np.full(n, np.nan)
+        null_i = pd.array([None] * n, dtype="Int32")
         parts.append(
             pd.DataFrame(
                 {
@@ -79,6 +119,13 @@ def tracks_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                     "yAcceleration": k.ay,
                     "speed": k.speed,
                     "heading": k.heading,
+                    "lonVelocity": null_f,
+                    "latVelocity": null_f,
+                    "lonAcceleration": null_f,
+                    "latAcceleration": null_f,
+                    "latitude": null_f,
+                    "longitude": null_f,
+                    "positionStd": null_f,
                     "bboxLeft": b[:, 0],
                     "bboxTop": b[:, 1],
                     "bboxWidth": b[:, 2] - b[:, 0],
@@ -86,6 +133,16 @@ def tracks_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                     "uRef": t.anchor_ref[:, 0],
                     "vRef": t.anchor_ref[:, 1],
                     "interpolated": k.interpolated,
+                    "laneId": null_i,
+                    "distanceAlong": null_f,
+                    "laneOffset": null_f,
+                    **{c: null_i for c in NEIGHBOUR_COLUMNS},
+                    "dhw": null_f,
+                    "thw": null_f,
+                    "ttc": null_f,
+                    "atBorder": t.at_border,
+                    "registrationDegraded": t.degraded,
+                    "implausibleMotion": implausible_motion(k, fps),
                 }
             )
         )
@@ -95,17 +152,13 @@ def tracks_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
 
 
 def _empty_tracks() -> pd.DataFrame:
-    cols = {
-        "frame": np.int32, "time": float, "trackId": np.int32, "xCenter": float, "yCenter": float,
-        "xVelocity": float, "yVelocity": float, "xAcceleration": float, "yAcceleration": float,
-        "speed": float, "heading": float, "bboxLeft": float, "bboxTop": float, "bboxWidth": float,
-        "bboxHeight": float, "uRef": float, "vRef": float, "interpolated": bool,
-    }  # fmt: skip
-    return pd.DataFrame({c: pd.Series(dtype=d) for c, d in cols.items()})
+    from dtdata.schema import arrow_schema
+
+    return arrow_schema("tracks").empty_table().to_pandas()
 
 
-def tracks_meta_table(tracks: list[TrackInput]) -> pd.DataFrame:
-    """One row per track: extent in time, class, size and speed summary."""
+def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
+    """One row per track: extent in time, class, size, speed summary and flags."""
     rows = []
     for t in tracks:
         k = t.kin
@@ -125,10 +178,30 @@ def tracks_meta_table(tracks: list[TrackInput]) -> pd.DataFrame:
                 "maxSpeed": float(speed.max()),
                 "meanSpeed": float(speed.mean()),
                 "numDetections": int((~k.interpolated).sum()),
+                "drivingDirection": _driving_direction(k),
+                "numLaneChanges": None,
+                "minDHW": None,
+                "minTHW": None,
+                "minTTC": None,
+                "meanPositionStd": None,
+                "flagShort": len(k.frames) / fps < MIN_TRACK_SECONDS,
+                "flagSpeedOutOfRange": not (
+                    SPEED_RANGE_KMH[0] <= float(speed.mean()) * 3.6 <= SPEED_RANGE_KMH[1]
+                ),
+                "flagClassUnstable": False,
+                "flagIdSwitch": False,
+                "flagOverlap": False,
             }
         )
-    cols = [
-        "trackId", "initialFrame", "finalFrame", "numFrames", "class", "length", "width",
-        "traveledDistance", "minSpeed", "maxSpeed", "meanSpeed", "numDetections",
-    ]  # fmt: skip
+    from dtdata.schema import arrow_schema
+
+    cols = arrow_schema("tracksMeta").names
     return pd.DataFrame(rows, columns=cols)
+
+
+def _driving_direction(k: Kinematics) -> int | None:
+    """highD convention: 1 towards -x, 2 towards +x; None when it barely moves along x."""
+    dx = float(k.x[-1] - k.x[0])
+    if abs(dx) < 1.0:
+        return None
+    return 2 if dx > 0 else 1

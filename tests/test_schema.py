@@ -103,7 +103,15 @@ def make_recording() -> dict[str, pd.DataFrame]:
             "dtdataVersion": ["0.1.0"],
         }
     )
-    return {"tracks": tracks, "tracksMeta": meta, "recordingMeta": recording}
+    tables = {"tracks": tracks, "tracksMeta": meta, "recordingMeta": recording}
+    # Columns this fixture does not set: null where allowed, else False / 0.
+    for name, df in tables.items():
+        for col in schema.columns(name):
+            if col.name not in df:
+                fill = None if col.nullable else (False if col.arrow_type == "bool" else 0)
+                df[col.name] = pd.Series([fill] * len(df), dtype=object if fill is None else None)
+        tables[name] = df[[c.name for c in schema.columns(name)]]
+    return tables
 
 
 def write_recording(folder: Path, tables: dict[str, pd.DataFrame], strict: bool = True) -> Path:
