@@ -76,7 +76,8 @@ def evaluate_kinematics(
         ``foundFraction``, ``rowRecall``, ``rowPrecision``,
         ``positionErrorMedianM``, ``positionErrorP95M``,
         ``speedErrorMedianKmh``, ``speedErrorP95Kmh``, ``speedBiasKmh``,
-        ``headingErrorMedianDeg``.
+        ``speedRmseKmh``, ``accelerationRmse`` (m/s², norm of the vector
+        error), ``headingErrorMedianDeg``.
 
     Raises:
         InputError: No truth can be found or read.
@@ -110,6 +111,10 @@ def evaluate_kinematics(
     hit_counts = matched_truth.groupby("trackId").size().reindex(counted.index, fill_value=0)
     found = int((hit_counts >= 0.5 * counted).sum())
     speed_err = (matched_pred["speed"].to_numpy() - matched_truth["speed"].to_numpy()) * 3.6
+    acc_err = np.hypot(
+        matched_pred["xAcceleration"].to_numpy() - matched_truth["xAcceleration"].to_numpy(),
+        matched_pred["yAcceleration"].to_numpy() - matched_truth["yAcceleration"].to_numpy(),
+    )
     head_err = _angle_diff(matched_pred["heading"].to_numpy(), matched_truth["heading"].to_numpy())
     m_all = match_rows(pred_in, gt, max_distance_m)
 
@@ -127,5 +132,7 @@ def evaluate_kinematics(
         "speedErrorMedianKmh": q(np.abs(speed_err), 50),
         "speedErrorP95Kmh": q(np.abs(speed_err), 95),
         "speedBiasKmh": float(np.mean(speed_err)) if len(speed_err) else float("nan"),
+        "speedRmseKmh": float(np.sqrt(np.mean(speed_err**2))) if len(speed_err) else float("nan"),
+        "accelerationRmse": float(np.sqrt(np.mean(acc_err**2))) if len(acc_err) else float("nan"),
         "headingErrorMedianDeg": q(head_err, 50),
     }
