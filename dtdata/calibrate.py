@@ -206,6 +206,45 @@ def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
+def top_down_footprint(
+    boxes_xyxy: np.ndarray, nadir_px: Sequence[float], height_m: float, altitude_m: float
+) -> np.ndarray:
+    """Footprint boxes of cuboid vehicles seen straight down.
+
+    From altitude ``H`` a vehicle of height ``h`` shows its roof scaled by
+    ``k = H / (H - h)`` about the nadir, and the side facing the nadir
+    between roof and footprint. Along each image axis the edge of the box
+    nearer the nadir is therefore the footprint's own edge and the farther
+    one the roof's (scaled by ``k``); when the vehicle straddles the nadir
+    both edges are the roof's. Each edge is mapped back accordingly, which
+    is exact for a cuboid, unlike scaling the box centre: that leaves an
+    offset of ``L (k - 1) / 4`` away from the nadir (0.2 m for a 12 m truck
+    at 50 m), whose sign flips as the vehicle passes under the drone.
+
+    Args:
+        boxes_xyxy: (N, 4) image boxes in reference pixels.
+        nadir_px: The pixel straight below the camera (the principal point
+            of a straight-down view).
+        height_m: Vehicle height in metres (from its class).
+        altitude_m: Camera height above the road in metres.
+
+    Returns:
+        (N, 4) footprint boxes ``x1, y1, x2, y2`` in reference pixels.
+
+    Example:
+        >>> top_down_footprint(np.array([[110.0, 0.0, 160.0, 10.0]]), (100.0, 0.0), 5.0, 50.0).round(1)
+        array([[110.,   0., 154.,   9.]])
+    """
+    if not 0 <= height_m < altitude_m:
+        raise ValueError(f"height {height_m} m must be below the altitude {altitude_m} m")
+    k = altitude_m / (altitude_m - height_m)
+    n = np.tile(np.asarray(nadir_px, dtype=np.float64).reshape(2), 2)
+    e = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4) - n
+    lo = np.where(e[:, :2] < 0, e[:, :2] / k, e[:, :2])
+    hi = np.where(e[:, 2:] > 0, e[:, 2:] / k, e[:, 2:])
+    return np.concatenate([lo, hi], axis=1) + n
+
+
 def parallax_scale(height_m: float, altitude_m: float) -> float:
     """Scale about the nadir that moves a straight-down box centre onto its footprint.
 

@@ -80,7 +80,7 @@ def smooth_track(
     fps: float,
     method: str = "rts",
     position_noise_m: float = 0.15,
-    jerk_std: float = 1.0,
+    jerk_std: float = 0.1,
     window: int = 5,
 ) -> Kinematics:
     """Smooth one track's ground positions into positions, velocities, accelerations.

@@ -36,7 +36,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
-from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
+from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, top_down_footprint
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
 from dtdata.kinematics import smooth_track
@@ -380,9 +380,9 @@ def _kinematics(
             # Roofs sit farther from the nadir than footprints: undo the parallax
             # with the height typical of the vehicle's class.
             length, width = _size_on_ground(boxes_ref, cal, None)
-            k = parallax_scale(CLASS_HEIGHT_M[classify_size(length, width)], flight.altitude)
-            anchors = nadir + (anchors - nadir) * k
-            boxes_ref = np.concatenate([nadir + (boxes_ref[:, :2] - nadir) * k, nadir + (boxes_ref[:, 2:] - nadir) * k], 1)
+            height = CLASS_HEIGHT_M[classify_size(length, width)]
+            boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
+            anchors = box_anchor(boxes_ref, "center", flight.view)
         ground = cal.to_ground(anchors)
         kin = smooth_track(frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
         n = len(kin.frames)

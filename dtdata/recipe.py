@@ -76,7 +76,7 @@ class SmoothingSettings:
 
     method: str = "rts"
     position_noise_m: float = 0.15
-    jerk_std: float = 1.0
+    jerk_std: float = 0.1
     window: int = 5
 
 
