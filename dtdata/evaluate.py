@@ -25,7 +25,7 @@ from scipy.optimize import linear_sum_assignment
 from dtdata.errors import InputError
 from dtdata.io import load
 
-__all__ = ["evaluate_kinematics", "match_rows"]
+__all__ = ["evaluate_kinematics", "match_rows", "truth_preceding"]
 
 # A true vehicle counts when it is fully in view for at least this many
 # frames, and counts as found when it is matched on at least half of them.
@@ -61,8 +61,31 @@ def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs((a - b + 180.0) % 360.0 - 180.0)
 
 
+def truth_preceding(truth: pd.DataFrame) -> pd.Series:
+    """trackId of each truth row's preceding vehicle (same lane, nearest ahead), -1 when none.
+
+    Needs ``frame``, ``trackId``, ``laneIndex``, ``xCenter`` and
+    ``xVelocity`` (the synthetic road runs along x).
+    """
+    out = pd.Series(-1, index=truth.index, dtype=np.int64)
+    for _, g in truth.groupby(["frame", "laneIndex"]):
+        if len(g) < 2:
+            continue
+        x = g["xCenter"].to_numpy()
+        sign = np.sign(np.median(g["xVelocity"].to_numpy())) or 1.0
+        ds = (x[None, :] - x[:, None]) * sign
+        ds = np.where(ds > 0, ds, np.inf)
+        j = np.argmin(ds, axis=1)
+        ok = np.isfinite(ds[np.arange(len(g)), j])
+        out.loc[g.index] = np.where(ok, g["trackId"].to_numpy()[j], -1)
+    return out
+
+
 def evaluate_kinematics(
-    recording: str | Path, truth: str | Path | None = None, max_distance_m: float = 2.0
+    recording: str | Path,
+    truth: str | Path | None = None,
+    max_distance_m: float = 2.0,
+    min_track_seconds: float = 0.0,
 ) -> dict[str, Any]:
     """Compare a built recording with a synthetic flight's ``truth.parquet``.
 
@@ -70,6 +93,9 @@ def evaluate_kinematics(
         recording: A recording folder of a build.
         truth: The truth table; default: the one named in the manifest.
         max_distance_m: Gate for matching a row to a true vehicle.
+        min_track_seconds: Leave out predicted tracks shorter than this
+            from the error statistics (speed, acceleration, lane and
+            preceding vehicle); found counts use every track.
 
     Returns:
         A dict of metrics: ``trueVehicles``, ``foundVehicles``,
@@ -77,7 +103,11 @@ def evaluate_kinematics(
         ``positionErrorMedianM``, ``positionErrorP95M``,
         ``speedErrorMedianKmh``, ``speedErrorP95Kmh``, ``speedBiasKmh``,
         ``speedRmseKmh``, ``accelerationRmse`` (m/s², norm of the vector
-        error), ``headingErrorMedianDeg``.
+        error), ``headingErrorMedianDeg``, ``laneIdAccuracy`` (share of
+        matched rows whose laneId equals the true lane number),
+        ``precedingIdAccuracy`` (share of matched rows whose precedingId is
+        the true preceding vehicle among the fully visible ones, both
+        "none" counting as agreement).
 
     Raises:
         InputError: No truth can be found or read.
@@ -110,6 +140,27 @@ def evaluate_kinematics(
     counted = vis_counts[vis_counts >= _MIN_VISIBLE_FRAMES]
     hit_counts = matched_truth.groupby("trackId").size().reindex(counted.index, fill_value=0)
     found = int((hit_counts >= 0.5 * counted).sum())
+    # Error statistics over tracks long enough to judge.
+    long_ids = pred_in.groupby("trackId").size()
+    long_ids = set(long_ids.index[long_ids >= min_track_seconds * float(rec["frameRate"])])
+    keep = matched_pred["trackId"].isin(long_ids).to_numpy()
+    m_long = m[keep]
+    matched_truth, matched_pred = matched_truth[keep], matched_pred[keep]
+    lane_acc = float("nan")
+    prec_acc = float("nan")
+    if "laneIndex" in full.columns and len(matched_pred):
+        lane_acc = float(np.mean(matched_pred["laneId"].fillna(-1).to_numpy() == matched_truth["laneIndex"].to_numpy()))
+        true_prec = truth_preceding(full)
+        to_truth = {
+            (int(f), int(t)): int(g)
+            for f, t, g in zip(pred_in.loc[m["pred_index"], "frame"], pred_in.loc[m["pred_index"], "trackId"], full.loc[m["truth_index"], "trackId"], strict=True)
+        }
+        pp = matched_pred["precedingId"].to_numpy()
+        fr = matched_pred["frame"].to_numpy()
+        mapped = np.array(
+            [-1 if pd.isna(p) else to_truth.get((int(f), int(p)), -2) for f, p in zip(fr, pp, strict=True)]
+        )
+        prec_acc = float(np.mean(mapped == true_prec.loc[matched_truth.index].to_numpy()))
     speed_err = (matched_pred["speed"].to_numpy() - matched_truth["speed"].to_numpy()) * 3.6
     acc_err = np.hypot(
         matched_pred["xAcceleration"].to_numpy() - matched_truth["xAcceleration"].to_numpy(),
@@ -127,12 +178,14 @@ def evaluate_kinematics(
         "foundFraction": found / len(counted) if len(counted) else float("nan"),
         "rowRecall": len(m) / len(full) if len(full) else float("nan"),
         "rowPrecision": len(m_all) / len(pred_in) if len(pred_in) else float("nan"),
-        "positionErrorMedianM": q(m["distance"].to_numpy(), 50),
-        "positionErrorP95M": q(m["distance"].to_numpy(), 95),
+        "positionErrorMedianM": q(m_long["distance"].to_numpy(), 50),
+        "positionErrorP95M": q(m_long["distance"].to_numpy(), 95),
         "speedErrorMedianKmh": q(np.abs(speed_err), 50),
         "speedErrorP95Kmh": q(np.abs(speed_err), 95),
         "speedBiasKmh": float(np.mean(speed_err)) if len(speed_err) else float("nan"),
         "speedRmseKmh": float(np.sqrt(np.mean(speed_err**2))) if len(speed_err) else float("nan"),
         "accelerationRmse": float(np.sqrt(np.mean(acc_err**2))) if len(acc_err) else float("nan"),
         "headingErrorMedianDeg": q(head_err, 50),
+        "laneIdAccuracy": lane_acc,
+        "precedingIdAccuracy": prec_acc,
     }

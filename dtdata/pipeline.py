@@ -36,10 +36,23 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
-from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, top_down_footprint
+from dtdata.calibrate import (
+    CLASS_HEIGHT_M,
+    Calibration,
+    box_anchor,
+    fit_homography,
+    top_down_footprint,
+)
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
+from dtdata.interactions import (
+    HYSTERESIS_MARGIN_M,
+    HYSTERESIS_SECONDS,
+    annotate,
+    overlapping_tracks,
+)
 from dtdata.kinematics import smooth_track
+from dtdata.lanes import LaneMap, lane_map_for
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, identity_transform
@@ -56,6 +69,8 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, str, int, int], None]
 
 # Boxes within this many pixels of the frame edge count as cut by it.
+# A measured position this far (m) from the smoothed path suggests an identity switch.
+_ID_SWITCH_RESIDUAL_M = 2.0
 _BORDER_MARGIN_PX = 8
 
 _CLASS_COUNTS = {
@@ -180,7 +195,13 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     num_frames = len(transforms)
     tracks = tracks_table(inputs, info.fps)
     meta = tracks_meta_table(inputs, info.fps)
+    timer.add("tables", t0)
+    t0 = time.perf_counter()
+    tracks, meta, lane_map = _interactions(flight, cal, inputs, tracks, meta, info.fps)
+    timer.add("lanes+neighbours", t0)
+    t0 = time.perf_counter()
     rec = _recording_meta(recipe, flight, info, cal, meta, tracks, transforms, first)
+    rec["numLanes"] = len(lane_map.lanes) if lane_map.lanes else None
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
@@ -189,6 +210,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
         timer.add("write", t0)
         manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
+        manifest["lanes"] = _lanes_manifest(lane_map)
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
@@ -397,9 +419,18 @@ def _kinematics(
         at_border = np.zeros(n, bool)
         at_border[span_frames[inside] - kin.frames[0]] = True
         anchor_ref = cv2.perspectiveTransform(np.stack([kin.x, kin.y], 1).reshape(-1, 1, 2), H_inv).reshape(-1, 2)
-        length, width = _size_on_ground(boxes_ref, cal, kin.heading[pos])
+        along, across = _box_sizes(boxes_ref, cal, kin.heading[pos])
+        length, width = float(max(np.median(along), np.median(across))), float(min(np.median(along), np.median(across)))
         degraded = degraded_frames[kin.frames]
-        out.append(TrackInput(next_id, kin, boxes, anchor_ref, length, width, at_border, degraded))
+        switch, unstable = _track_suspicions(
+            ground, np.stack([kin.x[pos], kin.y[pos]], 1), along, across, classify_size(length, width)
+        )
+        out.append(
+            TrackInput(
+                next_id, kin, boxes, anchor_ref, length, width, at_border, degraded,
+                id_switch=switch, class_unstable=unstable,
+            )
+        )
         next_id += 1
     return out
 
@@ -411,6 +442,17 @@ def _size_on_ground(
 
     Without a heading, the direction of travel from the first to the last box is used.
     """
+    along, across = _box_sizes(boxes_ref, cal, heading_deg)
+    length, width = np.median(along), np.median(across)
+    # An axis-aligned box of a diagonal vehicle overstates both; the shorter
+    # side is the better width estimate.
+    return float(max(length, width)), float(min(length, width))
+
+
+def _box_sizes(
+    boxes_ref: np.ndarray, cal: Calibration, heading_deg: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per box: extent of its ground footprint along and across the heading (m)."""
     b = boxes_ref
     corners = np.stack([b[:, [0, 1]], b[:, [2, 1]], b[:, [2, 3]], b[:, [0, 3]]], axis=1)
     g = cal.to_ground(corners.reshape(-1, 2)).reshape(-1, 4, 2)
@@ -423,11 +465,70 @@ def _size_on_ground(
     nrm = np.stack([-np.sin(h), np.cos(h)], 1)[:, None, :]
     along = (g * d).sum(-1)
     across = (g * nrm).sum(-1)
-    length = np.median(along.max(1) - along.min(1))
-    width = np.median(across.max(1) - across.min(1))
-    # An axis-aligned box of a diagonal vehicle overstates both; the shorter
-    # side is the better width estimate.
-    return float(max(length, width)), float(min(length, width))
+    return along.max(1) - along.min(1), across.max(1) - across.min(1)
+
+
+def _track_suspicions(
+    ground: np.ndarray, kin_xy: np.ndarray, along: np.ndarray, across: np.ndarray, cls: str
+) -> tuple[bool, bool]:
+    """(suspected identity switch, unstable class) of one track.
+
+    An identity switch shows as a measured position far from the smoothed
+    path (over ``_ID_SWITCH_RESIDUAL_M``) or as a sudden lasting change of
+    footprint length (median of the first and second half differ by over
+    40 %). The class is unstable when the class of the running 1-s median
+    size differs from the track's class on over 30 % of its detections.
+    """
+    resid = np.hypot(*(ground - kin_xy).T)
+    half = len(along) // 2
+    jump = False
+    if half >= 5:
+        a, b = np.median(along[:half]), np.median(along[half:])
+        jump = bool(max(a, b) > 1.4 * min(a, b))
+    switch = bool(resid.max(initial=0.0) > _ID_SWITCH_RESIDUAL_M) or jump
+    if cls == "unknown" or len(along) < 15:
+        return switch, False
+    s_along = pd.Series(np.maximum(along, across)).rolling(15, center=True, min_periods=5).median()
+    s_across = pd.Series(np.minimum(along, across)).rolling(15, center=True, min_periods=5).median()
+    per = np.array([classify_size(a, b) for a, b in zip(s_along, s_across, strict=True)])
+    return switch, bool(np.mean(per != cls) > 0.3)
+
+
+def _interactions(
+    flight: Flight, cal: Calibration, inputs: list[TrackInput], tracks: pd.DataFrame, meta: pd.DataFrame, fps: float
+) -> tuple[pd.DataFrame, pd.DataFrame, LaneMap]:
+    """Lanes, neighbours, headways and overlaps; their per-track summaries in tracksMeta."""
+    xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)
+    vxy = tracks[["xVelocity", "yVelocity"]].to_numpy(np.float64)
+    lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes")
+    for w in lane_map.warnings:
+        log.warning("%s: %s", flight.id, w)
+    lengths = {t.track_id: t.length for t in inputs}
+    widths = {t.track_id: t.width for t in inputs}
+    spec = flight.lanes
+    margin = spec.hysteresis_m if spec else HYSTERESIS_MARGIN_M
+    seconds = spec.hysteresis_s if spec else HYSTERESIS_SECONDS
+    tracks, changes = annotate(tracks, lane_map, lengths, fps, margin, seconds)
+    overlap = overlapping_tracks(tracks, lengths, widths)
+    meta = meta.copy()
+    if lane_map.lanes:
+        meta["numLaneChanges"] = pd.array([changes.get(int(t)) for t in meta["trackId"]], dtype="Int32")
+    g = tracks.groupby("trackId")
+    for col, src in (("minDHW", "dhw"), ("minTHW", "thw"), ("minTTC", "ttc")):
+        meta[col] = meta["trackId"].map(g[src].min())
+    meta["flagOverlap"] = meta["trackId"].isin(overlap)
+    return tracks, meta, lane_map
+
+
+def _lanes_manifest(lane_map: LaneMap) -> dict[str, Any]:
+    return {
+        "source": lane_map.source,
+        "warnings": list(lane_map.warnings),
+        "lanes": [
+            {"id": ln.id, "width": ln.width, "centerline": np.round(ln.centerline, 3).tolist()}
+            for ln in lane_map.lanes
+        ],
+    }
 
 
 def _recording_meta(

@@ -39,6 +39,7 @@ __all__ = [
     "StabilizationSettings",
     "Settings",
     "GCP",
+    "LaneSpec",
     "Location",
     "Flight",
     "Recipe",
@@ -115,6 +116,27 @@ class GCP:
 
 
 @dataclass(frozen=True)
+class LaneSpec:
+    """Lanes declared for a flight, as written in the recipe.
+
+    Attributes:
+        space: ``ground`` (metres) or ``reference`` (reference-frame pixels,
+            mapped to the ground with the flight's calibration).
+        centerlines: (id or None, points, width) per lane, points ordered in
+            the driving direction.
+        markings: Per carriageway, its marking lines across the road in
+            order, each ordered in that carriageway's driving direction.
+        hysteresis_m, hysteresis_s: Lane-change hysteresis.
+    """
+
+    space: str = "ground"
+    centerlines: tuple[tuple[int | None, tuple[tuple[float, float], ...], float], ...] = ()
+    markings: tuple[tuple[tuple[tuple[float, float], ...], ...], ...] = ()
+    hysteresis_m: float = 0.3
+    hysteresis_s: float = 0.5
+
+
+@dataclass(frozen=True)
 class Location:
     """Where and when a flight was made; lands in recordingMeta."""
 
@@ -142,6 +164,7 @@ class Flight:
     roi: tuple[tuple[float, float], ...] | None = None
     gcps: tuple[GCP, ...] = ()
     location: Location = field(default_factory=Location)
+    lanes: LaneSpec | None = None
 
     @property
     def field_path(self) -> str:
@@ -419,6 +442,7 @@ def _flight_from(
         start_time=loc.get("start_time"),
     )
     roi = tuple((float(p[0]), float(p[1])) for p in d["roi"]) if "roi" in d else None
+    lanes = _lanes_from(d["lanes"], where) if "lanes" in d else None
     return Flight(
         id=d["id"],
         index=index,
@@ -434,6 +458,36 @@ def _flight_from(
         roi=roi,
         gcps=gcps,
         location=location,
+        lanes=lanes,
+    )
+
+
+def _points(raw: Any) -> tuple[tuple[float, float], ...]:
+    return tuple((float(p[0]), float(p[1])) for p in raw)
+
+
+def _lanes_from(d: Mapping[str, Any], where: str) -> LaneSpec:
+    has_c, has_m = "centerlines" in d, "markings" in d
+    if has_c == has_m:
+        raise RecipeError(
+            f"{where}.lanes: expected exactly one of 'centerlines' or 'markings', got {'both' if has_c else 'neither'}"
+        )
+    centerlines = tuple(
+        (None if c.get("id") is None else int(c["id"]), _points(c["points"]), float(c.get("width", 3.5)))
+        for c in d.get("centerlines", [])
+    )
+    ids = [c[0] for c in centerlines if c[0] is not None]
+    if len(set(ids)) != len(ids):
+        raise RecipeError(f"{where}.lanes.centerlines: lane ids must be unique, got {ids}")
+    if ids and len(ids) != len(centerlines):
+        raise RecipeError(f"{where}.lanes.centerlines: give an id to every lane or to none")
+    markings = tuple(tuple(_points(line) for line in cw) for cw in d.get("markings", []))
+    return LaneSpec(
+        space=d.get("space", "ground"),
+        centerlines=centerlines,
+        markings=markings,
+        hysteresis_m=float(d.get("hysteresis_m", 0.3)),
+        hysteresis_s=float(d.get("hysteresis_s", 0.5)),
     )
 
 

@@ -44,6 +44,8 @@ class TrackInput:
         length, width: Estimated vehicle size in metres (NaN if unknown).
         at_border: (N,) True where the box touches the frame border.
         degraded: (N,) True where the frame's registration was not trusted.
+        id_switch: The track shows signs of an identity switch.
+        class_unstable: The class estimate changes along the track.
     """
 
     track_id: int
@@ -54,6 +56,8 @@ class TrackInput:
     width: float
     at_border: np.ndarray
     degraded: np.ndarray
+    id_switch: bool = False
+    class_unstable: bool = False
 
 
 def classify_size(length: float, width: float) -> str:
@@ -188,8 +192,8 @@ def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                 "flagSpeedOutOfRange": not (
                     SPEED_RANGE_KMH[0] <= float(speed.mean()) * 3.6 <= SPEED_RANGE_KMH[1]
                 ),
-                "flagClassUnstable": False,
-                "flagIdSwitch": False,
+                "flagClassUnstable": t.class_unstable,
+                "flagIdSwitch": t.id_switch,
                 "flagOverlap": False,
             }
         )

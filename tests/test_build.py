@@ -51,6 +51,19 @@ def test_tracks_match_the_truth(built: Path) -> None:
     assert m["rowPrecision"] > 0.9, m
 
 
+def test_lanes_and_preceding_vehicles_match_the_truth(built: Path) -> None:
+    m = evaluate_kinematics(built / "f1", min_track_seconds=2.0)
+    assert m["laneIdAccuracy"] >= 0.98, m
+    assert m["precedingIdAccuracy"] >= 0.95, m
+    tracks, meta, rec = dtdata.load(built / "f1")
+    assert rec.loc[0, "numLanes"] == 6
+    assert meta["numLaneChanges"].notna().all()
+    has_prec = tracks["precedingId"].notna()
+    assert has_prec.any() and (tracks.loc[has_prec, "dhw"].notna()).all()
+    manifest = json.loads((built / "f1" / "manifest.json").read_text())
+    assert manifest["lanes"]["source"] == "inferred" and len(manifest["lanes"]["lanes"]) == 6
+
+
 def test_output_validates_and_loads(built: Path) -> None:
     res = CliRunner().invoke(main, ["validate", str(built)])
     assert res.exit_code == 0, res.output

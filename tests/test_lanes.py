@@ -1,0 +1,127 @@
+"""Lanes: projection, inference, hysteresis, declared lanes from the recipe."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtdata.errors import RecipeError
+from dtdata.lanes import (
+    Lane,
+    LaneMap,
+    infer_lanes,
+    lane_map_for,
+    lane_sequence,
+    lanes_from_markings,
+)
+from dtdata.recipe import parse_recipe
+
+
+def test_project_gives_arc_length_and_left_positive_offset() -> None:
+    # An L-shaped centre line: 10 m along +x, then 10 m along +y.
+    lane = Lane(1, np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]), 3.5)
+    along, offset, tan = lane.project(np.array([[5.0, 1.0], [11.0, 5.0], [-2.0, -0.5]]))
+    assert along == pytest.approx([5.0, 15.0, -2.0])
+    assert offset == pytest.approx([1.0, -1.0, -0.5])  # right of the +y leg is +x
+    assert tan[1] == pytest.approx([0.0, 1.0])
+
+
+def test_locate_picks_the_lane_whose_width_contains_the_point() -> None:
+    lanes = LaneMap(
+        [Lane(1, np.array([[0.0, 0.0], [100.0, 0.0]]), 3.5), Lane(2, np.array([[0.0, 3.5], [100.0, 3.5]]), 3.5)],
+        "declared",
+    )
+    lane, along, offset = lanes.locate(np.array([[10.0, 0.5], [10.0, 2.0], [10.0, 9.0]]))
+    assert lane.tolist() == [1, 2, 0]
+    assert offset[:2] == pytest.approx([0.5, -1.5])
+    assert np.isnan(along[2])
+    assert lanes.neighbours() == {1: (2, None), 2: (None, 1)}
+
+
+def _road_rows(rng: np.random.Generator, centres: dict[float, int], n_per_lane: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    xy, v = [], []
+    for y, direction in centres.items():
+        x = rng.uniform(-50, 50, n_per_lane)
+        xy.append(np.c_[x, y + rng.normal(0, 0.15, n_per_lane)])
+        v.append(np.c_[np.full(n_per_lane, 25.0 * direction), rng.normal(0, 0.05, n_per_lane)])
+    return np.concatenate(xy), np.concatenate(v)
+
+
+def test_inferred_lanes_keep_an_empty_middle_lane_and_number_by_y() -> None:
+    rng = np.random.default_rng(0)
+    # +x: lanes at -10.25 and -3.25 used, -6.75 empty; -x: 3.25, 6.75, 10.25.
+    xy, v = _road_rows(rng, {-10.25: 1, -3.25: 1, 3.25: -1, 6.75: -1, 10.25: -1})
+    lanes = infer_lanes(xy, v)
+    centres = [float(ln.centerline[:, 1].mean()) for ln in lanes.lanes]
+    assert centres == pytest.approx([-10.25, -6.75, -3.25, 3.25, 6.75, 10.25], abs=0.1)
+    assert [ln.id for ln in lanes.lanes] == [1, 2, 3, 4, 5, 6]
+    assert all(ln.width == pytest.approx(3.5, abs=0.1) for ln in lanes.lanes)
+    # Lanes run in their driving direction.
+    assert lanes.direction_x(1) > 0.99 and lanes.direction_x(6) < -0.99
+
+
+def test_inference_without_moving_vehicles_gives_no_lanes() -> None:
+    lanes = infer_lanes(np.zeros((5, 2)), np.zeros((5, 2)))
+    assert lanes.lanes == [] and lanes.warnings
+
+
+def test_hysteresis_ignores_weaving_on_a_marking_and_counts_a_real_change() -> None:
+    lanes = LaneMap(
+        [Lane(1, np.array([[0.0, 0.0], [100.0, 0.0]]), 3.5), Lane(2, np.array([[0.0, 3.5], [100.0, 3.5]]), 3.5)],
+        "declared",
+    )
+    # 30 frames on lane 1, 20 frames weaving across the marking at y = 1.75, then a change into lane 2.
+    y = np.r_[np.zeros(30), 1.75 + 0.1 * np.sign(np.sin(np.arange(20))), np.linspace(1.8, 3.5, 10), np.full(30, 3.5)]
+    xy = np.c_[np.arange(len(y)), y]
+    raw, _, _ = lanes.locate(xy)
+    _, offset = lanes.project_all(xy)
+    seq, changes = lane_sequence(raw, {1: offset[:, 0], 2: offset[:, 1]}, {1: 1.75, 2: 1.75}, 0.3, 15)
+    assert changes == 1
+    # The change is dated to the first frame of the final run in lane 2.
+    start = int(np.flatnonzero(raw != 2)[-1]) + 1
+    assert 40 <= start <= 50
+    assert (seq[:start] == 1).all() and (seq[start:] == 2).all()
+    # Without hysteresis the weaving alone would be many changes.
+    assert np.count_nonzero(np.diff(raw) != 0) > 5
+
+
+def test_markings_make_lanes_between_consecutive_lines() -> None:
+    lines = [np.array([[0.0, y], [100.0, y]]) for y in (-7.0, -3.5, 0.0)]
+    lanes = lanes_from_markings([lines])
+    assert [ln.id for ln in lanes] == [1, 2]
+    assert lanes[0].width == pytest.approx(3.5)
+    assert lanes[0].centerline[:, 1] == pytest.approx(-5.25)
+    with pytest.raises(RecipeError, match=r"lanes.markings\[0\]\[1\]: marking runs the other way"):
+        lanes_from_markings([[lines[0], lines[1][::-1]]])
+
+
+def _recipe_with_lanes(lanes: dict) -> dict:
+    return {
+        "dataset": {"name": "t"},
+        "flights": [
+            {"id": "f", "synthetic": {"altitude": 50, "view": "top-down", "seconds": 1}, "lanes": lanes}
+        ],
+    }
+
+
+def test_recipe_declares_lanes_in_reference_pixels() -> None:
+    recipe = parse_recipe(
+        _recipe_with_lanes({"space": "reference", "centerlines": [{"points": [[0, 100], [1000, 100]], "width": 3.0}]})
+    )
+    spec = recipe.flights[0].lanes
+    assert spec.space == "reference" and spec.centerlines[0][2] == 3.0
+    lane_map = lane_map_for(spec, lambda p: p / 10.0, np.zeros((0, 2)), np.zeros((0, 2)))
+    assert lane_map.lanes[0].centerline.tolist() == [[0.0, 10.0], [100.0, 10.0]]
+    assert lane_map.source == "declared"
+
+
+def test_recipe_lanes_need_exactly_one_of_centerlines_or_markings() -> None:
+    with pytest.raises(RecipeError, match=r"flights\[0\].lanes: expected exactly one of"):
+        parse_recipe(_recipe_with_lanes({"space": "ground"}))
+
+
+def test_declared_lanes_that_miss_the_road_are_reported() -> None:
+    recipe = parse_recipe(_recipe_with_lanes({"centerlines": [{"points": [[0, 0], [100, 0]]}]}))
+    xy = np.c_[np.linspace(0, 100, 50), np.full(50, 20.0)]
+    lane_map = lane_map_for(recipe.flights[0].lanes, lambda p: p, xy, np.zeros_like(xy), "flights[0].lanes")
+    assert any("outside every declared lane" in w for w in lane_map.warnings)
