@@ -29,11 +29,11 @@ if TYPE_CHECKING:
     from dtdata.validation import Report
 
 
-def build(recipe: Any, out: str | Path | None = None, progress: Progress | None = None) -> BuildResult:
-    """Build a recipe; see :func:`dtdata.pipeline.build`."""
+def build(recipe: Any, out: str | Path | None = None, progress: Progress | None = None, **options: Any) -> BuildResult:
+    """Build a recipe; see :func:`dtdata.pipeline.build` (``jobs``, ``executor``, ``address``, ``force``)."""
     from dtdata.pipeline import build as _build
 
-    return _build(recipe, out=out, progress=progress)
+    return _build(recipe, out=out, progress=progress, **options)
 
 
 def load(path: str | Path) -> Tables:

@@ -45,6 +45,7 @@ from dtdata.calibrate import (
 )
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
+from dtdata.executor import default_jobs, flight_key, recorded_key, run_tasks
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
     HYSTERESIS_SECONDS,
@@ -91,6 +92,7 @@ class RecordingResult:
     num_tracks: int
     num_frames: int
     timings: dict[str, float]
+    skipped: bool = False
 
 
 @dataclass(frozen=True)
@@ -109,20 +111,36 @@ def build(
     recipe: Recipe | str | Path,
     out: str | Path | None = None,
     progress: Progress | None = None,
+    jobs: int | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    force: bool = False,
 ) -> BuildResult:
     """Build every flight of a recipe into per-recording Parquet tables.
+
+    Flights whose recording is up to date (same flight key in its
+    manifest) are skipped unless ``force``; the others run as independent
+    tasks, each writing its recording folder atomically.
 
     Args:
         recipe: A loaded recipe or the path of a recipe file.
         out: Output folder; overrides the recipe's ``dataset.output``.
         progress: Optional callback ``(flight id, stage, done, total)``.
+        jobs: Flights built at once (processes for ``local``); default one
+            per core, at most one per flight; 1 builds in this process.
+        executor: ``local`` (this machine) or ``ray`` (a Ray cluster; needs
+            the ``ray`` extra and a build folder every node can write).
+        address: Ray cluster address; default: start Ray locally.
+        force: Rebuild flights even when they are up to date.
 
     Returns:
-        Where the recordings were written, with counts and timings.
+        Where the recordings were written, with counts and timings; skipped
+        flights have ``skipped=True``.
 
     Raises:
         RecipeError, UsageError: The recipe or the output folder is unusable.
-        InputError, CalibrationError, SchemaError: A flight's data failed.
+        InputError, CalibrationError, SchemaError: A flight's data failed
+            (the first failure, after every other flight has finished).
 
     Example:
         >>> build("recipes/demo.yaml", out="/tmp/demo")  # doctest: +SKIP
@@ -140,11 +158,51 @@ def build(
         if f.truth is not None and not f.truth.is_file():
             raise InputError(f"{f.truth}: ground truth file of {f.field_path}.truth not found")
     folder.ensure()
-    results = [_build_flight(recipe, f, folder, progress) for f in recipe.flights]
-    return BuildResult(output=folder.path, recordings=tuple(results))
+    results: dict[str, RecordingResult] = {}
+    tasks = []
+    for f in recipe.flights:
+        key = flight_key(recipe, f, folder.cache)
+        target = folder.path / f.id
+        if not force and recorded_key(target) == key:
+            log.info("%s: up to date, skipped", f.id)
+            results[f.id] = _skipped(f.id, target)
+            continue
+        tasks.append((f.id, (recipe, f.id, str(folder.path), key)))
+    n_jobs = default_jobs(len(tasks)) if jobs is None else max(1, int(jobs))
+    failures = []
+    for fid, res, exc in run_tasks(_flight_task, tasks, n_jobs, executor, address, progress):
+        if exc is not None:
+            failures.append((fid, exc))
+        else:
+            results[fid] = res
+    if failures:
+        fid, exc = failures[0]
+        if len(failures) > 1:
+            others = ", ".join(f for f, _ in failures[1:])
+            log.error("also failed: %s", others)
+        raise exc
+    return BuildResult(folder.path, tuple(results[f.id] for f in recipe.flights))
 
 
-# -- one flight -------------------------------------------------------------------
+def _flight_task(
+    recipe: Recipe, flight_id: str, folder_path: str, key: str, progress: Progress | None = None
+) -> RecordingResult:
+    """One flight as a task for :func:`dtdata.executor.run_tasks`."""
+    folder = BuildFolder(folder_path, dataset=recipe.name)
+    return _build_flight(recipe, recipe.flight(flight_id), folder, progress or _noop, key)
+
+
+def _skipped(flight_id: str, target: Path) -> RecordingResult:
+    manifest = json.loads((target / "manifest.json").read_text())
+    rec = pq.read_table(target / "recordingMeta.parquet").to_pandas()
+    return RecordingResult(
+        flight_id,
+        target,
+        int(rec.loc[0, "numTracks"]),
+        int(rec.loc[0, "numFrames"]),
+        dict(manifest.get("timings") or {}),
+        skipped=True,
+    )
 
 
 @dataclass
@@ -155,7 +213,9 @@ class _Timer:
         self.timings[stage] = round(self.timings.get(stage, 0.0) + time.perf_counter() - t0, 4)
 
 
-def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress: Progress) -> RecordingResult:
+def _build_flight(
+    recipe: Recipe, flight: Flight, folder: BuildFolder, progress: Progress, key: str | None = None
+) -> RecordingResult:
     timer = _Timer()
     t0 = time.perf_counter()
     flight, video, truth = _resolve_video(flight, folder, progress)
@@ -211,6 +271,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
         timer.add("write", t0)
         manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
         manifest["lanes"] = _lanes_manifest(lane_map)
+        manifest["flightKey"] = key
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)

@@ -1,0 +1,101 @@
+"""Builds of several flights: parallel equals serial, resumable, up-to-date flights skipped, Ray."""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+from pathlib import Path
+
+import pytest
+
+import dtdata
+from dtdata.errors import UsageError
+from dtdata.executor import run_tasks
+from tests.conftest import write_recipe
+
+TABLES = ("tracks", "tracksMeta", "recordingMeta")
+
+
+def _synth(seed: int) -> dict:
+    return {"altitude": 50, "view": "top-down", "resolution": "640x360", "seconds": 2, "density": "moderate", "seed": seed}
+
+
+def _recipe(root: Path, out: str, smoothing: dict | None = None) -> Path:
+    data = {
+        "dataset": {"name": "multi", "output": out},
+        "flights": [{"id": f"f{i}", "synthetic": _synth(i)} for i in (1, 2)],
+    }
+    if smoothing:
+        data["defaults"] = {"smoothing": smoothing}
+    return write_recipe(root, data, f"{out}.yaml")
+
+
+def _table_bytes(folder: Path) -> dict[str, bytes]:
+    return {f"{r}/{t}": (folder / r / f"{t}.parquet").read_bytes() for r in ("f1", "f2") for t in TABLES}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("multi")
+    res = dtdata.build(_recipe(root, "serial"), jobs=1)
+    assert [r.skipped for r in res.recordings] == [False, False]
+    return res.output
+
+
+def test_parallel_build_writes_the_same_tables_as_a_serial_one(serial: Path, tmp_path: Path) -> None:
+    # Render caches are shared so the comparison is of the processing alone.
+    shutil.copytree(serial / ".cache", tmp_path / "parallel" / ".cache")
+    (tmp_path / "parallel" / ".dtdata-build.json").write_text((serial / ".dtdata-build.json").read_text())
+    seen: list[tuple[str, str]] = []
+    res = dtdata.build(_recipe(tmp_path, "parallel"), jobs=2, progress=lambda f, s, d, t: seen.append((f, s)))
+    assert _table_bytes(res.output) == _table_bytes(serial)
+    # Progress from the worker processes reaches the caller.
+    assert {f for f, _ in seen} == {"f1", "f2"}
+
+
+def test_rebuild_skips_up_to_date_flights_and_resumes_an_interrupted_build(serial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "resume"
+    shutil.copytree(serial, out)
+    recipe = _recipe(tmp_path, "resume")
+    res = dtdata.build(recipe, jobs=1)
+    assert [r.skipped for r in res.recordings] == [True, True]
+    # A build killed before f2 finished leaves no f2 folder (recordings are staged): only f2 runs.
+    shutil.rmtree(out / "f2")
+    res = dtdata.build(recipe, jobs=1)
+    assert [r.skipped for r in res.recordings] == [True, False]
+    assert _table_bytes(out) == _table_bytes(serial)
+    res = dtdata.build(recipe, jobs=1, force=True)
+    assert [r.skipped for r in res.recordings] == [False, False]
+
+
+def test_changed_smoothing_rebuilds_the_flights(serial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "smooth"
+    shutil.copytree(serial, out)
+    res = dtdata.build(_recipe(tmp_path, "smooth", {"method": "moving-average"}), jobs=1)
+    assert [r.skipped for r in res.recordings] == [False, False]
+    assert (out / "f1" / "tracks.parquet").read_bytes() != (serial / "f1" / "tracks.parquet").read_bytes()
+
+
+def _twice(x: int, progress=None) -> int:  # noqa: ANN001
+    if x < 0:
+        raise UsageError(f"negative input {x}")
+    return 2 * x
+
+
+def test_a_failing_task_does_not_stop_the_others() -> None:
+    out = run_tasks(_twice, [("a", (1,)), ("b", (-1,)), ("c", (3,))], jobs=1)
+    assert [(fid, res) for fid, res, _ in out] == [("a", 2), ("b", None), ("c", 6)]
+    assert "negative input -1" in str(out[1][2])
+
+
+def test_unknown_executor_is_named() -> None:
+    with pytest.raises(UsageError, match="unknown 'spark'; available: local, ray"):
+        run_tasks(_twice, [("a", (1,))], jobs=1, executor="spark")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'dtdata[ray]')")
+def test_ray_executor_builds_the_same_tables(serial: Path, tmp_path: Path) -> None:
+    shutil.copytree(serial / ".cache", tmp_path / "ray" / ".cache")
+    (tmp_path / "ray" / ".dtdata-build.json").write_text((serial / ".dtdata-build.json").read_text())
+    res = dtdata.build(_recipe(tmp_path, "ray"), jobs=2, executor="ray")
+    assert _table_bytes(res.output) == _table_bytes(serial)
