@@ -42,7 +42,7 @@ from dtdata.errors import CalibrationError, InputError, SchemaError
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
-from dtdata.stabilize import Registrar, identity_transform
+from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.types import FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
@@ -184,6 +184,8 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
+        frames = pd.DataFrame(transforms_table(transforms, info.fps, first))
+        pq.write_table(schema.to_arrow("frames", frames), staging / "frames.parquet")
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
@@ -259,7 +261,12 @@ def _register(
         ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
         if ref is None:
             raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
-        registrar = Registrar(ref[1], st.max_width_px, st.max_features, st.ransac_px)
+        mask = _roi_mask(flight, info) if st.features_in_roi else None
+        limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
+        registrar = Registrar(
+            ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+            reference_index=flight.reference_frame,
+        )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
     size = (info.width, info.height)
@@ -271,7 +278,27 @@ def _register(
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
     progress(flight.id, "register", len(transforms), total)
+    _check_registration(flight, video, transforms)
     return transforms, samples
+
+
+def _check_registration(flight: Flight, video: Path, transforms: list[FrameTransform]) -> None:
+    """Stop when most frames could not be registered: the tables would be mostly wrong."""
+    bad = [t.frame for t in transforms if not t.ok]
+    limit = flight.settings.stabilization.max_degraded_fraction
+    if transforms and len(bad) > limit * len(transforms):
+        shown = ", ".join(str(f) for f in bad[:8]) + (", ..." if len(bad) > 8 else "")
+        raise InputError(
+            f"{flight.field_path} ({flight.id}): {len(bad)} of {len(transforms)} frames of {video} "
+            f"cannot be registered to reference frame {flight.reference_frame} (frames {shown}); "
+            f"expected at most {limit:.0%}. Pick a sharper reference_frame, a roi with static "
+            "texture, or set stabilization.features_in_roi: false"
+        )
+    if bad:
+        log.warning(
+            "%s: %d of %d frames could not be registered and are flagged (first: frame %d)",
+            flight.id, len(bad), len(transforms), bad[0],
+        )
 
 
 def _warp(img: np.ndarray, t: FrameTransform, size: tuple[int, int]) -> np.ndarray:
@@ -479,6 +506,12 @@ def _recording_meta(
     return pd.DataFrame([row])
 
 
+def _median_or_none(values: list[float]) -> float | None:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if len(v) else None
+
+
 def _sha256_file(path: Path) -> str:
     h = hashlib.sha256()
     with path.open("rb") as fh:
@@ -518,7 +551,7 @@ def _manifest(
             "truth": None if truth is None else {"path": str(truth), "sha256": _sha256_file(truth)},
         },
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
-        "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES},
+        "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},
         "calibration": {
             "numGcps": int(len(cal.pixels)),
             "rmseM": cal.rmse_m,
@@ -530,6 +563,8 @@ def _manifest(
             "degradedFrames": degraded[:1000],
             "numDegraded": len(degraded),
             "medianErrorPx": float(np.median(errors)) if errors else None,
+            "medianCoverage": _median_or_none([t.coverage for t in transforms if t.ok]),
+            "keyframes": sorted({t.anchor for t in transforms if t.ok and t.anchor != flight.reference_frame and t.anchor >= 0}),
         },
         "timings": timings,
         "environment": {

@@ -88,6 +88,11 @@ class StabilizationSettings:
     max_width_px: int = 960
     max_features: int = 800
     ransac_px: float = 2.0
+    features_in_roi: bool = True
+    min_inliers: int = 12
+    max_error_px: float = 1.5
+    min_coverage: float = 0.1
+    max_degraded_fraction: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,9 @@ logger = logging.getLogger(__name__)
 TABLES: tuple[str, ...] = ("tracks", "tracksMeta", "recordingMeta")
 """The tables of a recording, in the order they are written and checked."""
 
+EXTRA_TABLES: tuple[str, ...] = ("frames",)
+"""Further per-recording tables: written by a build, validated when present."""
+
 RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
     ("missing-table", "a table file is absent, or a path holds no recording"),
     ("unreadable", "a table file cannot be read as Parquet"),
@@ -169,8 +172,9 @@ class Column:
 
 
 def _check_table_name(table: str) -> None:
-    if table not in TABLES:
-        raise SchemaError(f"unknown table {table!r}; expected one of: {', '.join(TABLES)}")
+    if table not in TABLES and table not in EXTRA_TABLES:
+        known = ", ".join(TABLES + EXTRA_TABLES)
+        raise SchemaError(f"unknown table {table!r}; expected one of: {known}")
 
 
 def _read_schema_file(table: str) -> tuple[str, str]:
@@ -470,13 +474,14 @@ def markdown() -> str:
         "This page is generated from the JSON Schema files in `schemas/`, the one place where a "
         "column is defined; do not edit it by hand, but edit the schema and regenerate it with "
         "`python -m dtdata.schema --markdown -o docs/tables.md`. Each recording is a folder of "
-        "three Parquet files, one per table below. Conventions: SI units; the ground frame is "
+        "Parquet files, one per table below (`frames` is written by every build and validated "
+        "when present). Conventions: SI units; the ground frame is "
         "metric, with x and y on the road plane, right-handed, z up; pixels follow OpenCV (origin "
         "top-left, x right, y down); heading is in degrees counter-clockwise from the ground x "
         "axis, in (-180, 180]; `frame` is 0-based and `time` is in seconds from the recording "
         "start; a missing value is null, never 0 or -1. Ranges use interval notation.",
     ]
-    for table in TABLES:
+    for table in TABLES + EXTRA_TABLES:
         schema = _load(table)
         key = ", ".join(schema["x-primaryKey"])
         lines += [

@@ -1,38 +1,98 @@
 """Stabilisation: register every frame to the flight's reference frame.
 
-Corner features found once in the reference frame are followed into each
-frame with pyramidal Lucas-Kanade optical flow, starting from the previous
-frame's transform, and a RANSAC homography maps the frame onto the
-reference. Each frame is tied to the reference itself, not only to its
-neighbour, so errors do not accumulate into drift. The work is done at
-reduced resolution and scaled back to full-resolution pixels.
+Corner features are taken on the static part of the reference frame: inside
+the road region of interest when one is given (the road plane, where a
+homography is exact; buildings and trees beside it show parallax), away
+from vehicles. Vehicles are masked out twice: boxes the caller knows (for
+example detections of the reference frame) are left out from the start,
+and once the first frames have been registered, pixels that differ from
+the reference after warping (anything that moved) are masked and the
+features taken again.
+
+Each frame is tied to the reference itself, not to its neighbour, so errors
+do not add up into drift: the features are followed from the reference into
+the frame with pyramidal Lucas-Kanade optical flow (forward-backward
+checked), starting from the previous frame's transform, and a RANSAC
+homography maps the frame onto the reference. When the view has moved so
+far that the reference features cover too little of the frame, the last
+well-registered frame becomes a keyframe: new features are taken in it and
+later frames are registered to it and, through its own tie, to the
+reference (one extra step, not one per frame). The work runs at reduced
+resolution and is scaled back to full-resolution pixels.
+
+Every frame gets its quality: inlier count, median reprojection error of
+the inliers in full-resolution pixels, and coverage (the share of the frame
+inside the convex hull of the inliers). A frame whose quality falls below
+the limits is marked ``ok=False`` and keeps the last good transform; it is
+never passed off as registered.
 
 Example:
     >>> reg = Registrar(reference_bgr)  # doctest: +SKIP
     >>> t = reg.register(frame_bgr, index=1)  # doctest: +SKIP
-    >>> t.H  # frame pixels -> reference pixels  # doctest: +SKIP
+    >>> t.H, t.ok, t.coverage  # frame pixels -> reference pixels  # doctest: +SKIP
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from dtdata.types import FrameTransform
 
-__all__ = ["Registrar", "identity_transform"]
+__all__ = ["Registrar", "RegistrationLimits", "identity_transform", "transforms_table"]
 
 log = logging.getLogger(__name__)
 
-_MIN_INLIERS = 12
-_MAX_ERROR_PX = 3.0
+# Frames after the reference at which moving pixels are masked and the
+# reference features taken again.
+_REFRESH_AFTER = 10
+# Grey-level difference (after warping) above which a pixel counts as moved.
+_MOTION_THRESHOLD = 25
+
+
+@dataclass(frozen=True)
+class RegistrationLimits:
+    """Quality a frame's registration must reach to be trusted.
+
+    Attributes:
+        min_inliers: Fewest feature matches that agree with the homography.
+        max_error_px: Largest median reprojection error of the inliers, in
+            full-resolution pixels.
+        min_coverage: Smallest share of the frame inside the inliers' convex
+            hull; a homography fitted to one corner extrapolates badly.
+        min_inlier_fraction: Fewest inliers as a share of the features
+            followed; chance agreement on texture that does not match (a
+            blurred or foreign frame) stays below a few per cent.
+        keyframe_coverage: When a frame's inliers cover less than this share
+            of what the reference's (or keyframe's) features span, the frame
+            becomes a keyframe.
+    """
+
+    min_inliers: int = 12
+    max_error_px: float = 1.5
+    min_coverage: float = 0.1
+    min_inlier_fraction: float = 0.1
+    keyframe_coverage: float = 0.6
 
 
 def identity_transform(frame: int) -> FrameTransform:
-    """The transform of a frame that needs no registration."""
-    return FrameTransform(frame=frame, H=np.eye(3), inliers=0, error_px=0.0, ok=True)
+    """The transform of a frame that needs no registration (stabilisation off)."""
+    return FrameTransform(frame=frame, H=np.eye(3), inliers=0, error_px=0.0, ok=True, coverage=1.0)
+
+
+@dataclass
+class _Anchor:
+    """An image that frames are registered to: the reference or a keyframe."""
+
+    frame: int
+    grey: np.ndarray  # reduced resolution
+    pts: np.ndarray  # (N, 2) features, reduced resolution
+    to_ref: np.ndarray  # anchor(small) -> reference(small)
+    last: np.ndarray  # last good frame(small) -> anchor(small)
+    base_cov: float = 1.0  # coverage of the anchor's own features
 
 
 class Registrar:
@@ -44,7 +104,11 @@ class Registrar:
         max_features: Corner features taken in the reference frame.
         ransac_px: RANSAC inlier threshold in full-resolution pixels.
         mask: Optional uint8 mask of the reference (non-zero = usable for
-            features), e.g. to exclude the road where vehicles move.
+            features), e.g. the road region of interest.
+        exclude_boxes: Optional (N, 4) boxes ``x1, y1, x2, y2`` in reference
+            pixels (vehicles) where no features are taken.
+        limits: Quality limits for a trusted frame.
+        reference_index: Frame index of the reference in the video.
     """
 
     def __init__(
@@ -54,72 +118,234 @@ class Registrar:
         max_features: int = 800,
         ransac_px: float = 2.0,
         mask: np.ndarray | None = None,
+        exclude_boxes: np.ndarray | None = None,
+        limits: RegistrationLimits | None = None,
+        reference_index: int = 0,
     ) -> None:
         h, w = reference.shape[:2]
+        self.size = (w, h)
         self.scale = min(1.0, max_width_px / float(w))
         self.ransac_px = ransac_px
-        self._ref = self._grey(reference)
-        small_mask = None
-        if mask is not None:
-            small_mask = cv2.resize(mask, self._ref.shape[::-1], interpolation=cv2.INTER_NEAREST)
-        pts = cv2.goodFeaturesToTrack(
-            self._ref,
-            maxCorners=max_features,
-            qualityLevel=0.005,
-            minDistance=max(4, int(self._ref.shape[1] / 120)),
-            mask=small_mask,
-            blockSize=7,
-        )
-        self._ref_pts = (
-            pts.reshape(-1, 2).astype(np.float32) if pts is not None else np.zeros((0, 2), np.float32)
-        )
-        self._last = np.eye(3)  # frame(small) -> reference(small)
-        log.debug("registrar: %d reference features at scale %.3f", len(self._ref_pts), self.scale)
+        self.max_features = max_features
+        self.limits = limits or RegistrationLimits()
+        grey = self._grey(reference)
+        self._small_size = grey.shape[::-1]
+        self._mask = self._small_mask(mask, exclude_boxes)
+        pts = self._features(grey, self._mask)
+        self._ref = _Anchor(reference_index, grey, pts, np.eye(3), np.eye(3), self._coverage(pts))
+        self._keyframes: list[_Anchor] = []
+        self._refreshed = False
+        self._last_good: tuple[int, np.ndarray, np.ndarray] | None = None  # (frame, grey, H to ref)
+        self._last_h = np.eye(3)  # last good frame(small) -> reference(small)
+        log.debug("registrar: %d reference features at scale %.3f", len(self._ref.pts), self.scale)
+
+    @property
+    def num_reference_features(self) -> int:
+        """Features currently taken in the reference frame."""
+        return len(self._ref.pts)
+
+    # -- helpers ---------------------------------------------------------------
 
     def _grey(self, bgr: np.ndarray) -> np.ndarray:
-        grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+        grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr
         if self.scale < 1.0:
             grey = cv2.resize(grey, None, fx=self.scale, fy=self.scale, interpolation=cv2.INTER_AREA)
         return grey
 
+    def _small_mask(self, mask: np.ndarray | None, boxes: np.ndarray | None) -> np.ndarray:
+        if mask is None:
+            small = np.full(self._small_size[::-1], 255, np.uint8)
+        else:
+            small = cv2.resize(mask, self._small_size, interpolation=cv2.INTER_NEAREST)
+            small = np.where(small > 0, 255, 0).astype(np.uint8)
+        if boxes is not None and len(boxes):
+            pad = 3
+            for x1, y1, x2, y2 in np.asarray(boxes, float).reshape(-1, 4) * self.scale:
+                cv2.rectangle(small, (int(x1) - pad, int(y1) - pad), (int(x2) + pad, int(y2) + pad), 0, -1)
+        return small
+
+    def _features(self, grey: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+        pts = cv2.goodFeaturesToTrack(
+            grey,
+            maxCorners=self.max_features,
+            qualityLevel=0.005,
+            minDistance=max(4, int(grey.shape[1] / 120)),
+            mask=mask,
+            blockSize=7,
+        )
+        return pts.reshape(-1, 2).astype(np.float32) if pts is not None else np.zeros((0, 2), np.float32)
+
     def _to_full(self, h_small: np.ndarray) -> np.ndarray:
         s = np.diag([self.scale, self.scale, 1.0])
-        return np.linalg.inv(s) @ h_small @ s
+        H = np.linalg.inv(s) @ h_small @ s
+        return H / H[2, 2]
 
-    def register(self, frame: np.ndarray, index: int) -> FrameTransform:
-        """Register one frame (BGR) and return its transform to the reference."""
-        if len(self._ref_pts) < _MIN_INLIERS:
-            return FrameTransform(index, self._to_full(self._last), 0, float("nan"), ok=False)
-        cur = self._grey(frame)
-        ref_pts = self._ref_pts.reshape(-1, 1, 2)
-        guess = cv2.perspectiveTransform(ref_pts.astype(np.float64), np.linalg.inv(self._last))
+    def _coverage(self, pts_small: np.ndarray) -> float:
+        if len(pts_small) < 3:
+            return 0.0
+        hull = cv2.convexHull(pts_small.astype(np.float32))
+        return float(cv2.contourArea(hull)) / float(self._small_size[0] * self._small_size[1])
+
+    # -- registration ----------------------------------------------------------
+
+    def _track(self, anchor: _Anchor, cur: np.ndarray) -> tuple[np.ndarray | None, int, float, float]:
+        """Register ``cur`` to ``anchor``: (H cur->anchor, inliers, error px, coverage)."""
+        if len(anchor.pts) < self.limits.min_inliers:
+            return None, 0, float("nan"), 0.0
+        ref_pts = anchor.pts.reshape(-1, 1, 2)
+        guess = cv2.perspectiveTransform(ref_pts.astype(np.float64), np.linalg.inv(anchor.last))
         guess = guess.astype(np.float32)
         lk = {"winSize": (21, 21), "maxLevel": 3}
         crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
         nxt, st, _ = cv2.calcOpticalFlowPyrLK(
-            self._ref, cur, ref_pts, guess.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, criteria=crit, **lk
+            anchor.grey, cur, ref_pts, guess.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, criteria=crit, **lk
         )
         back, st2, _ = cv2.calcOpticalFlowPyrLK(
-            cur, self._ref, nxt, ref_pts.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, criteria=crit, **lk
+            cur, anchor.grey, nxt, ref_pts.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, criteria=crit, **lk
         )
         fb = np.linalg.norm((back - ref_pts).reshape(-1, 2), axis=1)
-        good = (st.ravel() == 1) & (st2.ravel() == 1) & (fb < 1.0)
-        src, dst = nxt.reshape(-1, 2)[good], ref_pts.reshape(-1, 2)[good]
-        if len(src) < _MIN_INLIERS:
-            return self._failed(index, len(src))
+        h, w = cur.shape[:2]
+        p = nxt.reshape(-1, 2)
+        inside = (p[:, 0] >= 0) & (p[:, 1] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] <= h - 1)
+        good = (st.ravel() == 1) & (st2.ravel() == 1) & (fb < 1.0) & inside
+        src, dst = p[good], anchor.pts[good]
+        if len(src) < self.limits.min_inliers:
+            return None, len(src), float("nan"), self._coverage(src)
         thr = max(0.5, self.ransac_px * self.scale)
         H, inl = cv2.findHomography(src, dst, cv2.RANSAC, thr, maxIters=2000, confidence=0.995)
         if H is None:
-            return self._failed(index, 0)
+            return None, 0, float("nan"), 0.0
         inl = inl.ravel().astype(bool)
+        if inl.sum() >= 8:
+            # Refine on the inliers by least squares (RANSAC keeps a minimal-sample fit).
+            H2, _ = cv2.findHomography(src[inl], dst[inl], 0)
+            if H2 is not None:
+                H = H2
         proj = cv2.perspectiveTransform(src[inl].reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
-        err = float(np.median(np.linalg.norm(proj - dst[inl], axis=1))) / self.scale
-        n = int(inl.sum())
-        if n < _MIN_INLIERS or err > _MAX_ERROR_PX:
-            return self._failed(index, n, err)
-        self._last = H
-        return FrameTransform(index, self._to_full(H), n, err, ok=True)
+        err = float(np.median(np.linalg.norm(proj - dst[inl], axis=1))) / self.scale if inl.any() else float("nan")
+        return H, int(inl.sum()), err, self._coverage(src[inl])
 
-    def _failed(self, index: int, inliers: int, err: float = float("nan")) -> FrameTransform:
-        log.warning("frame %d: registration degraded (%d inliers); keeping last transform", index, inliers)
-        return FrameTransform(index, self._to_full(self._last), inliers, err, ok=False)
+    def _acceptable(self, n: int, err: float, cov: float, anchor: _Anchor) -> bool:
+        lim = self.limits
+        # A small region of interest caps the coverage: judge it against what
+        # the anchor's own features span.
+        min_cov = min(lim.min_coverage, 0.5 * anchor.base_cov)
+        enough = n >= max(lim.min_inliers, lim.min_inlier_fraction * len(anchor.pts))
+        return enough and np.isfinite(err) and err <= lim.max_error_px and cov >= min_cov
+
+    def register(self, frame: np.ndarray, index: int) -> FrameTransform:
+        """Register one frame (BGR) and return its transform to the reference.
+
+        Args:
+            frame: The frame, BGR uint8, the size of the reference.
+            index: Its frame index (for logs and the result).
+
+        Returns:
+            The transform with its quality; ``ok=False`` (and the last good
+            transform) when the registration cannot be trusted.
+        """
+        cur = self._grey(frame)
+        ratio = self.limits.keyframe_coverage
+        H, n, err, cov = self._track(self._ref, cur)
+        anchor = self._ref
+        ref_ok = H is not None and self._acceptable(n, err, cov, anchor)
+        if (not ref_ok or cov < ratio * anchor.base_cov) and self._keyframes:
+            # The view has moved away from the reference: try the latest keyframe.
+            kf = self._keyframes[-1]
+            Hk, nk, errk, covk = self._track(kf, cur)
+            if Hk is not None and self._acceptable(nk, errk, covk, kf) and (not ref_ok or covk > cov):
+                H, n, err, cov, anchor = Hk, nk, errk, covk, kf
+        if H is None or not self._acceptable(n, err, cov, anchor):
+            self._new_keyframe()
+            return self._failed(index, n, err, cov)
+        anchor.last = H
+        h_ref = anchor.to_ref @ H
+        self._last_h = h_ref
+        self._last_good = (index, cur, h_ref)
+        if anchor is self._ref and not self._refreshed and index - self._ref.frame >= _REFRESH_AFTER:
+            self._mask_moving(cur, h_ref)
+        if cov < ratio * anchor.base_cov:
+            self._new_keyframe()
+        return FrameTransform(
+            index, self._to_full(h_ref), n, err, ok=True, coverage=cov, anchor=anchor.frame
+        )
+
+    def _mask_moving(self, cur: np.ndarray, h_ref: np.ndarray) -> None:
+        """Leave out reference features on pixels that moved (vehicles)."""
+        self._refreshed = True
+        warped = cv2.warpPerspective(cur, h_ref, self._small_size, flags=cv2.INTER_LINEAR, borderValue=0)
+        valid = cv2.warpPerspective(
+            np.full_like(cur, 255), h_ref, self._small_size, flags=cv2.INTER_NEAREST, borderValue=0
+        )
+        a = cv2.GaussianBlur(self._ref.grey, (5, 5), 0)
+        b = cv2.GaussianBlur(warped, (5, 5), 0)
+        moving = ((cv2.absdiff(a, b) > _MOTION_THRESHOLD) & (valid > 0)).astype(np.uint8) * 255
+        moving = cv2.dilate(moving, np.ones((9, 9), np.uint8))
+        mask = self._mask.copy()
+        mask[moving > 0] = 0
+        pts = self._features(self._ref.grey, mask)
+        if len(pts) >= 4 * self.limits.min_inliers:
+            self._mask = mask
+            self._ref.pts = pts
+            self._ref.base_cov = self._coverage(pts)
+            log.debug("registrar: %d reference features after masking moving pixels", len(pts))
+
+    def _new_keyframe(self) -> None:
+        """Make the last well-registered frame a keyframe with its own features."""
+        if self._last_good is None:
+            return
+        frame, grey, h_ref = self._last_good
+        if any(k.frame == frame for k in self._keyframes) or frame == self._ref.frame:
+            return
+        # Features only where the keyframe sees the reference's usable region.
+        mask = cv2.warpPerspective(
+            self._mask, np.linalg.inv(h_ref), self._small_size, flags=cv2.INTER_NEAREST, borderValue=255
+        )
+        pts = self._features(grey, mask)
+        if len(pts) < self.limits.min_inliers:
+            return
+        self._keyframes.append(_Anchor(frame, grey, pts, h_ref, np.eye(3), self._coverage(pts)))
+        self._keyframes = self._keyframes[-4:]
+        log.info("registrar: frame %d became a keyframe (%d features)", frame, len(pts))
+
+    def _failed(self, index: int, inliers: int, err: float, cov: float) -> FrameTransform:
+        log.warning(
+            "frame %d: registration degraded (%d inliers, error %.2f px, coverage %.2f); "
+            "flagged, keeping the last good transform",
+            index,
+            inliers,
+            err,
+            cov,
+        )
+        return FrameTransform(
+            index, self._to_full(self._last_h), inliers, err, ok=False, coverage=cov, anchor=-1
+        )
+
+
+def transforms_table(transforms: list[FrameTransform], fps: float, first: int = 0) -> dict[str, np.ndarray]:
+    """Columns of the ``frames`` table (see ``schemas/frames.schema.json``).
+
+    Args:
+        transforms: One transform per frame of the recording, in order.
+        fps: Frame rate, for the ``time`` column.
+        first: Video frame index of the recording's frame 0.
+
+    Returns:
+        Column name -> array, ready for :func:`dtdata.schema.to_arrow`.
+    """
+    n = len(transforms)
+    H = np.array([t.H for t in transforms]).reshape(n, 9) if n else np.zeros((0, 9))
+    frames = np.array([t.frame - first for t in transforms], dtype=np.int32)
+    cols: dict[str, np.ndarray] = {
+        "frame": frames,
+        "time": frames / fps,
+        "videoFrame": np.array([t.frame for t in transforms], dtype=np.int32),
+        "registrationDegraded": np.array([not t.ok for t in transforms], dtype=bool),
+        "inliers": np.array([t.inliers for t in transforms], dtype=np.int32),
+        "errorPx": np.array([t.error_px for t in transforms], dtype=np.float64),
+        "coverage": np.array([t.coverage for t in transforms], dtype=np.float64),
+        "anchorFrame": np.array([t.anchor for t in transforms], dtype=np.int32),
+    }
+    for k in range(9):
+        cols[f"h{k // 3 + 1}{k % 3 + 1}"] = H[:, k]
+    return cols

@@ -73,6 +73,10 @@ class FrameTransform:
         error_px: Median reprojection error of the inliers, in full-resolution pixels.
         ok: False when the registration could not be trusted (then ``H`` is
             the last good transform).
+        coverage: Share of the frame inside the convex hull of the inliers
+            (0 to 1; NaN when not measured).
+        anchor: Frame index of the image the frame was registered to (the
+            reference or a keyframe); -1 when the registration failed.
     """
 
     frame: int
@@ -80,6 +84,8 @@ class FrameTransform:
     inliers: int
     error_px: float
     ok: bool = True
+    coverage: float = float("nan")
+    anchor: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "H", _as_array("FrameTransform.H", self.H, (3, 3), np.float64))

@@ -34,6 +34,7 @@ import pyarrow.parquet as pq
 from dtdata.schema import (
     _ARROW_ERRORS,
     _CLASS_COUNTS,
+    EXTRA_TABLES,
     MAX_ROWS,
     RULES,
     TABLES,
@@ -796,6 +797,12 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
         if data is not None:
             usable[table] = _validate_into(report, table, data)
             num_rows[table] = data.num_rows
+    for table in EXTRA_TABLES:
+        if (folder / f"{table}.parquet").is_file():
+            data = _read_table(report, folder, table)
+            if data is not None:
+                usable[table] = _validate_into(report, table, data)
+                num_rows[table] = data.num_rows
     tracks, meta, rec = usable.get("tracks"), usable.get("tracksMeta"), usable.get("recordingMeta")
     if tracks is not None and meta is not None:
         _check_tracks_vs_meta(report, tracks, meta)
@@ -812,9 +819,30 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
             )
         else:
             _check_recording_row(report, rec, meta, num_rows.get("tracksMeta"))
+            _check_frames_vs_recording(report, num_rows.get("frames"), rec)
             if tracks is not None:
                 _check_tracks_vs_recording(report, tracks, rec)
     return report
+
+
+def _check_frames_vs_recording(
+    report: Report, frames_rows: int | None, rec: dict[str, pa.Array]
+) -> None:
+    """frames.parquet, when present, has one row per frame of the recording."""
+    if frames_rows is None or "numFrames" not in rec:
+        return
+    stated = rec["numFrames"][0].as_py()
+    if stated is not None and stated != frames_rows:
+        report.add(
+            Failure(
+                "frames",
+                None,
+                None,
+                "count-mismatch",
+                f"frames has {frames_rows} rows but recordingMeta.numFrames = {stated}; "
+                "expected one row per frame",
+            )
+        )
 
 
 def _is_recording(folder: Path) -> bool:
@@ -843,7 +871,7 @@ def validate_path(path: str | Path, *, max_rows: int = MAX_ROWS) -> Report:
     """
     path = Path(path)
     report = Report(max_rows)
-    if path.is_file() and path.suffix == ".parquet" and path.stem in TABLES:
+    if path.is_file() and path.suffix == ".parquet" and path.stem in TABLES + EXTRA_TABLES:
         data = _read_table(report, path.parent, path.stem)
         if data is not None:
             _validate_into(report, path.stem, data)

@@ -85,7 +85,7 @@ def test_manifest_records_provenance(built: Path) -> None:
     m = json.loads((built / "f1" / "manifest.json").read_text())
     assert m["dtdataVersion"] == dtdata.__version__
     assert len(m["recipe"]["sha256"]) == 64 and len(m["inputs"]["video"]["sha256"]) == 64
-    assert set(m["schemaVersions"]) == {"tracks", "tracksMeta", "recordingMeta"}
+    assert set(m["schemaVersions"]) == {"tracks", "tracksMeta", "recordingMeta", "frames"}
     assert {"register", "detect+track", "kinematics", "write"} <= set(m["timings"])
     assert m["calibration"]["numGcps"] >= 6
 
@@ -139,3 +139,13 @@ def test_tables_use_nulls_not_sentinels(built: Path) -> None:
     assert left.null_count == int(interp.sum())
     df = pd.read_parquet(built / "f1" / "tracksMeta.parquet")
     assert (df["numDetections"] <= df["numFrames"]).all()
+
+
+def test_frames_table_keeps_each_frames_registration(built: Path) -> None:
+    frames = pd.read_parquet(built / "f1" / "frames.parquet")
+    _, _, rec = dtdata.load(built / "f1")
+    assert frames.frame.tolist() == list(range(rec.loc[0, "numFrames"]))
+    assert not frames.registrationDegraded.any()
+    assert frames.errorPx.median() < 0.3 and (frames.inliers >= 12).all()
+    assert frames.loc[0, ["h11", "h22", "h33"]].tolist() == [1.0, 1.0, 1.0]
+    assert dtdata.validate(built / "f1").ok
