@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from dtdata.errors import CalibrationError
+from dtdata.lens import Lens
 
 __all__ = [
     "Calibration",
@@ -57,29 +58,45 @@ class Calibration:
     """A fitted pixel-to-ground homography and how well the GCPs agree with it.
 
     Attributes:
-        H: 3x3 homography mapping reference pixels (u, v, 1) to metres (x, y, 1).
-        pixels: GCP pixel coordinates, shape (N, 2).
+        H: 3x3 homography mapping reference pixels (u, v, 1) to metres (x, y, 1);
+            with a lens model, undistorted (ideal pinhole) reference pixels.
+        pixels: GCP pixel coordinates as given (reference frame), shape (N, 2).
         world: GCP ground coordinates in metres, shape (N, 2).
         residuals_m: Distance between each GCP's projected pixel and its
             ground position, in metres, shape (N,).
+        lens: Optional lens model; image points are undistorted before ``H``.
     """
 
     H: np.ndarray
     pixels: np.ndarray
     world: np.ndarray
     residuals_m: np.ndarray
+    lens: Lens | None = None
 
     @property
     def rmse_m(self) -> float:
         """Root mean square of the GCP residuals in metres."""
         return float(np.sqrt(np.mean(self.residuals_m**2)))
 
+    def undistort(self, points_px: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        """Reference pixels (N, 2) in the pixel space of ``H`` (undistorted with a lens)."""
+        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+        return pts if self.lens is None else self.lens.undistort(pts)
+
     def to_ground(self, points_px: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
         """Map reference pixels (N, 2) to ground metres (N, 2)."""
-        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2)
+        pts = self.undistort(points_px).reshape(-1, 1, 2)
         if pts.size == 0:
             return np.zeros((0, 2))
         return cv2.perspectiveTransform(pts, self.H).reshape(-1, 2)
+
+    def to_image(self, points_m: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        """Map ground metres (N, 2) to reference pixels (N, 2), distorted again with a lens."""
+        pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 2)
+        if pts.size == 0:
+            return np.zeros((0, 2))
+        px = cv2.perspectiveTransform(pts, np.linalg.inv(self.H)).reshape(-1, 2)
+        return px if self.lens is None else self.lens.distort(px)
 
     def metres_per_pixel(self, at_px: Sequence[float]) -> float:
         """Local ground size of one reference pixel near ``at_px`` (mean of x and y)."""
@@ -137,13 +154,16 @@ def gcp_geometry_problems(
 
 
 def fit_homography(
-    pixels: Sequence[Sequence[float]], world: Sequence[Sequence[float]]
+    pixels: Sequence[Sequence[float]] | np.ndarray,
+    world: Sequence[Sequence[float]] | np.ndarray,
+    lens: Lens | None = None,
 ) -> Calibration:
     """Fit the pixel-to-ground homography from four or more GCPs.
 
     Args:
         pixels: (N, 2) reference-frame pixels.
         world: (N, 2) ground positions in metres.
+        lens: Optional lens model: pixels are undistorted before the fit.
 
     Raises:
         CalibrationError: Too few, repeated or collinear points, or a fit
@@ -153,7 +173,8 @@ def fit_homography(
     if problems:
         where, msg = problems[0]
         raise CalibrationError(f"gcps{where}: {msg}")
-    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    given = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    px = given if lens is None else lens.undistort(given)
     wd = np.asarray(world, dtype=np.float64).reshape(-1, 2)
     if len(px) == 4:
         H = cv2.getPerspectiveTransform(px.astype(np.float32), wd.astype(np.float32))
@@ -164,7 +185,7 @@ def fit_homography(
         raise CalibrationError("GCPs do not define a homography; check that pixels match world")
     proj = cv2.perspectiveTransform(px.reshape(-1, 1, 2), H).reshape(-1, 2)
     residuals = np.linalg.norm(proj - wd, axis=1)
-    return Calibration(H=H, pixels=px, world=wd, residuals_m=residuals)
+    return Calibration(H=H, pixels=given, world=wd, residuals_m=residuals, lens=lens)
 
 
 def _refine_exact(H: np.ndarray, px: np.ndarray, wd: np.ndarray) -> np.ndarray:

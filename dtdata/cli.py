@@ -26,6 +26,8 @@ COMMANDS: dict[str, str] = {
     "synth": "dtdata.commands.synth:synth",
     "validate": "dtdata.commands.validate:validate",
     "evaluate": "dtdata.commands.evaluate:evaluate",
+    "calibrate": "dtdata.commands.calibrate:calibrate",
+    "reference-frame": "dtdata.commands.reference_frame:reference_frame",
 }
 
 

@@ -36,9 +36,10 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
-from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
+from dtdata.calib_report import calibrate_flight, write_report_png
+from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
-from dtdata.errors import CalibrationError, InputError, SchemaError
+from dtdata.errors import InputError, SchemaError
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
@@ -48,7 +49,7 @@ from dtdata.types import FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
-__all__ = ["build", "BuildResult", "RecordingResult", "Progress"]
+__all__ = ["build", "BuildResult", "RecordingResult", "Progress", "resolve_flight", "reference_image"]
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +130,45 @@ def build(
     return BuildResult(output=folder.path, recordings=tuple(results))
 
 
+def resolve_flight(
+    recipe: Recipe | str | Path, flight_id: str, out: str | Path | None = None
+) -> tuple[Flight, Path, VideoInfo]:
+    """A flight of a recipe with its video (a synthetic flight is rendered into the build cache).
+
+    Raises:
+        UsageError: No flight has this id.
+        InputError: The video is missing or unreadable.
+    """
+    from dtdata.errors import UsageError
+
+    if not isinstance(recipe, Recipe):
+        recipe = load_recipe(recipe)
+    try:
+        flight = recipe.flight(flight_id)
+    except KeyError:
+        known = ", ".join(f.id for f in recipe.flights)
+        raise UsageError(f"{recipe.path or 'recipe'}: no flight {flight_id!r}; expected one of: {known}") from None
+    folder = BuildFolder(out if out is not None else recipe.output, dataset=recipe.name)
+    if flight.synthetic is not None:
+        folder.ensure()
+    flight, video, _ = _resolve_video(flight, folder, _noop)
+    return flight, video, probe(video)
+
+
+def reference_image(flight: Flight, video: Path) -> np.ndarray:
+    """The flight's reference frame, BGR.
+
+    Raises:
+        InputError: The frame cannot be decoded.
+    """
+    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+    if ref is None:
+        raise InputError(
+            f"{video}: cannot decode reference frame {flight.reference_frame} of {flight.field_path}"
+        )
+    return ref[1]
+
+
 # -- one flight -------------------------------------------------------------------
 
 
@@ -152,10 +192,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
             f"{flight.field_path}.reference_frame: frame {flight.reference_frame} is past the end "
             f"of {video} ({info.num_frames} frames)"
         )
-    try:
-        cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    except CalibrationError as exc:
-        raise CalibrationError(f"{flight.field_path}.{exc}") from None
+    cal, cal_report = calibrate_flight(flight, (info.width, info.height))
     roi_mask = _roi_mask(flight, info)
 
     t0 = time.perf_counter()
@@ -178,7 +215,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
 
     t0 = time.perf_counter()
     num_frames = len(transforms)
-    tracks = tracks_table(inputs, info.fps)
+    tracks = _add_geo(tracks_table(inputs, info.fps), flight)
     meta = tracks_meta_table(inputs, info.fps)
     rec = _recording_meta(recipe, flight, info, cal, meta, tracks, transforms, first)
     with folder.stage(flight.id) as staging:
@@ -186,6 +223,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
         frames = pd.DataFrame(transforms_table(transforms, info.fps, first))
         pq.write_table(schema.to_arrow("frames", frames), staging / "frames.parquet")
+        _write_calibration(flight, video, cal, cal_report, staging)
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
@@ -194,6 +232,24 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
+
+
+def _write_calibration(
+    flight: Flight, video: Path, cal: Calibration, report: dict[str, Any], folder: Path
+) -> None:
+    """calibration.json and calibration.png (reference frame, GCPs, residual arrows)."""
+    write_json_atomic(folder / "calibration.json", report)
+    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+    if ref is not None:
+        write_report_png(folder / "calibration.png", ref[1], report, cal, flight.roi)
+
+
+def _add_geo(tracks: pd.DataFrame, flight: Flight) -> pd.DataFrame:
+    """Latitude and longitude of every row when the GCPs were given as latitude/longitude."""
+    if flight.geo is None or not len(tracks):
+        return tracks
+    lat, lon = flight.geo.to_geo(tracks[["xCenter", "yCenter"]].to_numpy())
+    return tracks.assign(latitude=lat, longitude=lon)
 
 
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
@@ -494,8 +550,8 @@ def _recording_meta(
             "frameHeight": info.height,
             "numGcps": len(cal.pixels),
             "gcpRmse": cal.rmse_m,
-            "latOrigin": None,
-            "lonOrigin": None,
+            "latOrigin": None if flight.geo is None else flight.geo.lat0,
+            "lonOrigin": None if flight.geo is None else flight.geo.lon0,
             "numLanes": None,
             "medianPositionStd": None,
             "numDegradedFrames": int(sum(not t.ok for t in transforms)),

@@ -25,10 +25,13 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import numpy as np
 import yaml
 
 from dtdata.calibrate import gcp_geometry_problems
-from dtdata.errors import RecipeError
+from dtdata.errors import CalibrationError, RecipeError
+from dtdata.gcps import GeoFrame, layout_from_distances, mirrored
+from dtdata.lens import Lens
 from dtdata.resources import load_json_schema
 from dtdata.synth.spec import SynthSpec
 
@@ -112,11 +115,17 @@ class Settings:
 
 @dataclass(frozen=True)
 class GCP:
-    """A ground control point: reference-frame pixel and ground position in metres."""
+    """A ground control point: reference-frame pixel and ground position in metres.
+
+    GCPs given as latitude/longitude keep them in ``lat``/``lon``; ``world``
+    is then their position in the flight's local metric frame.
+    """
 
     pixel: tuple[float, float]
     world: tuple[float, float]
     id: str | None = None
+    lat: float | None = None
+    lon: float | None = None
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,10 @@ class Flight:
     roi: tuple[tuple[float, float], ...] | None = None
     gcps: tuple[GCP, ...] = ()
     location: Location = field(default_factory=Location)
+    geo: GeoFrame | None = None
+    gcp_distances: tuple[tuple[str, str, float, float], ...] = ()
+    lens: Lens | None = None
+    pitch: float | None = None
 
     @property
     def field_path(self) -> str:
@@ -399,14 +412,7 @@ def _flight_from(
     start, end = d.get("start"), d.get("end")
     if start is not None and end is not None and end <= start:
         raise RecipeError(f"{where}.end: expected end > start ({start}), got {end}")
-    gcps = tuple(
-        GCP(
-            pixel=(float(g["pixel"][0]), float(g["pixel"][1])),
-            world=(float(g["world"][0]), float(g["world"][1])),
-            id=None if g.get("id") is None else str(g["id"]),
-        )
-        for g in d.get("gcps", [])
-    )
+    gcps, geo, distances = _gcps_from(d, where)
     if gcps or synthetic is None:
         if len(gcps) < 4:
             raise RecipeError(
@@ -424,6 +430,13 @@ def _flight_from(
         start_time=loc.get("start_time"),
     )
     roi = tuple((float(p[0]), float(p[1])) for p in d["roi"]) if "roi" in d else None
+    lens = None
+    if "camera" in d:
+        c = d["camera"]
+        try:
+            lens = Lens.from_values(c["fx"], c["fy"], c["cx"], c["cy"], c.get("distortion") or [0.0] * 4)
+        except ValueError as exc:
+            raise RecipeError(f"{where}.camera.distortion: {exc}") from None
     return Flight(
         id=d["id"],
         index=index,
@@ -439,7 +452,103 @@ def _flight_from(
         roi=roi,
         gcps=gcps,
         location=location,
+        geo=geo,
+        gcp_distances=distances,
+        lens=lens,
+        pitch=None if d.get("pitch") is None else float(d["pitch"]),
     )
+
+
+def _gcps_from(
+    d: Mapping[str, Any], where: str
+) -> tuple[tuple[GCP, ...], GeoFrame | None, tuple[tuple[str, str, float, float], ...]]:
+    """GCPs in local metres, from any of the three forms a recipe may use.
+
+    Returns the GCPs, the geo frame (latitude/longitude GCPs) and the
+    measured distances with their residuals (distance GCPs).
+    """
+    raw = list(d.get("gcps", []))
+    forms = []
+    for k, g in enumerate(raw):
+        has_w, has_lat, has_lon = "world" in g, "lat" in g, "lon" in g
+        if has_lat != has_lon:
+            raise RecipeError(f"{where}.gcps[{k}]: expected both lat and lon, got only {'lat' if has_lat else 'lon'}")
+        if has_w and has_lat:
+            raise RecipeError(f"{where}.gcps[{k}]: expected either world or lat/lon, got both")
+        forms.append("world" if has_w else "geo" if has_lat else "distances")
+    if len(set(forms)) > 1:
+        k = next(i for i, f in enumerate(forms) if f != forms[0])
+        raise RecipeError(
+            f"{where}.gcps[{k}]: gives {_FORM_TEXT[forms[k]]} but gcps[0] gives {_FORM_TEXT[forms[0]]}; "
+            "expected every GCP of a flight in the same form"
+        )
+    form = forms[0] if forms else "world"
+    if "gcp_distances" in d and form != "distances":
+        raise RecipeError(
+            f"{where}.gcp_distances: only used with GCPs that give neither world nor lat/lon"
+        )
+    ids = [None if g.get("id") is None else str(g["id"]) for g in raw]
+    pixels = np.array([[float(g["pixel"][0]), float(g["pixel"][1])] for g in raw]).reshape(-1, 2)
+    geo = None
+    distances: tuple[tuple[str, str, float, float], ...] = ()
+    lat = lon = [None] * len(raw)
+    if form == "world":
+        world = np.array([[float(g["world"][0]), float(g["world"][1])] for g in raw]).reshape(-1, 2)
+    elif form == "geo":
+        lat = [float(g["lat"]) for g in raw]
+        lon = [float(g["lon"]) for g in raw]
+        geo = GeoFrame.around(lat, lon)
+        world = geo.to_local(lat, lon)
+        if len(raw) >= 3 and mirrored(pixels, world):
+            raise RecipeError(
+                f"{where}.gcps: latitude and longitude look swapped: the GCPs' positions are a mirror "
+                f"image of their pixels{_swap_residuals(pixels, lat, lon)}; expected lat (north) "
+                "and lon (east) in WGS84 degrees"
+            )
+    else:
+        if "gcp_distances" not in d:
+            raise RecipeError(
+                f"{where}.gcps[0]: expected world: [x, y] or lat/lon, or gcp_distances between the GCPs"
+            )
+        missing = [k for k, i in enumerate(ids) if i is None]
+        if missing:
+            raise RecipeError(f"{where}.gcps[{missing[0]}].id: GCPs located by distances need an id")
+        if len(raw) < 4:
+            raise RecipeError(f"{where}.gcps: expected at least 4 ground control points, got {len(raw)}")
+        pairs = [(str(m["between"][0]), str(m["between"][1]), float(m["m"])) for m in d["gcp_distances"]]
+        try:
+            world, res = layout_from_distances(ids, pixels, pairs, where)
+        except CalibrationError as exc:
+            raise RecipeError(str(exc)) from None
+        distances = tuple((a, b, m, float(r)) for (a, b, m), r in zip(pairs, res, strict=True))
+    gcps = tuple(
+        GCP(
+            pixel=(float(pixels[k, 0]), float(pixels[k, 1])),
+            world=(float(world[k, 0]), float(world[k, 1])),
+            id=ids[k],
+            lat=lat[k],
+            lon=lon[k],
+        )
+        for k in range(len(raw))
+    )
+    return gcps, geo, distances
+
+
+_FORM_TEXT = {"world": "world metres", "geo": "lat/lon", "distances": "only a pixel"}
+
+
+def _swap_residuals(pixels: np.ndarray, lat: list[float], lon: list[float]) -> str:
+    """Residual RMS as given and with lat/lon swapped, when there are enough points to tell."""
+    if len(pixels) < 5:
+        return ""
+    from dtdata.calibrate import fit_homography
+
+    try:
+        given = fit_homography(pixels, GeoFrame.around(lat, lon).to_local(lat, lon)).rmse_m
+        swapped = fit_homography(pixels, GeoFrame.around(lon, lat).to_local(lon, lat)).rmse_m
+    except CalibrationError:
+        return ""
+    return f" (residual RMS {given:.2f} m as given, {swapped:.2f} m with lat and lon swapped)"
 
 
 def _sha256(raw: bytes) -> str:
