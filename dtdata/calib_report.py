@@ -61,9 +61,10 @@ log = logging.getLogger(__name__)
 MIN_ROI_SPAN = 0.4
 #: Above this condition number of the normalised fit, the report warns.
 MAX_CONDITION = 50.0
-#: A GCP whose leave-one-out error exceeds this many times the median
-#: leave-one-out error (and 0.5 m) is named as a likely outlier.
-OUTLIER_FACTOR = 4.0
+#: A GCP is named as a likely blunder when leaving it out makes the other
+#: GCPs' residual RMS this many times smaller than leaving out any other
+#: (and its own leave-one-out error is over 0.5 m).
+OUTLIER_FACTOR = 2.5
 
 
 def _gcp_name(i: int, ids: Sequence[str | None] | None) -> str:
@@ -96,19 +97,29 @@ def leave_one_out_errors(
 
     Returns None with fewer than five GCPs (four points leave nothing to check).
     """
+    out = _leave_one_out(pixels, world, lens)
+    return None if out is None else out[0]
+
+
+def _leave_one_out(
+    pixels: np.ndarray, world: np.ndarray, lens: Lens | None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per GCP: error of the fit without it, and the residual RMS of the others in that fit."""
     px = np.asarray(pixels, float).reshape(-1, 2)
     wd = np.asarray(world, float).reshape(-1, 2)
     if len(px) < 5:
         return None
-    out = np.full(len(px), np.nan)
+    err = np.full(len(px), np.nan)
+    rest = np.full(len(px), np.nan)
     for i in range(len(px)):
         keep = np.arange(len(px)) != i
         try:
             cal = fit_homography(px[keep], wd[keep], lens)
         except CalibrationError:
             continue
-        out[i] = float(np.linalg.norm(cal.to_ground(px[i : i + 1])[0] - wd[i]))
-    return out
+        err[i] = float(np.linalg.norm(cal.to_ground(px[i : i + 1])[0] - wd[i]))
+        rest[i] = cal.rmse_m
+    return err, rest
 
 
 def _normalise(p: np.ndarray) -> np.ndarray:
@@ -185,7 +196,8 @@ def calibration_report(
         A dict with per-GCP rows, summaries and ``warnings`` (list of text).
     """
     n = len(cal.pixels)
-    loo = leave_one_out_errors(cal.pixels, cal.world, cal.lens)
+    both = _leave_one_out(cal.pixels, cal.world, cal.lens)
+    loo, rest = (None, None) if both is None else both
     cond = conditioning(cal.undistort(cal.pixels), cal.world)
     span = roi_span(cal.pixels, roi, size)
     in_roi = _inside(roi, cal.pixels) if roi is not None else np.ones(n, bool)
@@ -217,12 +229,16 @@ def calibration_report(
             f"{head}: the GCP world coordinates are a mirror image of the pixels (a left-handed "
             "ground frame); expected x and y of a right-handed frame with z up"
         )
-    if loo is not None and np.isfinite(loo).any():
-        med = float(np.nanmedian(loo))
-        for i in np.flatnonzero(loo > max(0.5, OUTLIER_FACTOR * med)):
+    if loo is not None and rest is not None and np.isfinite(rest).sum() >= 2 and n >= 6:
+        # The point whose removal lets the others agree far better than any
+        # other removal does is a likely blunder (a wrong pixel or position).
+        i = int(np.nanargmin(rest))
+        others = float(np.nanmedian(np.delete(rest, i)))
+        if loo[i] > 0.5 and rest[i] * OUTLIER_FACTOR < others:
             warnings.append(
-                f"{head}: {_gcp_name(int(i), ids)} is {loo[i]:.2f} m off the plane of the others "
-                f"(median {med:.2f} m); check its pixel and world position"
+                f"{head}: {_gcp_name(i, ids)} is {loo[i]:.2f} m off the plane of the others "
+                f"(without it their RMS drops from {cal.rmse_m:.2f} m to {rest[i]:.2f} m); "
+                "check its pixel and world position"
             )
     gcps = []
     for i in range(n):
