@@ -36,15 +36,15 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
+from dtdata.calib_report import calibrate_flight, write_report_png
 from dtdata.calibrate import (
     CLASS_HEIGHT_M,
     Calibration,
     box_anchor,
-    fit_homography,
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background
-from dtdata.errors import CalibrationError, InputError, SchemaError
+from dtdata.errors import InputError, SchemaError
 from dtdata.executor import default_jobs, flight_key, recorded_key, run_tasks
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
@@ -56,13 +56,13 @@ from dtdata.kinematics import smooth_track
 from dtdata.lanes import LaneMap, lane_map_for
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
-from dtdata.stabilize import Registrar, identity_transform
+from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.types import FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
-__all__ = ["build", "BuildResult", "RecordingResult", "Progress"]
+__all__ = ["build", "BuildResult", "RecordingResult", "Progress", "resolve_flight", "reference_image"]
 
 log = logging.getLogger(__name__)
 
@@ -203,6 +203,46 @@ def _skipped(flight_id: str, target: Path) -> RecordingResult:
         dict(manifest.get("timings") or {}),
         skipped=True,
     )
+def resolve_flight(
+    recipe: Recipe | str | Path, flight_id: str, out: str | Path | None = None
+) -> tuple[Flight, Path, VideoInfo]:
+    """A flight of a recipe with its video (a synthetic flight is rendered into the build cache).
+
+    Raises:
+        UsageError: No flight has this id.
+        InputError: The video is missing or unreadable.
+    """
+    from dtdata.errors import UsageError
+
+    if not isinstance(recipe, Recipe):
+        recipe = load_recipe(recipe)
+    try:
+        flight = recipe.flight(flight_id)
+    except KeyError:
+        known = ", ".join(f.id for f in recipe.flights)
+        raise UsageError(f"{recipe.path or 'recipe'}: no flight {flight_id!r}; expected one of: {known}") from None
+    folder = BuildFolder(out if out is not None else recipe.output, dataset=recipe.name)
+    if flight.synthetic is not None:
+        folder.ensure()
+    flight, video, _ = _resolve_video(flight, folder, _noop)
+    return flight, video, probe(video)
+
+
+def reference_image(flight: Flight, video: Path) -> np.ndarray:
+    """The flight's reference frame, BGR.
+
+    Raises:
+        InputError: The frame cannot be decoded.
+    """
+    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+    if ref is None:
+        raise InputError(
+            f"{video}: cannot decode reference frame {flight.reference_frame} of {flight.field_path}"
+        )
+    return ref[1]
+
+
+# -- one flight -------------------------------------------------------------------
 
 
 @dataclass
@@ -227,10 +267,7 @@ def _build_flight(
             f"{flight.field_path}.reference_frame: frame {flight.reference_frame} is past the end "
             f"of {video} ({info.num_frames} frames)"
         )
-    try:
-        cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    except CalibrationError as exc:
-        raise CalibrationError(f"{flight.field_path}.{exc}") from None
+    cal, cal_report = calibrate_flight(flight, (info.width, info.height))
     roi_mask = _roi_mask(flight, info)
 
     t0 = time.perf_counter()
@@ -253,7 +290,7 @@ def _build_flight(
 
     t0 = time.perf_counter()
     num_frames = len(transforms)
-    tracks = tracks_table(inputs, info.fps)
+    tracks = _add_geo(tracks_table(inputs, info.fps), flight)
     meta = tracks_meta_table(inputs, info.fps)
     timer.add("tables", t0)
     t0 = time.perf_counter()
@@ -265,6 +302,9 @@ def _build_flight(
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
+        frames = pd.DataFrame(transforms_table(transforms, info.fps, first))
+        pq.write_table(schema.to_arrow("frames", frames), staging / "frames.parquet")
+        _write_calibration(flight, video, cal, cal_report, staging)
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
@@ -275,6 +315,24 @@ def _build_flight(
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
+
+
+def _write_calibration(
+    flight: Flight, video: Path, cal: Calibration, report: dict[str, Any], folder: Path
+) -> None:
+    """calibration.json and calibration.png (reference frame, GCPs, residual arrows)."""
+    write_json_atomic(folder / "calibration.json", report)
+    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+    if ref is not None:
+        write_report_png(folder / "calibration.png", ref[1], report, cal, flight.roi)
+
+
+def _add_geo(tracks: pd.DataFrame, flight: Flight) -> pd.DataFrame:
+    """Latitude and longitude of every row when the GCPs were given as latitude/longitude."""
+    if flight.geo is None or not len(tracks):
+        return tracks
+    lat, lon = flight.geo.to_geo(tracks[["xCenter", "yCenter"]].to_numpy())
+    return tracks.assign(latitude=lat, longitude=lon)
 
 
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
@@ -342,7 +400,12 @@ def _register(
         ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
         if ref is None:
             raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
-        registrar = Registrar(ref[1], st.max_width_px, st.max_features, st.ransac_px)
+        mask = _roi_mask(flight, info) if st.features_in_roi else None
+        limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
+        registrar = Registrar(
+            ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+            reference_index=flight.reference_frame,
+        )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
     size = (info.width, info.height)
@@ -354,7 +417,27 @@ def _register(
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
     progress(flight.id, "register", len(transforms), total)
+    _check_registration(flight, video, transforms)
     return transforms, samples
+
+
+def _check_registration(flight: Flight, video: Path, transforms: list[FrameTransform]) -> None:
+    """Stop when most frames could not be registered: the tables would be mostly wrong."""
+    bad = [t.frame for t in transforms if not t.ok]
+    limit = flight.settings.stabilization.max_degraded_fraction
+    if transforms and len(bad) > limit * len(transforms):
+        shown = ", ".join(str(f) for f in bad[:8]) + (", ..." if len(bad) > 8 else "")
+        raise InputError(
+            f"{flight.field_path} ({flight.id}): {len(bad)} of {len(transforms)} frames of {video} "
+            f"cannot be registered to reference frame {flight.reference_frame} (frames {shown}); "
+            f"expected at most {limit:.0%}. Pick a sharper reference_frame, a roi with static "
+            "texture, or set stabilization.features_in_roi: false"
+        )
+    if bad:
+        log.warning(
+            "%s: %d of %d frames could not be registered and are flagged (first: frame %d)",
+            flight.id, len(bad), len(transforms), bad[0],
+        )
 
 
 def _warp(img: np.ndarray, t: FrameTransform, size: tuple[int, int]) -> np.ndarray:
@@ -629,8 +712,8 @@ def _recording_meta(
             "frameHeight": info.height,
             "numGcps": len(cal.pixels),
             "gcpRmse": cal.rmse_m,
-            "latOrigin": None,
-            "lonOrigin": None,
+            "latOrigin": None if flight.geo is None else flight.geo.lat0,
+            "lonOrigin": None if flight.geo is None else flight.geo.lon0,
             "numLanes": None,
             "medianPositionStd": None,
             "numDegradedFrames": int(sum(not t.ok for t in transforms)),
@@ -639,6 +722,12 @@ def _recording_meta(
         }
     )
     return pd.DataFrame([row])
+
+
+def _median_or_none(values: list[float]) -> float | None:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if len(v) else None
 
 
 def _sha256_file(path: Path) -> str:
@@ -680,7 +769,7 @@ def _manifest(
             "truth": None if truth is None else {"path": str(truth), "sha256": _sha256_file(truth)},
         },
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
-        "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES},
+        "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},
         "calibration": {
             "numGcps": int(len(cal.pixels)),
             "rmseM": cal.rmse_m,
@@ -692,6 +781,8 @@ def _manifest(
             "degradedFrames": degraded[:1000],
             "numDegraded": len(degraded),
             "medianErrorPx": float(np.median(errors)) if errors else None,
+            "medianCoverage": _median_or_none([t.coverage for t in transforms if t.ok]),
+            "keyframes": sorted({t.anchor for t in transforms if t.ok and t.anchor != flight.reference_frame and t.anchor >= 0}),
         },
         "timings": timings,
         "environment": {
