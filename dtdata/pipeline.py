@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import __version__, registry, schema
+from dtdata import __version__, schema
 from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import CalibrationError, InputError, SchemaError
@@ -169,7 +169,9 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     timer.add("background", t0)
 
     t0 = time.perf_counter()
-    tracked = _detect_and_track(flight, video, info, transforms, background, roi_mask, first, stop, progress)
+    tracked = _detect_and_track(
+        flight, video, info, transforms, background, roi_mask, first, stop, progress, to_ground=cal.to_ground
+    )
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
@@ -298,20 +300,22 @@ def _detect_and_track(
     first: int,
     stop: int,
     progress: Progress,
+    to_ground: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> TrackedBoxes:
     """Pass 2: detect in reference pixels, track, map boxes back to frame pixels."""
-    d, tr = flight.settings.detector, flight.settings.tracker
+    d = flight.settings.detector
     detector = MotionDetector(
         background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px, roi_mask
     )
-    tracker = registry.resolve("tracker", tr.name)(tr.iou_threshold, tr.max_age, tr.min_hits)
+    tracker = _make_tracker(flight, to_ground)
     size = (info.width, info.height)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
     for n, (i, img) in enumerate(iter_frames(video, first, first + total)):
         t = transforms[i - first]
-        dets = detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
-        rows.extend(tracker.update(dets))
+        ref_img = _warp(img, t, size)
+        dets = detector.detect(ref_img, i, _valid_mask(t, size))
+        rows.extend(tracker.update(dets, image=ref_img))
         if (n + 1) % 25 == 0:
             progress(flight.id, "detect+track", n + 1, total)
     progress(flight.id, "detect+track", total, total)
@@ -328,6 +332,14 @@ def _detect_and_track(
     return TrackedBoxes(
         frames[order], ids[order], boxes_ref[order], boxes_frame[order], np.array([r[3] for r in rows])[order]
     )
+
+
+def _make_tracker(flight: Flight, to_ground: Callable[[np.ndarray], np.ndarray] | None) -> Any:
+    """A fresh tracker (ids from 1) for this flight, from its recipe settings."""
+    from dtdata.track import make_tracker
+
+    tr = flight.settings.tracker
+    return make_tracker(tr.name, tr.params(), to_ground=to_ground)
 
 
 def _box_to_frame(box: np.ndarray, H: np.ndarray) -> np.ndarray:

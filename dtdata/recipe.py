@@ -61,13 +61,28 @@ class DetectorSettings:
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    """SORT tracker settings (see docs/recipe.md)."""
+    """Tracker name and parameters (see docs/recipe.md); each tracker uses its own."""
 
     name: str = "sort"
     iou_threshold: float = 0.1
     max_age: int = 10
     min_hits: int = 3
     min_track_frames: int = 10
+    gate_m: float | None = None
+    high_score: float = 0.5
+    low_score: float = 0.1
+    second_iou_threshold: float = 0.3
+    delta_t: int = 3
+    inertia: float = 0.2
+    appearance_weight: float = 0.5
+    max_appearance_distance: float = 0.3
+    feature_momentum: float = 0.9
+    reid_model: str | None = None
+
+    def params(self) -> dict[str, Any]:
+        """Keyword arguments for :func:`dtdata.track.make_tracker` (unset options left out)."""
+        skip = {"name", "min_track_frames"}
+        return {k: v for k, v in dataclasses.asdict(self).items() if k not in skip and v is not None}
 
 
 @dataclass(frozen=True)
@@ -424,7 +439,7 @@ def _flight_from(
         index=index,
         altitude=altitude,
         view=view,
-        settings=_settings_from(d, defaults),
+        settings=_tracker_checked(_settings_from(d, defaults), base_dir, where),
         video=(base_dir / d["video"]) if has_video else None,
         synthetic=synthetic,
         truth=(base_dir / d["truth"]) if "truth" in d else None,
@@ -435,6 +450,20 @@ def _flight_from(
         gcps=gcps,
         location=location,
     )
+
+
+def _tracker_checked(settings: Settings, base_dir: Path, where: str) -> Settings:
+    """Check the tracker name against the registry; resolve ``reid_model`` against the recipe folder."""
+    from dtdata.registry import available
+
+    tr = settings.tracker
+    names = available("tracker")
+    if tr.name not in names:
+        raise RecipeError(f"{where}.tracker.name: unknown tracker {tr.name!r}; available: {', '.join(names)}")
+    if tr.reid_model is not None and not Path(tr.reid_model).is_absolute():
+        tr = dataclasses.replace(tr, reid_model=str(base_dir / tr.reid_model))
+        settings = dataclasses.replace(settings, tracker=tr)
+    return settings
 
 
 def _sha256(raw: bytes) -> str:

@@ -27,6 +27,9 @@ PLUGINS: dict[str, dict[str, str]] = {
     },
     "tracker": {
         "sort": "dtdata.track.sort:SortTracker",
+        "bytetrack": "dtdata.track.bytetrack:ByteTracker",
+        "deepsort": "dtdata.track.deepsort:DeepSortTracker",
+        "ocsort": "dtdata.track.ocsort:OcSortTracker",
     },
     "exporter": {},
 }

@@ -119,7 +119,7 @@ def test_cvat_xml_and_mot_zip_read_the_same_tracks(tmp_path: Path) -> None:
         for f in range(20):
             x = 10 + 5 * (f + 1)
             xml.append(f'<box frame="{f}" outside="0" occluded="0" keyframe="1" xtl="{x}" ytl="{y}" xbr="{x + 40}" ybr="{y + 20}"/>')
-        xml.append(f'<box frame="20" outside="1" occluded="0" keyframe="1" xtl="0" ytl="0" xbr="1" ybr="1"/></track>')
+        xml.append('<box frame="20" outside="1" occluded="0" keyframe="1" xtl="0" ytl="0" xbr="1" ybr="1"/></track>')
     xml.append("</annotations>")
     (tmp_path / "a.xml").write_text("".join(xml))
     with zipfile.ZipFile(tmp_path / "b.zip", "w") as z:
