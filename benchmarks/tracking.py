@@ -157,7 +157,8 @@ def speed(args: argparse.Namespace) -> None:
         scene = _scene(n, args.frames)
         best: dict[str, float] = {}
         for _ in range(args.repeat):
-            ours = make_tracker("bytetrack", {"min_hits": 3, "max_age": 30})
+            # The same life cycle as the reference's defaults (30-frame buffer, 2 hits, 0.6 high score).
+            ours = make_tracker("bytetrack", {"min_hits": 2, "max_age": 30, "high_score": 0.6})
             t0 = time.perf_counter()
             for f, (b, s) in enumerate(scene):
                 ours.update(Detections(f, b, s, space="reference"))

@@ -10,8 +10,11 @@ gate``, where ``d2`` is the squared Mahalanobis distance of the detection
 to the track's Kalman prediction (centre and size) and ``gate`` is the 95 %
 chi-square bound for 4 degrees of freedom (9.49): pairs beyond that gate, or
 with a cosine distance above ``max_appearance_distance``, never match.
-Then the remaining tracks (tentative ones, and confirmed ones missed
-above) are matched to the remaining detections by IoU, as in SORT.
+Then the remaining tentative tracks, and confirmed ones that were seen in
+the previous frame, are matched to the remaining detections by IoU, as in
+SORT; a track lost for longer can only be found again by its appearance,
+so it is not handed to a different vehicle that appears where it was
+heading.
 
 Appearance comes from :class:`~dtdata.track.appearance.ColorTexture`
 (OpenCV colour and texture histograms) or from an ONNX re-id model named by
@@ -96,7 +99,10 @@ class DeepSortTracker(Tracker):
         feasible &= confirmed[:, None]
         r, c = assign(cost, feasible)
         matches = [(int(i), int(j)) for i, j in zip(r, c, strict=True)]
-        t_left = np.setdiff1d(np.arange(n), r)
+        # IoU pass: tentative tracks, and confirmed ones seen in the previous frame only;
+        # a track lost for longer must be found again by its appearance.
+        recent = np.array([not t.confirmed or t.misses == 0 for t in self.tracks])
+        t_left = np.setdiff1d(np.flatnonzero(recent), r)
         d_left = np.setdiff1d(np.arange(m), c)
         matches += self.iou_match(t_left, d_left, preds, dets.boxes, self.iou_threshold)
         return matches, np.ones(m, bool)
