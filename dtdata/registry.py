@@ -28,7 +28,13 @@ PLUGINS: dict[str, dict[str, str]] = {
     "tracker": {
         "sort": "dtdata.track.sort:SortTracker",
     },
-    "exporter": {},
+    "exporter": {
+        "highd": "dtdata.formats.highd:HighdExporter",
+        "ind": "dtdata.formats.ind:IndExporter",
+        "ngsim": "dtdata.formats.ngsim:NgsimExporter",
+        "mot": "dtdata.formats.mot:MotExporter",
+        "csv": "dtdata.formats.plain_csv:CsvExporter",
+    },
 }
 
 

@@ -73,8 +73,37 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
         "tracks.time differs from frame / frameRate, or recordingMeta.duration from numFrames / frameRate, "
         "by more than 1e-6 s",
     ),
+    (
+        "column-case",
+        "(warning) a column name matches the expected one only when case is ignored; it is read anyway",
+    ),
+    (
+        "schema-version",
+        "a table or manifest was written with a newer schema version than this dtdata reads",
+    ),
+    ("sentinel", "a value that the format reserves for \"none\" appears where a real value is required"),
+    ("unknown-neighbour", "a neighbour id (preceding, following, ...) names no vehicle present in that frame"),
+    (
+        "neighbour-mismatch",
+        "vehicle A has B as preceding vehicle but B does not have A as following vehicle in that frame, "
+        "or the other way round",
+    ),
+    ("size-mismatch", "a vehicle's size differs between tracks and tracksMeta, or along its track"),
+    (
+        "speed-mismatch",
+        "a track's stated speed disagrees with the derivative of its positions (median difference over "
+        "1 m/s and 10 %): wrong units, columns or frame rate",
+    ),
+    ("implausible-acceleration", "(warning) an acceleration beyond 9 m/s^2 in magnitude"),
+    ("implausible-jerk", "(warning) a jerk (change of acceleration) beyond 15 m/s^3 in magnitude"),
+    ("overlap", "(warning) two vehicles' footprints overlap in a frame; one failure per pair of tracks"),
 )
 """Every reason code a :class:`Failure` can carry, with what it means."""
+
+WARNING_RULES: frozenset[str] = frozenset(
+    {"column-case", "implausible-acceleration", "implausible-jerk", "overlap"}
+)
+"""Reason codes that are warnings: reported, but a report with only these is ok."""
 
 RULES: tuple[str, ...] = tuple(code for code, _ in RULE_DESCRIPTIONS)
 """Every reason code a :class:`Failure` can carry."""

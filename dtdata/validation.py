@@ -38,6 +38,7 @@ from dtdata.schema import (
     RULES,
     TABLES,
     TIME_TOLERANCE_S,
+    WARNING_RULES,
     Column,
     _accepts,
     _check_table_name,
@@ -75,10 +76,16 @@ class Failure:
     rule: str
     message: str
 
+    @property
+    def severity(self) -> str:
+        """``"warning"`` for the rules in :data:`dtdata.schema.WARNING_RULES`, else ``"error"``."""
+        return "warning" if self.rule in WARNING_RULES else "error"
+
     def __str__(self) -> str:
         column = "-" if self.column is None else self.column
         row = "-" if self.row is None else str(self.row)
-        return f"{self.table} {column} {row} {self.rule}: {self.message}"
+        tag = " (warning)" if self.severity == "warning" else ""
+        return f"{self.table} {column} {row} {self.rule}{tag}: {self.message}"
 
 
 _Key = tuple[str, str | None, str]
@@ -109,8 +116,14 @@ class Report:
 
     @property
     def ok(self) -> bool:
-        """True when nothing failed."""
-        return not self._failures and not self._omitted
+        """True when nothing failed, or only warnings (:data:`dtdata.schema.WARNING_RULES`)."""
+        return self.errors == 0
+
+    @property
+    def errors(self) -> int:
+        """Number of failures that are errors (not warnings), listed and omitted."""
+        listed = sum(f.rule not in WARNING_RULES for f in self._failures)
+        return listed + sum(n for (_, _, r), n in self._omitted.items() if r not in WARNING_RULES)
 
     @property
     def failures(self) -> list[Failure]:
@@ -204,8 +217,12 @@ class Report:
 
     def summary(self) -> str:
         """One line: how many failures of which rules, or that all is well."""
-        if self.ok:
+        if not self._failures and not self._omitted:
             return "OK: no failures"
+        if self.ok:
+            return f"OK: no errors, {self.count} warning(s): " + ", ".join(
+                f"{rule} {n}" for rule, n in self.by_rule().items()
+            )
         tables = {f.table for f in self._failures} | {t for t, _, _ in self._omitted}
         rules = ", ".join(f"{rule} {n}" for rule, n in self.by_rule().items())
         return f"FAILED: {self.count} failure(s) in {len(tables)} table(s): {rules}"
@@ -240,7 +257,8 @@ class Report:
             "ok": self.ok,
             "count": self.count,
             "by_rule": self.by_rule(),
-            "failures": [asdict(f) for f in self._failures],
+            "errors": self.errors,
+            "failures": [asdict(f) | {"severity": f.severity} for f in self._failures],
             "omitted": [
                 {"table": t, "column": c, "rule": r, "count": n}
                 for (t, c, r), n in self._omitted.items()
