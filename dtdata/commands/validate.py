@@ -1,4 +1,4 @@
-"""`dtdata validate`: check recordings against the schemas."""
+"""`dtdata validate`: check dtdata builds and highD, inD or NGSIM drops."""
 
 from __future__ import annotations
 
@@ -10,24 +10,43 @@ import click
 
 from dtdata.commands._common import handle_errors
 
+FORMATS = ("dtdata", "highd", "ind", "ngsim")
+
 
 @click.command()
 @click.argument("path", type=click.Path(exists=True, path_type=Path))
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the report as JSON.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default="dtdata",
+    show_default=True,
+    help="Layout of PATH: a dtdata build, or a highD, inD or NGSIM folder (see docs/validation.md).",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False, allow_dash=True, path_type=Path),
+    help="Also write the report as JSON to this file; '-' prints JSON instead of text.",
+)
 @click.option("--limit", type=click.IntRange(min=1), default=200, show_default=True, help="Most failures printed.")
 @click.pass_context
 @handle_errors
-def validate(ctx: click.Context, path: Path, json_out: Path | None, limit: int) -> None:
-    """Check a recording or dataset folder against dtdata's schemas.
+def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, limit: int) -> None:
+    """Check a recording, a build or a third-party drop.
 
-    Prints every failure (table, column, row, rule); exits 0 when all
-    checks hold and 1 otherwise.
+    Prints every failure (file or table, column, row, reason code) and
+    exits 1 when any error is found; warnings alone exit 0.
     """
-    from dtdata.validation import validate_path
+    from dtdata.drops import validate_drop
 
-    report = validate_path(path)
+    report = validate_drop(path, fmt)
     if json_out is not None:
-        json_out.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+        text = json.dumps(report.to_dict(), indent=2) + "\n"
+        if str(json_out) == "-":
+            click.echo(text, nl=False)
+            sys.exit(0 if report.ok else 1)
+        json_out.write_text(text)
     if not ctx.obj["quiet"] or not report.ok:
         click.echo(report.to_text(limit=limit))
     sys.exit(0 if report.ok else 1)

@@ -1,0 +1,242 @@
+"""Physical plausibility and neighbour consistency of trajectories, whatever their format.
+
+The checks work on a *canonical* frame that every format's validator builds
+from its own columns (SI units, any right-handed or image-like metric frame):
+
+========== ======== ===============================================
+column     unit     meaning
+========== ======== ===============================================
+row        -        0-based row in the file or table reported
+trackId    -        vehicle id
+frame      -        frame number (for per-frame comparisons)
+time       s        time of the row
+x, y       m        footprint centre
+speed      m/s      stated speed (NaN: not checked)
+ax, ay     m/s²     stated acceleration (NaN: not checked)
+length     m        footprint length along the heading (NaN: unknown)
+width      m        footprint width (NaN: unknown)
+heading    rad      footprint direction (NaN: 0, axis-aligned)
+========== ======== ===============================================
+
+Example:
+    >>> import pandas as pd
+    >>> from dtdata.validation import Report
+    >>> c = pd.DataFrame({"row": [0, 1, 2], "trackId": 1, "frame": [0, 1, 2], "time": [0, .1, .2],
+    ...                   "x": [0, 1, 2.0], "y": 0.0, "speed": 10.0})
+    >>> r = Report(); check_motion(r, "t.csv", c, speed_column="v"); r.ok
+    True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from dtdata.validation import Report
+
+__all__ = [
+    "check_motion",
+    "check_overlaps",
+    "check_neighbours",
+    "MAX_ACCELERATION",
+    "MAX_JERK",
+    "SPEED_TOLERANCE",
+]
+
+#: Largest plausible acceleration magnitude of a road vehicle, m/s².
+MAX_ACCELERATION = 9.0
+#: Largest plausible jerk magnitude, m/s³.
+MAX_JERK = 15.0
+#: A track's speed disagrees with its positions when the median difference
+#: exceeds this many m/s and this fraction of its median speed.
+SPEED_TOLERANCE = (1.0, 0.10)
+#: Footprints are shrunk by this margin (m, each side) before testing overlap.
+OVERLAP_MARGIN = 0.05
+_MIN_STEPS = 4
+
+
+def _id(value: object) -> str:
+    """An id for messages: 3.0 -> '3'."""
+    try:
+        f = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return str(value)
+    return str(int(f)) if f.is_integer() else str(f)
+
+
+def check_motion(
+    report: Report,
+    table: str,
+    c: pd.DataFrame,
+    *,
+    speed_column: str | None = None,
+    acceleration_column: str | None = None,
+) -> None:
+    """Speed against the derivative of position; acceleration and jerk bounds.
+
+    Adds ``speed-mismatch`` (one per track, at its first row),
+    ``implausible-acceleration`` and ``implausible-jerk`` (per row).
+    """
+    c = c.sort_values(["trackId", "time"], kind="stable")
+    tid = c["trackId"].to_numpy()
+    same = np.r_[False, tid[1:] == tid[:-1]]
+    t = c["time"].to_numpy(float)
+    dt = np.r_[np.nan, np.diff(t)]
+    step = same & (dt > 0)
+    rows = c["row"].to_numpy()
+    if speed_column is not None and "speed" in c:
+        x, y, s = (c[k].to_numpy(float) for k in ("x", "y", "speed"))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            derived = np.hypot(np.r_[np.nan, np.diff(x)], np.r_[np.nan, np.diff(y)]) / dt
+        stated = (s + np.r_[np.nan, s[:-1]]) / 2
+        ok = step & np.isfinite(derived) & np.isfinite(stated)
+        frame = pd.DataFrame({"tid": tid[ok], "diff": np.abs(derived - stated)[ok], "s": stated[ok]})
+        stats = frame.groupby("tid").agg(diff=("diff", "median"), s=("s", "median"), n=("diff", "size"))
+        abs_tol, rel_tol = SPEED_TOLERANCE
+        bad = stats[(stats.n >= _MIN_STEPS) & (stats["diff"] > abs_tol) & (stats["diff"] > rel_tol * stats.s)]
+        first = pd.Series(rows, index=tid).groupby(level=0).min()
+        b_id, b_diff, b_s = bad.index.to_numpy(), bad["diff"].to_numpy(), bad.s.to_numpy()
+        report.add_rows(
+            table,
+            speed_column,
+            "speed-mismatch",
+            first.reindex(b_id).to_numpy(),
+            lambda i: (
+                f"track {_id(b_id[i])}: stated speed differs from the derivative of its positions by "
+                f"{b_diff[i]:.2f} m/s (median; median stated speed {b_s[i]:.2f} m/s): check units, "
+                "columns and frame rate"
+            ),
+        )
+    if acceleration_column is not None and "ax" in c:
+        ax = c["ax"].to_numpy(float)
+        ay = c["ay"].to_numpy(float) if "ay" in c else np.zeros(len(c))
+        mag = np.hypot(ax, np.nan_to_num(ay))
+        hit = np.flatnonzero(np.isfinite(mag) & (mag > MAX_ACCELERATION))
+        report.add_rows(
+            table,
+            acceleration_column,
+            "implausible-acceleration",
+            rows[hit],
+            lambda i: f"track {_id(tid[hit[i]])}: acceleration {mag[hit[i]]:.2f} m/s^2 exceeds {MAX_ACCELERATION:g}",
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            jerk = np.hypot(np.r_[np.nan, np.diff(ax)], np.r_[np.nan, np.diff(np.nan_to_num(ay))]) / dt
+        hit2 = np.flatnonzero(step & np.isfinite(jerk) & (jerk > MAX_JERK))
+        report.add_rows(
+            table,
+            acceleration_column,
+            "implausible-jerk",
+            rows[hit2],
+            lambda i: f"track {_id(tid[hit2[i]])}: jerk {jerk[hit2[i]]:.1f} m/s^3 exceeds {MAX_JERK:g}",
+        )
+
+
+def _rect_pairs(p: np.ndarray, half: np.ndarray, h: np.ndarray) -> list[tuple[int, int]]:
+    """Index pairs (i < j) of oriented rectangles that overlap (separating axis test)."""
+    n = len(p)
+    if n < 2:
+        return []
+    i, j = np.triu_indices(n, 1)
+    reach = np.hypot(half[:, 0], half[:, 1])
+    near = np.hypot(*(p[j] - p[i]).T) < reach[i] + reach[j]
+    i, j = i[near], j[near]
+    if i.size == 0:
+        return []
+    u = np.stack([np.cos(h), np.sin(h)], 1)
+    v = np.stack([-np.sin(h), np.cos(h)], 1)
+    d = p[j] - p[i]
+    overlap = np.ones(i.size, dtype=bool)
+    for axis in (u[i], v[i], u[j], v[j]):
+
+        def radius(k: np.ndarray, a: np.ndarray = axis) -> np.ndarray:
+            return half[k, 0] * np.abs((u[k] * a).sum(1)) + half[k, 1] * np.abs((v[k] * a).sum(1))
+
+        overlap &= np.abs((d * axis).sum(1)) < radius(i) + radius(j)
+    return list(zip(i[overlap].tolist(), j[overlap].tolist(), strict=True))
+
+
+def check_overlaps(report: Report, table: str, c: pd.DataFrame, column: str | None = None) -> None:
+    """Footprints that overlap in a frame: one ``overlap`` warning per pair of tracks, at the first frame."""
+    need = {"frame", "x", "y", "length", "width"}
+    if not need <= set(c.columns):
+        return
+    c = c[np.isfinite(c["length"]) & np.isfinite(c["width"]) & (c["length"] > 0) & (c["width"] > 0)]
+    seen: set[tuple[int, int]] = set()
+    found: list[tuple[int, int, int, int]] = []
+    heading = c["heading"] if "heading" in c else pd.Series(0.0, index=c.index)
+    c = c.assign(heading=np.nan_to_num(heading.to_numpy(float)))
+    for frame, g in c.groupby("frame", sort=True):
+        p = g[["x", "y"]].to_numpy(float)
+        half = np.clip(g[["length", "width"]].to_numpy(float) / 2 - OVERLAP_MARGIN, 0, None)
+        ids, rows = g["trackId"].to_numpy(), g["row"].to_numpy()
+        for a, b in _rect_pairs(p, half, g["heading"].to_numpy(float)):
+            key = (min(ids[a], ids[b]), max(ids[a], ids[b]))
+            if key not in seen:
+                seen.add(key)
+                found.append((int(rows[a]), int(key[0]), int(key[1]), int(frame)))
+    report.add_rows(
+        table,
+        column,
+        "overlap",
+        np.array([f[0] for f in found], dtype=np.int64),
+        lambda i: f"tracks {found[i][1]} and {found[i][2]} overlap, first in frame {found[i][3]}",
+    )
+
+
+def check_neighbours(
+    report: Report,
+    table: str,
+    c: pd.DataFrame,
+    columns: dict[str, str],
+) -> None:
+    """Neighbour ids that name no vehicle in that frame, and preceding/following that disagree.
+
+    Args:
+        c: Canonical frame with ``row``, ``trackId``, ``frame`` and one column
+            per neighbour kind (NaN = none): ``preceding``, ``following``, and
+            any of ``leftPreceding`` ... ``rightFollowing``.
+        columns: Canonical neighbour column -> the column name to report.
+    """
+    present = set(zip(c["trackId"].to_numpy().tolist(), c["frame"].to_numpy().tolist(), strict=True))
+    rows, frames, ids = c["row"].to_numpy(), c["frame"].to_numpy(), c["trackId"].to_numpy()
+    for kind, name in columns.items():
+        if kind not in c:
+            continue
+        other = c[kind].to_numpy(float)
+        has = np.flatnonzero(np.isfinite(other))
+        missing = np.array(
+            [k for k in has if (int(other[k]), frames[k]) not in present], dtype=np.int64
+        )
+        report.add_rows(
+            table,
+            name,
+            "unknown-neighbour",
+            rows[missing] if missing.size else missing,
+            lambda i, m=missing, o=other, name=name: (
+                f"track {_id(ids[m[i]])} frame {_id(frames[m[i]])}: {name} = {int(o[m[i]])} is not present in that frame"
+            ),
+        )
+    if "preceding" not in c or "following" not in c:
+        return
+    index = pd.Series(np.arange(len(c)), index=pd.MultiIndex.from_arrays([ids, frames]))
+    for kind, back in (("preceding", "following"), ("following", "preceding")):
+        other = c[kind].to_numpy(float)
+        has = np.flatnonzero(np.isfinite(other))
+        if has.size == 0:
+            continue
+        pos = index.reindex(pd.MultiIndex.from_arrays([other[has].astype(int), frames[has]])).to_numpy()
+        known = np.isfinite(pos)
+        reverse = np.full(has.size, np.nan)
+        reverse[known] = c[back].to_numpy(float)[pos[known].astype(int)]
+        bad = has[known & (reverse != ids[has])]
+        rev = reverse[known & (reverse != ids[has])]
+        report.add_rows(
+            table,
+            columns.get(kind),
+            "neighbour-mismatch",
+            rows[bad],
+            lambda i, bad=bad, rev=rev, kind=kind, back=back, other=other: (
+                f"track {_id(ids[bad[i]])} frame {_id(frames[bad[i]])}: {kind} vehicle {int(other[bad[i]])} has "
+                f"{back} = {'none' if np.isnan(rev[i]) else int(rev[i])}, not {_id(ids[bad[i]])}"
+            ),
+        )

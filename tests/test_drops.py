@@ -1,0 +1,222 @@
+"""`dtdata validate --format ...`: drops checked column by column, across tables and physically."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+from dtdata.cli import main
+from dtdata.drops import validate_drop
+from dtdata.formats._common import export_build
+from dtdata.formats.highd import HighdExporter
+from dtdata.formats.ind import IndExporter
+from dtdata.formats.ngsim import NgsimExporter
+from tests.conftest import SHARED_DATA
+from tests.tables_factory import make_build
+
+HIGHD_FIXTURE = SHARED_DATA / "highd_fixture"
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("drops")
+    build = make_build(root / "build")
+    out = {"dtdata": build}
+    for fmt in ("highd", "ind", "ngsim"):
+        export_build(build, fmt, root / fmt)
+        out[fmt] = root / fmt
+    return out
+
+
+def _copy(src: Path, dest: Path) -> Path:
+    shutil.copytree(src, dest)
+    return dest
+
+
+def _rules(report) -> dict[str, int]:
+    return report.by_rule()
+
+
+def _cli(*args: str):
+    return CliRunner().invoke(main, ["validate", *args])
+
+
+def test_highd_fixture_truncation_is_reported_not_a_crash(tmp_path: Path) -> None:
+    if not HIGHD_FIXTURE.is_dir():
+        pytest.skip(f"highD fixture not found at {HIGHD_FIXTURE}")
+    res = _cli("--format", "highd", str(HIGHD_FIXTURE), "--json", str(tmp_path / "r.json"))
+    assert res.exit_code == 1, res.output
+    assert "Traceback" not in res.output
+    report = json.loads((tmp_path / "r.json").read_text())
+    rules = report["by_rule"]
+    # The real header is read: tracks and tracksMeta have every highD column.
+    missing = {f["column"] for f in report["failures"] if f["rule"] == "missing-column"}
+    assert missing and all(f["table"] == "01_recordingMeta.csv" for f in report["failures"] if f["rule"] == "missing-column")
+    assert "numFrames" not in missing and "xVelocity" not in missing
+    # Truncation: numFrames and finalFrame disagree with the rows present.
+    counts = [f for f in report["failures"] if f["rule"] == "count-mismatch"]
+    assert {(f["table"], f["column"], f["row"]) for f in counts} == {
+        ("01_tracksMeta.csv", "numFrames", 0), ("01_tracksMeta.csv", "numFrames", 1)
+    }  # fmt: skip
+    assert "numFrames = 33 but 01_tracks.csv has 2" in counts[0]["message"]
+    assert rules["frame-range"] >= 2 and rules["unknown-neighbour"] >= 1
+    assert all(f["severity"] == "error" for f in report["failures"])
+
+
+@pytest.mark.parametrize("fmt", ["dtdata", "highd", "ind", "ngsim"])
+def test_export_validate_reimport_round_trip(exports: dict[str, Path], fmt: str) -> None:
+    res = _cli("--format", fmt, str(exports[fmt]))
+    assert res.exit_code == 0, res.output
+    assert "OK" in res.output
+    if fmt != "dtdata":
+        reader = {"highd": HighdExporter, "ind": IndExporter, "ngsim": NgsimExporter}[fmt]()
+        back = reader.read(exports[fmt])[0]
+        assert sorted(back.tracksMeta.trackId) == [1, 2, 3, 4]
+
+
+def test_highd_missing_file_and_column(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    (d / "01_tracksMeta.csv").unlink()
+    tr = pd.read_csv(d / "01_tracks.csv").drop(columns=["xVelocity"])
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    report = validate_drop(d, "highd")
+    found = {(f.table, f.column, f.rule) for f in report.failures}
+    assert ("01_tracksMeta.csv", None, "missing-table") in found
+    assert ("01_tracks.csv", "xVelocity", "missing-column") in found
+    res = _cli("--format", "highd", str(d))
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "01_tracksMeta.csv - - missing-table" in res.output
+
+
+def test_non_numeric_cell_names_file_row_and_column(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    lines = (d / "01_tracks.csv").read_text().splitlines()
+    cells = lines[6].split(",")
+    cells[2] = "12,5m".replace(",", ";")
+    lines[6] = ",".join(cells)
+    (d / "01_tracks.csv").write_text("\n".join(lines) + "\n")
+    report = validate_drop(d, "highd")
+    bad = [f for f in report.failures if f.rule == "type"]
+    assert [(f.table, f.column, f.row) for f in bad] == [("01_tracks.csv", "x", 5)]
+    assert "'12;5m' (line 7)" in bad[0].message
+
+
+def test_ngsim_mixed_column_case_is_a_warning(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["ngsim"], tmp_path / "ng")
+    path = d / "01_trajectories.csv"
+    text = path.read_text()
+    path.write_text(text.replace("Vehicle_ID", "Vehicle_Id", 1).replace("v_length", "V_Length", 1))
+    report = validate_drop(d, "ngsim")
+    warned = {(f.table, f.column) for f in report.failures if f.rule == "column-case"}
+    assert warned == {("01_trajectories.csv", "Vehicle_Id"), ("01_trajectories.csv", "V_Length")}
+    assert report.ok, report.to_text()
+    res = _cli("--format", "ngsim", str(d))
+    assert res.exit_code == 0 and "column-case (warning)" in res.output
+
+
+def test_newer_schema_build_is_a_finding(tmp_path: Path) -> None:
+    b = make_build(tmp_path / "b")
+    path = b / "rec1" / "tracks.parquet"
+    t = pq.read_table(path)
+    meta = dict(t.schema.metadata) | {b"dtdata.schema_version": b"2.0.0"}
+    pq.write_table(t.replace_schema_metadata(meta), path)
+    res = _cli(str(b), "--json", "-")
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    report = json.loads(res.output)
+    (f,) = [f for f in report["failures"] if f["rule"] == "schema-version"]
+    assert f["table"] == "rec1/tracks.parquet" and "2.0.0 is newer" in f["message"]
+
+
+def test_speed_in_wrong_units_is_a_speed_mismatch(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[tr.id == 3, "xVelocity"] *= 3.6  # km/h written as m/s
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    report = validate_drop(d, "highd")
+    mism = [f for f in report.failures if f.rule == "speed-mismatch"]
+    assert [f.message.split(":")[0] for f in mism] == ["track 3"]
+    assert not report.ok
+
+
+def test_spikes_and_overlaps_are_warnings(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[(tr.id == 1) & (tr.frame == 20), "xAcceleration"] = 14.0
+    # Vehicle 2 driven into vehicle 1 for its last frames (same lane, 1 m behind its centre).
+    on = (tr.id == 2) & (tr.frame >= 45)
+    lead = tr[(tr.id == 1) & (tr.frame >= 45)]
+    tr.loc[on, "x"] = lead.x.to_numpy() - 1.0
+    tr.loc[on, "xVelocity"] = lead.xVelocity.to_numpy()
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    report = validate_drop(d, "highd")
+    rules = _rules(report)
+    assert rules.get("implausible-acceleration") == 1
+    assert rules.get("implausible-jerk", 0) >= 1
+    (ov,) = [f for f in report.failures if f.rule == "overlap"]
+    assert "tracks 1 and 2 overlap, first in frame 45" in ov.message
+    assert {f.severity for f in report.failures if f.rule in ("overlap", "implausible-jerk")} == {"warning"}
+
+
+def test_neighbours_and_sentinels_that_disagree(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[(tr.id == 1) & (tr.frame == 5), "followingId"] = 0  # 2 still names 1 as preceding
+    tr.loc[(tr.id == 3) & (tr.frame == 8), "dhw"] = 12.0  # 3 has no preceding vehicle
+    tr.loc[(tr.id == 4) & (tr.frame == 30), "precedingId"] = 9  # no vehicle 9
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    report = validate_drop(d, "highd")
+    got = {(f.column, f.rule) for f in report.failures}
+    assert ("precedingId", "neighbour-mismatch") in got
+    assert ("dhw", "sentinel") in got
+    assert ("precedingId", "unknown-neighbour") in got
+    messages = [f.message for f in report.failures if f.rule == "neighbour-mismatch"]
+    assert "track 2 frame 5: preceding vehicle 1 has following = none, not 2" in messages
+    assert "track 3 frame 30: following vehicle 4 has preceding = 9, not 3" in messages
+
+
+def test_ind_lifetime_and_counts(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["ind"], tmp_path / "ind")
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[3, "trackLifetime"] = 99
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    rm = pd.read_csv(d / "01_recordingMeta.csv")
+    rm.loc[0, "numTracks"] = 7
+    rm.to_csv(d / "01_recordingMeta.csv", index=False)
+    report = validate_drop(d, "ind")
+    got = {(f.table, f.column, f.row, f.rule) for f in report.failures}
+    assert ("01_tracks.csv", "trackLifetime", 3, "frame-range") in got
+    assert ("01_recordingMeta.csv", "numTracks", 0, "count-mismatch") in got
+
+
+def test_dtdata_neighbour_mismatch(tmp_path: Path) -> None:
+    b = make_build(tmp_path / "b")
+    path = b / "rec1" / "tracks.parquet"
+    t = pq.read_table(path).to_pandas()
+    t.loc[(t.trackId == 3) & (t.frame == 20), "followingId"] = 1
+    from dtdata import schema
+
+    pq.write_table(schema.to_arrow("tracks", t).replace_schema_metadata(pq.read_schema(path).metadata), path)
+    report = validate_drop(b, "dtdata")
+    assert [f.table for f in report.failures if f.rule == "neighbour-mismatch"] == ["rec1/tracks"] * 2
+
+
+def test_unknown_format_and_empty_folder(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown format"):
+        validate_drop(tmp_path, "visdrone")
+    res = _cli("--format", "ngsim", str(tmp_path))
+    assert res.exit_code == 1 and "missing-table" in res.output
+
+
+def test_unreadable_parquet_is_a_finding(tmp_path: Path) -> None:
+    b = make_build(tmp_path / "b")
+    (b / "rec1" / "tracksMeta.parquet").write_bytes(b"not parquet")
+    report = validate_drop(b, "dtdata")
+    assert ("rec1/tracksMeta", "unreadable") in {(f.table, f.rule) for f in report.failures}
+    assert isinstance(pa.__version__, str)
