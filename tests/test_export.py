@@ -18,7 +18,7 @@ from dtdata.formats._common import FEET, export_build, read_build
 from dtdata.formats.plain_csv import CsvExporter
 from dtdata.registry import resolve
 from tests.conftest import SHARED_DATA
-from tests.tables_factory import make_build
+from tests.tables_factory import FPS, make_build
 
 HIGHD_FIXTURE = SHARED_DATA / "highd_fixture" / "highD-dataset-v1.0" / "data"
 
@@ -273,3 +273,22 @@ def test_real_build_exports_to_every_format(tmp_path: Path) -> None:
         assert export_build(b, fmt, tmp_path / fmt)
     tr = pd.read_csv(tmp_path / "highd" / "01_tracks.csv")
     assert (tr[list(highd.NEIGHBOURS) + ["laneId", "dhw"]] == 0).all().all()
+
+
+def test_highd_highway_image_is_the_first_video_frame(tmp_path: Path) -> None:
+    import cv2
+
+    from dtdata.synth.encode import VideoWriter
+
+    b = make_build(tmp_path / "b")
+    video = tmp_path / "clip.mp4"
+    with VideoWriter(video, (64, 48), FPS) as vw:
+        for level in (40, 200):
+            vw.write(np.full((48, 64, 3), level, np.uint8))
+    manifest = json.loads((b / "rec1" / "manifest.json").read_text())
+    manifest["inputs"] = {"video": {"path": "clip.mp4"}}  # relative to where the build ran
+    (b / "rec1" / "manifest.json").write_text(json.dumps(manifest))
+    files = export_build(b, "highd", tmp_path / "hd")
+    assert "01_highway.png" in [f.name for f in files]
+    img = cv2.imread(str(tmp_path / "hd" / "01_highway.png"))
+    assert img.shape == (48, 64, 3) and abs(float(img.mean()) - 40) < 5

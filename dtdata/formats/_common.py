@@ -165,6 +165,48 @@ def read_build(path: str | Path) -> list[Recording]:
     return out
 
 
+def _video_path(rec: Recording) -> Path | None:
+    """The recording's source video from its manifest, tried as given and next to the build."""
+    video = ((rec.manifest or {}).get("inputs") or {}).get("video") or {}
+    text = video.get("path") if isinstance(video, dict) else None
+    if not isinstance(text, str):
+        return None
+    given = Path(text)
+    tries = [given]
+    if not given.is_absolute() and rec.folder is not None:
+        # The path is relative to where the build ran: try the folders above the build.
+        tries += [base / given for base in rec.folder.resolve().parents]
+    return next((p for p in tries if p.is_file()), None)
+
+
+def reference_image(rec: Recording) -> np.ndarray | None:
+    """A picture of the site: ``reference.png`` in the recording folder, else the video's first frame.
+
+    The first frame of the recording is decoded from the source video named
+    in ``manifest.json`` (``videoStart`` into the file). Returns a BGR image,
+    or None when neither is available.
+    """
+    import cv2
+
+    if rec.folder is not None and (rec.folder / "reference.png").is_file():
+        img = cv2.imread(str(rec.folder / "reference.png"), cv2.IMREAD_COLOR)
+        if img is not None:
+            return img
+    video = _video_path(rec)
+    if video is None:
+        return None
+    from dtdata.video import iter_frames
+
+    r = rec.recordingMeta.iloc[0]
+    start = int(round(float(r.get("videoStart") or 0.0) * float(r["frameRate"])))
+    try:
+        for _, frame in iter_frames(video, start, start + 1):
+            return frame
+    except InputError:
+        return None
+    return None
+
+
 def empty_tracks(n: int) -> dict[str, Any]:
     """Columns of a dtdata tracks table of ``n`` rows, all missing (NaN/None)."""
     return {c.name: np.full(n, np.nan) for c in columns("tracks")}

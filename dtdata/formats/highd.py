@@ -13,6 +13,9 @@ Conversion rules (see ``docs/exports.md``):
 - Missing values: 0 in tracks (neighbour ids, ``laneId``, ``dhw``, ``thw``,
   ``ttc``, ``precedingXVelocity``), -1 for ``minDHW``, ``minTHW``,
   ``minTTC`` and ``speedLimit``.
+- ``NN_highway.png`` is the site's picture when one is at hand:
+  ``reference.png`` in the recording folder, else the recording's first
+  frame decoded from the source video named in ``manifest.json``.
 
 Example:
     >>> from dtdata.formats._common import export_build
@@ -22,15 +25,15 @@ Example:
 from __future__ import annotations
 
 import re
-import shutil
 from collections.abc import Sequence
 from datetime import date as Date  # noqa: N812
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 
-from dtdata.errors import InputError
+from dtdata.errors import InputError, OutputError
 from dtdata.formats._common import (
     EXPORT_MARKER,
     Exporter,
@@ -38,6 +41,7 @@ from dtdata.formats._common import (
     nullable_ids,
     ordered,
     read_export,
+    reference_image,
     sentinel,
     unsentinel,
     wrap_heading,
@@ -203,18 +207,6 @@ def _recording_meta(rec: Recording, number: int) -> pd.DataFrame:
     )
 
 
-def _reference_image(rec: Recording) -> Path | None:
-    """A reference picture of the site named in the manifest, if it exists."""
-    if rec.folder is not None and (rec.folder / "reference.png").is_file():
-        return rec.folder / "reference.png"
-    manifest = rec.manifest or {}
-    for key in ("referenceImage", "reference_image"):
-        value = manifest.get(key)
-        if isinstance(value, str) and Path(value).is_file():
-            return Path(value)
-    return None
-
-
 class HighdExporter(Exporter):
     """highD: ``NN_tracks.csv``, ``NN_tracksMeta.csv``, ``NN_recordingMeta.csv`` (+ ``NN_highway.png``)."""
 
@@ -236,10 +228,11 @@ class HighdExporter(Exporter):
                 path = folder / f"{prefix}_{table}.csv"
                 write_csv(df, path, _FLOAT)
                 written.append(path)
-            image = _reference_image(rec)
+            image = reference_image(rec)
             if image is not None:
                 target = folder / f"{prefix}_highway.png"
-                shutil.copyfile(image, target)
+                if not cv2.imwrite(str(target), image):
+                    raise OutputError(f"{target}: cannot write the reference image")
                 written.append(target)
             r = rec.recordingMeta.iloc[0]
             index.append(
