@@ -125,7 +125,7 @@ HIGHD: dict[str, list[Spec]] = {
     "recordingMeta": [
         Spec("id", "integer", minimum=1),
         Spec("frameRate", unit="Hz", minimum=0, exclusive_minimum=True),
-        Spec("locationId", "string"),
+        Spec("locationId", "string", nullable=True),
         Spec("speedLimit", unit="m/s", minimum=0, sentinels=(-1,)),
         Spec("month", "string", nullable=True),
         Spec("weekDay", "string", allowed=_DAYS, nullable=True),
@@ -173,7 +173,7 @@ IND: dict[str, list[Spec]] = {
     ],
     "recordingMeta": [
         Spec("recordingId", "integer", minimum=0),
-        Spec("locationId", "string"),
+        Spec("locationId", "string", nullable=True),
         Spec("frameRate", unit="Hz", minimum=0, exclusive_minimum=True),
         Spec("speedLimit", unit="m/s", minimum=0, sentinels=(-1,)),
         Spec("weekday", "string", nullable=True),

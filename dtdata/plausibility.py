@@ -131,17 +131,10 @@ def check_motion(
         )
 
 
-def _rect_pairs(p: np.ndarray, half: np.ndarray, h: np.ndarray) -> list[tuple[int, int]]:
-    """Index pairs (i < j) of oriented rectangles that overlap (separating axis test)."""
-    n = len(p)
-    if n < 2:
-        return []
-    i, j = np.triu_indices(n, 1)
-    reach = np.hypot(half[:, 0], half[:, 1])
-    near = np.hypot(*(p[j] - p[i]).T) < reach[i] + reach[j]
-    i, j = i[near], j[near]
-    if i.size == 0:
-        return []
+def _overlapping(
+    p: np.ndarray, half: np.ndarray, h: np.ndarray, i: np.ndarray, j: np.ndarray
+) -> np.ndarray:
+    """Which rectangle pairs (i[k], j[k]) overlap (separating axis test), vectorised."""
     u = np.stack([np.cos(h), np.sin(h)], 1)
     v = np.stack([-np.sin(h), np.cos(h)], 1)
     d = p[j] - p[i]
@@ -152,34 +145,62 @@ def _rect_pairs(p: np.ndarray, half: np.ndarray, h: np.ndarray) -> list[tuple[in
             return half[k, 0] * np.abs((u[k] * a).sum(1)) + half[k, 1] * np.abs((v[k] * a).sum(1))
 
         overlap &= np.abs((d * axis).sum(1)) < radius(i) + radius(j)
-    return list(zip(i[overlap].tolist(), j[overlap].tolist(), strict=True))
+    return overlap
 
 
 def check_overlaps(report: Report, table: str, c: pd.DataFrame, column: str | None = None) -> None:
-    """Footprints that overlap in a frame: one ``overlap`` warning per pair of tracks, at the first frame."""
+    """Footprints that overlap in a frame: one ``overlap`` warning per pair of tracks, at the first frame.
+
+    Rows are sorted by frame and x; candidate pairs are rows of the same
+    frame whose x differ by less than the largest footprint diagonal, found by
+    comparing each row with the next, the one after, ... until none is close.
+    """
     need = {"frame", "x", "y", "length", "width"}
     if not need <= set(c.columns):
         return
-    c = c[np.isfinite(c["length"]) & np.isfinite(c["width"]) & (c["length"] > 0) & (c["width"] > 0)]
-    seen: set[tuple[int, int]] = set()
-    found: list[tuple[int, int, int, int]] = []
-    heading = c["heading"] if "heading" in c else pd.Series(0.0, index=c.index)
-    c = c.assign(heading=np.nan_to_num(heading.to_numpy(float)))
-    for frame, g in c.groupby("frame", sort=True):
-        p = g[["x", "y"]].to_numpy(float)
-        half = np.clip(g[["length", "width"]].to_numpy(float) / 2 - OVERLAP_MARGIN, 0, None)
-        ids, rows = g["trackId"].to_numpy(), g["row"].to_numpy()
-        for a, b in _rect_pairs(p, half, g["heading"].to_numpy(float)):
-            key = (min(ids[a], ids[b]), max(ids[a], ids[b]))
-            if key not in seen:
-                seen.add(key)
-                found.append((int(rows[a]), int(key[0]), int(key[1]), int(frame)))
+    keep = np.isfinite(c["length"]) & np.isfinite(c["width"]) & (c["length"] > 0) & (c["width"] > 0)
+    c = c[keep & np.isfinite(c["x"]) & np.isfinite(c["y"])]
+    if len(c) < 2:
+        return
+    heading = c["heading"].to_numpy(float) if "heading" in c else np.zeros(len(c))
+    frame, x = c["frame"].to_numpy(float), c["x"].to_numpy(float)
+    order = np.lexsort((x, frame))
+    frame, x = frame[order], x[order]
+    y = c["y"].to_numpy(float)[order]
+    h = np.nan_to_num(heading[order])
+    half = np.clip(c[["length", "width"]].to_numpy(float)[order] / 2 - OVERLAP_MARGIN, 0, None)
+    ids, rows = c["trackId"].to_numpy()[order], c["row"].to_numpy()[order]
+    reach = np.hypot(half[:, 0], half[:, 1])
+    span = 2 * reach.max()
+    p = np.stack([x, y], 1)
+    found_i, found_j = [], []
+    for k in range(1, len(x)):
+        i = np.arange(len(x) - k)
+        j = i + k
+        close = (frame[i] == frame[j]) & (x[j] - x[i] < span)
+        if not close.any():
+            break
+        i, j = i[close], j[close]
+        near = np.hypot(x[j] - x[i], y[j] - y[i]) < reach[i] + reach[j]
+        i, j = i[near], j[near]
+        hit = _overlapping(p, half, h, i, j)
+        found_i.append(i[hit])
+        found_j.append(j[hit])
+    if not found_i:
+        return
+    fi, fj = np.concatenate(found_i), np.concatenate(found_j)
+    if fi.size == 0:
+        return
+    a, b = np.minimum(ids[fi], ids[fj]), np.maximum(ids[fi], ids[fj])
+    pairs = pd.DataFrame({"a": a, "b": b, "frame": frame[fi], "row": rows[fi]})
+    first = pairs.sort_values(["frame", "row"]).drop_duplicates(["a", "b"]).sort_values("row")
+    fa, fb, ff = first.a.to_numpy(), first.b.to_numpy(), first.frame.to_numpy()
     report.add_rows(
         table,
         column,
         "overlap",
-        np.array([f[0] for f in found], dtype=np.int64),
-        lambda i: f"tracks {found[i][1]} and {found[i][2]} overlap, first in frame {found[i][3]}",
+        first.row.to_numpy(np.int64),
+        lambda i: f"tracks {_id(fa[i])} and {_id(fb[i])} overlap, first in frame {_id(ff[i])}",
     )
 
 
@@ -197,16 +218,15 @@ def check_neighbours(
             any of ``leftPreceding`` ... ``rightFollowing``.
         columns: Canonical neighbour column -> the column name to report.
     """
-    present = set(zip(c["trackId"].to_numpy().tolist(), c["frame"].to_numpy().tolist(), strict=True))
     rows, frames, ids = c["row"].to_numpy(), c["frame"].to_numpy(), c["trackId"].to_numpy()
+    present = pd.MultiIndex.from_arrays([ids, frames])
     for kind, name in columns.items():
         if kind not in c:
             continue
         other = c[kind].to_numpy(float)
         has = np.flatnonzero(np.isfinite(other))
-        missing = np.array(
-            [k for k in has if (int(other[k]), frames[k]) not in present], dtype=np.int64
-        )
+        keys = pd.MultiIndex.from_arrays([other[has].astype(np.int64), frames[has]])
+        missing = has[~keys.isin(present)].astype(np.int64)
         report.add_rows(
             table,
             name,

@@ -147,7 +147,16 @@ def _table(rec: Recording) -> pd.DataFrame:
     speed = rs["speed"].to_numpy()
     acc = rs["xAcceleration"].to_numpy() * c + rs["yAcceleration"].to_numpy() * s
     frame_id = np.round(rs["time"].to_numpy() * HZ).astype(np.int64) + 1
-    pre = nullable_ids(rs["precedingId"])
+    present = pd.MultiIndex.from_arrays([tid, frame_id])
+
+    def here(ids: np.ndarray) -> np.ndarray:
+        """Neighbour ids with those absent from the 10 Hz rows of that instant set to NaN."""
+        ok = np.isfinite(ids)
+        keys = pd.MultiIndex.from_arrays([np.where(ok, ids, -1).astype(np.int64), frame_id])
+        return np.where(ok & keys.isin(present), ids, np.nan)
+
+    pre = here(nullable_ids(rs["precedingId"]))
+    following = here(nullable_ids(rs["followingId"]))
     pre_len = pd.Series(pre).map(length).to_numpy(float)
     dhw = nullable_ids(rs["dhw"])
     spacing = np.where(np.isnan(pre) | np.isnan(dhw), 0.0, (dhw + np.nan_to_num(pre_len)) / FEET)
@@ -172,7 +181,7 @@ def _table(rec: Recording) -> pd.DataFrame:
             "v_Acc": acc / FEET,
             "Lane_ID": np.nan_to_num(nullable_ids(rs["laneId"]), nan=0).astype(int),
             "Preceding": np.nan_to_num(pre, nan=0).astype(int),
-            "Following": np.nan_to_num(nullable_ids(rs["followingId"]), nan=0).astype(int),
+            "Following": np.nan_to_num(following, nan=0).astype(int),
             "Space_Headway": spacing,
             "Time_Headway": headway,
         },
