@@ -220,3 +220,13 @@ def test_unreadable_parquet_is_a_finding(tmp_path: Path) -> None:
     report = validate_drop(b, "dtdata")
     assert ("rec1/tracksMeta", "unreadable") in {(f.table, f.rule) for f in report.failures}
     assert isinstance(pa.__version__, str)
+
+
+def test_every_reason_code_is_documented_with_its_severity() -> None:
+    from dtdata.schema import RULES, WARNING_RULES
+    from tests.conftest import REPO
+
+    text = (REPO / "docs" / "validation.md").read_text(encoding="utf-8")
+    for rule in RULES:
+        severity = "warning" if rule in WARNING_RULES else "error"
+        assert f"| `{rule}` | {severity} |" in text, rule
