@@ -225,17 +225,30 @@ def read_csv_checked(
     specs: Sequence[Spec],
     *,
     ignore_case: bool = False,
+    names: Sequence[str] | None = None,
+    sep: str = ",",
 ) -> pd.DataFrame | None:
     """Read a CSV and check every column against its :class:`Spec`.
 
     Bad cells become NaN (numbers) or None (text) in the result; each is a
     failure at its row. Returns None when the file cannot be read at all.
+    With ``names`` the file has no header line and rows start at line 1
+    (``line row + 1`` in messages instead of ``row + 2``).
     """
     if not path.is_file():
         report.add(Failure(label, None, None, "missing-table", f"{path} not found"))
         return None
     try:
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+        raw = pd.read_csv(
+            path,
+            dtype=str,
+            keep_default_na=False,
+            skipinitialspace=True,
+            header=None if names is not None else "infer",
+            names=list(names) if names is not None else None,
+            sep=sep,
+            engine="python" if sep != "," else "c",
+        )
     except (ValueError, OSError, UnicodeDecodeError) as exc:
         report.add(Failure(label, None, None, "unreadable", f"{path} cannot be read as CSV: {exc}"))
         return None
@@ -255,6 +268,7 @@ def read_csv_checked(
         else:
             report.add(Failure(label, str(name), None, "extra-column", f"column {name!r} is not a known column"))
     raw = raw.rename(columns=rename)
+    first = 1 if names is not None else 2
     out: dict[str, pd.Series] = {}
     for spec in specs:
         if spec.name not in raw.columns:
@@ -267,23 +281,26 @@ def read_csv_checked(
         if isinstance(col, pd.DataFrame):  # the name appears twice
             report.add(Failure(label, spec.name, None, "extra-column", f"column {spec.name!r} appears more than once"))
             col = col.iloc[:, 0]
-        out[spec.name] = _check_column(report, label, spec, col.str.strip())
-    return pd.DataFrame(out, index=raw.index)
+        out[spec.name] = _check_column(report, label, spec, col.str.strip(), first)
+    result = pd.DataFrame(out, index=raw.index)
+    result.attrs["first_line"] = first
+    return result
 
 
-def _check_column(report: Report, label: str, spec: Spec, text: pd.Series) -> pd.Series:
+def _check_column(report: Report, label: str, spec: Spec, text: pd.Series, first: int = 2) -> pd.Series:
+    """Check one column; ``first`` is the file line of row 0 (2 below a header)."""
     name = spec.name
     empty = (text == "").to_numpy()
     if not spec.nullable:
         rows = np.flatnonzero(empty)
-        report.add_rows(label, name, "null", rows, lambda i: f"{name} is empty (line {rows[i] + 2})")
+        report.add_rows(label, name, "null", rows, lambda i: f"{name} is empty (line {rows[i] + first})")
     if spec.kind == "string":
         values = text.where(~empty, None)
         if spec.allowed is not None:
             bad = np.flatnonzero(~empty & ~text.isin([str(a) for a in spec.allowed]).to_numpy())
             report.add_rows(
                 label, name, "enum", bad,
-                lambda i: f"{name} = {text.iloc[bad[i]]!r} (line {bad[i] + 2}) is not one of: "
+                lambda i: f"{name} = {text.iloc[bad[i]]!r} (line {bad[i] + first}) is not one of: "
                 + ", ".join(map(str, spec.allowed or ())),
             )  # fmt: skip
         return values
@@ -292,7 +309,7 @@ def _check_column(report: Report, label: str, spec: Spec, text: pd.Series) -> pd
     rows = np.flatnonzero(bad_type)
     report.add_rows(
         label, name, "type", rows,
-        lambda i: f"{name} = {text.iloc[rows[i]]!r} (line {rows[i] + 2}) is not a finite {spec.kind}",
+        lambda i: f"{name} = {text.iloc[rows[i]]!r} (line {rows[i] + first}) is not a finite {spec.kind}",
     )  # fmt: skip
     values = np.where(bad_type, np.nan, values)
     ok = np.isfinite(values)
@@ -301,7 +318,7 @@ def _check_column(report: Report, label: str, spec: Spec, text: pd.Series) -> pd
         rows2 = np.flatnonzero(frac)
         report.add_rows(
             label, name, "type", rows2,
-            lambda i: f"{name} = {text.iloc[rows2[i]]} (line {rows2[i] + 2}) is not an integer",
+            lambda i: f"{name} = {text.iloc[rows2[i]]} (line {rows2[i] + first}) is not an integer",
         )  # fmt: skip
         values = np.where(frac, np.nan, values)
         ok &= ~frac
@@ -315,27 +332,27 @@ def _check_column(report: Report, label: str, spec: Spec, text: pd.Series) -> pd
         rows3 = np.flatnonzero(low & ~wrong_none)
         report.add_rows(
             label, name, "minimum", rows3,
-            lambda i: f"{name} = {values[rows3[i]]:g}{unit} (line {rows3[i] + 2}) is {word} the minimum "
+            lambda i: f"{name} = {values[rows3[i]]:g}{unit} (line {rows3[i] + first}) is {word} the minimum "
             f"{spec.minimum:g}",
         )  # fmt: skip
         rows3b = np.flatnonzero(wrong_none)
         marks = ", ".join(f"{v:g}" for v in spec.sentinels)
         report.add_rows(
             label, name, "sentinel", rows3b,
-            lambda i: f"{name} = {values[rows3b[i]]:g}{unit} (line {rows3b[i] + 2}) is neither a value >= "
+            lambda i: f"{name} = {values[rows3b[i]]:g}{unit} (line {rows3b[i] + first}) is neither a value >= "
             f"{spec.minimum:g} nor the format's 'none' marker ({marks})",
         )  # fmt: skip
     if spec.maximum is not None:
         rows4 = np.flatnonzero(real & (values > spec.maximum))
         report.add_rows(
             label, name, "maximum", rows4,
-            lambda i: f"{name} = {values[rows4[i]]:g}{unit} (line {rows4[i] + 2}) is above the maximum {spec.maximum:g}",
+            lambda i: f"{name} = {values[rows4[i]]:g}{unit} (line {rows4[i] + first}) is above the maximum {spec.maximum:g}",
         )  # fmt: skip
     if spec.allowed is not None:
         rows5 = np.flatnonzero(ok & ~np.isin(values, np.array(spec.allowed, dtype=float)))
         report.add_rows(
             label, name, "enum", rows5,
-            lambda i: f"{name} = {values[rows5[i]]:g} (line {rows5[i] + 2}) is not one of: "
+            lambda i: f"{name} = {values[rows5[i]]:g} (line {rows5[i] + first}) is not one of: "
             + ", ".join(map(str, spec.allowed or ())),
         )  # fmt: skip
     return pd.Series(values, index=text.index)
@@ -361,7 +378,7 @@ def _check_unique(report: Report, label: str, df: pd.DataFrame, key: Sequence[st
         "duplicate-key",
         dup,
         lambda i: f"duplicate ({', '.join(key)}) = ({', '.join(f'{v:g}' for v in frame.iloc[dup[i]])}) "
-        f"at line {dup[i] + 2}",
+        f"at line {dup[i] + df.attrs.get('first_line', 2)}",
     )
 
 
@@ -674,7 +691,7 @@ def _validate_ind(report: Report, path: Path) -> None:
 
 
 def _validate_ngsim(report: Report, path: Path) -> None:
-    files = [path] if path.is_file() else sorted(path.glob("*.csv")) if path.is_dir() else []
+    files = [path] if path.is_file() else sorted(path.glob("*.csv")) or sorted(path.glob("*.txt")) if path.is_dir() else []
     if not files:
         report.add(Failure("recording", None, None, "missing-table", f"{path}: no NGSIM .csv file found"))
         return
@@ -682,11 +699,35 @@ def _validate_ngsim(report: Report, path: Path) -> None:
         _ngsim_file(report, f)
 
 
+#: Columns of the original headerless NGSIM text files (18 per line, whitespace-separated).
+NGSIM_HEADERLESS = (
+    "Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X",
+    "Global_Y", "v_length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID", "Preceding",
+    "Following", "Space_Headway", "Time_Headway",
+)  # fmt: skip
+
+
+def _ngsim_layout(path: Path) -> tuple[Sequence[str] | None, str]:
+    """(column names for a headerless file or None, separator), from the first line."""
+    try:
+        with path.open("r", encoding="utf-8", errors="replace") as fh:
+            first = fh.readline()
+    except OSError:
+        return None, ","
+    sep = "," if "," in first else r"\s+"
+    if any(ch.isalpha() for ch in first):
+        return None, sep
+    n = len(first.split(",")) if sep == "," else len(first.split())
+    return (NGSIM_HEADERLESS if n == len(NGSIM_HEADERLESS) else None), sep
+
+
 def _ngsim_file(report: Report, path: Path) -> None:
     label = path.name
-    df = read_csv_checked(report, path, label, NGSIM, ignore_case=True)
+    names, sep = _ngsim_layout(path)
+    df = read_csv_checked(report, path, label, NGSIM, ignore_case=True, names=names, sep=sep)
     if df is None:
         return
+    first_line = df.attrs.get("first_line", 2)
     _check_unique(report, label, df, ("Vehicle_ID", "Frame_ID"))
     vid, fid = _num(df, "Vehicle_ID"), _num(df, "Frame_ID")
     if vid is None or fid is None:
@@ -710,7 +751,7 @@ def _ngsim_file(report: Report, path: Path) -> None:
             rows = np.flatnonzero(ok & (np.abs(offset - ref) > 1.0))
             report.add_rows(
                 label, "Global_Time", "time-mismatch", rows,
-                lambda i: f"Global_Time = {gt[rows[i]]:g} ms (line {rows[i] + 2}) is off the 100 ms per Frame_ID "
+                lambda i: f"Global_Time = {gt[rows[i]]:g} ms (line {rows[i] + first_line}) is off the 100 ms per Frame_ID "
                 f"clock by {offset[rows[i]] - ref:g} ms",
             )  # fmt: skip
     length = _num(df, "v_length")
@@ -728,7 +769,7 @@ def _ngsim_file(report: Report, path: Path) -> None:
         rows = np.flatnonzero((pre == 0) & np.isfinite(spacing) & (spacing != 0))
         report.add_rows(
             label, "Space_Headway", "sentinel", rows,
-            lambda i: f"Space_Headway = {spacing[rows[i]]:g} ft (line {rows[i] + 2}) but Preceding = 0 (none)",
+            lambda i: f"Space_Headway = {spacing[rows[i]]:g} ft (line {rows[i] + first_line}) but Preceding = 0 (none)",
         )  # fmt: skip
     neighbours = {"preceding": "Preceding", "following": "Following"}
     plausibility.check_neighbours(report, label, _neighbour_frame(df, "Vehicle_ID", "Frame_ID", neighbours), neighbours)

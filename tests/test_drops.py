@@ -230,3 +230,16 @@ def test_every_reason_code_is_documented_with_its_severity() -> None:
     for rule in RULES:
         severity = "warning" if rule in WARNING_RULES else "error"
         assert f"| `{rule}` | {severity} |" in text, rule
+
+
+def test_headerless_ngsim_text_is_read(exports: dict[str, Path], tmp_path: Path) -> None:
+    """The original NGSIM .txt files: 18 whitespace-separated columns, no header."""
+    lines = (exports["ngsim"] / "01_trajectories.csv").read_text().splitlines()[1:]
+    d = tmp_path / "txt"
+    d.mkdir()
+    lines[2] = lines[2].replace(",", ",x", 1)  # a broken Frame_ID on data line 3
+    (d / "trajectories-0750am-0805am.txt").write_text("\n".join(" ".join(r.split(",")) for r in lines) + "\n")
+    report = validate_drop(d, "ngsim")
+    bad = [f for f in report.failures if f.rule == "type"]
+    assert [(f.table, f.column, f.row) for f in bad] == [("trajectories-0750am-0805am.txt", "Frame_ID", 2)]
+    assert "(line 3)" in bad[0].message
