@@ -104,8 +104,9 @@ def test_highd_round_trip(build: Path, original, tmp_path: Path) -> None:
     back = highd.HighdExporter().read(out)[0]
     assert back.recording_id == "rec1"
     tol = 6e-4  # three decimals written
-    cols = dict.fromkeys(
-        ["xCenter", "yCenter", "xVelocity", "yVelocity", "xAcceleration", "yAcceleration", "speed", "dhw",
+    cols = dict.fromkeys(["xCenter", "yCenter"], 1.05e-3)  # rounded corner + half a rounded size
+    cols |= dict.fromkeys(
+        ["xVelocity", "yVelocity", "xAcceleration", "yAcceleration", "speed", "dhw",
          "thw", "ttc"], tol)  # fmt: skip
     cols |= dict.fromkeys(["frame", "time", "laneId", *highd.NEIGHBOURS], 1e-9)
     cols["heading"] = 0.01
@@ -292,3 +293,32 @@ def test_highd_highway_image_is_the_first_video_frame(tmp_path: Path) -> None:
     assert "01_highway.png" in [f.name for f in files]
     img = cv2.imread(str(tmp_path / "hd" / "01_highway.png"))
     assert img.shape == (48, 64, 3) and abs(float(img.mean()) - 40) < 5
+
+
+def test_synthetic_build_exports_validates_and_reimports(tmp_path: Path) -> None:
+    """A real (small) build: every format written, validated and read back to the same rows."""
+    from tests.conftest import write_recipe
+
+    synth = {"altitude": 40, "view": "top-down", "resolution": "640x360", "seconds": 2, "density": "moderate", "seed": 5}
+    recipe = write_recipe(tmp_path, {"dataset": {"name": "e2e", "output": "out"}, "flights": [{"id": "f1", "synthetic": synth}]})
+    res = CliRunner().invoke(main, ["-q", "build", str(recipe)])
+    assert res.exit_code == 0, res.output
+    build = tmp_path / "out"
+    original = read_build(build)[0]
+    assert len(original.tracks) > 50
+    for fmt in ("highd", "ind", "ngsim", "mot", "csv"):
+        dest = _export(build, fmt, tmp_path / fmt)
+        if fmt in ("highd", "ind", "ngsim"):
+            check = CliRunner().invoke(main, ["validate", "--format", fmt, str(dest)])
+            assert check.exit_code == 0, f"{fmt}: {check.output}"
+        back = resolve("exporter", fmt)().read(dest)[0]
+        if fmt == "ngsim":
+            want = ngsim.resample(original.tracks).assign(frame=lambda d: np.round(d.time * 10).astype(int))
+            # The centre is placed behind the front point along a heading re-estimated from the path.
+            _same(want, back.tracks, {"frame": 0, "xCenter": 0.025, "yCenter": 0.025, "speed": 2e-3})
+        else:
+            # highD centres add half a rounded size to a rounded corner: two 0.0005 roundings.
+            tol = {"csv": 1e-12, "highd": 1.05e-3, "ind": 1e-5, "mot": 6e-4}[fmt]
+            _same(original.tracks, back.tracks, {"frame": 0, "xCenter": tol, "yCenter": tol})
+    assert (tmp_path / "highd" / "01_highway.png").is_file()
+    assert CliRunner().invoke(main, ["validate", str(build)]).exit_code == 0

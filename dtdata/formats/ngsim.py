@@ -277,7 +277,7 @@ def read_file(path: Path, info: dict | None = None) -> Recording:
     speed = raw["v_Vel"].to_numpy(float) * FEET
     heading = np.zeros(len(raw))
     for _, idx in raw.groupby("Vehicle_ID").indices.items():
-        heading[idx] = _path_heading(fx[idx], fy[idx], time[idx])
+        heading[idx] = _centre_heading(fx[idx], fy[idx], time[idx], L[idx])
     c, s = np.cos(heading), np.sin(heading)
     acc = raw["v_Acc"].to_numpy(float) * FEET if "v_Acc" in raw else np.full(len(raw), np.nan)
     opt = lambda name: raw[name].to_numpy(float) if name in raw else np.zeros(len(raw))  # noqa: E731
@@ -335,16 +335,32 @@ def read_file(path: Path, info: dict | None = None) -> Recording:
     return Recording(rid, tracks_df, meta_df, ordered("recordingMeta", rec, 1))
 
 
-def _path_heading(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
+
+def _centre_heading(fx: np.ndarray, fy: np.ndarray, t: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Heading (radians) of the centre's path, the centre being ``length / 2`` behind the front point.
+
+    The heading places the centre, and the centre's path gives the heading:
+    start from the front point's path and refine three times.
+    """
+    h = _path_heading(fx, fy, t)
+    half = np.nan_to_num(length) / 2
+    for _ in range(3):
+        h = _path_heading(fx - half * np.cos(h), fy - half * np.sin(h), t, fallback=h)
+    return h
+
+
+def _path_heading(
+    x: np.ndarray, y: np.ndarray, t: np.ndarray, fallback: np.ndarray | None = None
+) -> np.ndarray:
     """Heading (radians) of a path from its finite differences, held where it barely moves."""
     n = x.size
     if n < 2:
-        return np.zeros(n)
+        return np.zeros(n) if fallback is None else fallback
     dx, dy = np.gradient(x, t), np.gradient(y, t)
     moving = np.hypot(dx, dy) >= _HEADING_MIN_SPEED
     h = np.arctan2(dy, dx)
     if not moving.any():
-        return np.zeros(n)
+        return np.zeros(n) if fallback is None else fallback
     idx = np.where(moving, np.arange(n), -1)
     idx = np.maximum.accumulate(idx)
     first = int(np.flatnonzero(moving)[0])
