@@ -576,6 +576,8 @@ def _highd_recording(report: Report, folder: Path, prefix: str) -> None:
             _check_count(report, R, "numTrucks", _scalar(rm, "numTrucks"), int((classes == "Truck").sum()), "Truck tracks")
     if tr is None:
         return
+    if rm is not None and len(rm) == 1:
+        _highd_lanes(report, labels, tr, rm)
     neighbours = {"preceding": "precedingId", "following": "followingId"} | {
         n[:-2]: n for n in _NEIGHBOURS[2:]
     }
@@ -603,6 +605,66 @@ def _highd_recording(report: Report, folder: Path, prefix: str) -> None:
         c = c[np.isfinite(c.trackId) & np.isfinite(c.time) & np.isfinite(c.x) & np.isfinite(c.y)]
         plausibility.check_motion(report, L, c, speed_column="xVelocity", acceleration_column="xAcceleration")
         plausibility.check_overlaps(report, L, c, "x")
+
+
+#: Rows whose centre is this close to a marking (m) are not checked against their laneId.
+LANE_MARGIN = 0.05
+
+
+def _markings(report: Report, label: str, rm: pd.DataFrame, column: str) -> list[float] | None:
+    """Marking y positions from a ``a;b;c`` cell; None when absent or empty, a failure when malformed."""
+    if column not in rm:
+        return None
+    text = rm[column].iloc[0]
+    if not isinstance(text, str) or not text.strip():
+        return None
+    try:
+        values = [float(v) for v in text.split(";")]
+    except ValueError:
+        report.add(
+            Failure(label, column, 0, "type", f"{column} = {text!r}; expected y positions separated by ';' (m)")
+        )
+        return None
+    if any(b <= a for a, b in zip(values, values[1:], strict=False)):
+        report.add(Failure(label, column, 0, "type", f"{column} = {text!r}; expected increasing y positions"))
+        return None
+    return values
+
+
+def _highd_lanes(report: Report, labels: dict[str, str], tr: pd.DataFrame, rm: pd.DataFrame) -> None:
+    """laneId against the lane markings: highD numbers the lanes between consecutive
+    upper markings 2, 3, ... and those between lower markings on from there."""
+    R, L = labels["recordingMeta"], labels["tracks"]
+    upper = _markings(report, R, rm, "upperLaneMarkings")
+    lower = _markings(report, R, rm, "lowerLaneMarkings")
+    y, h, lane = _num(tr, "y"), _num(tr, "height"), _num(tr, "laneId")
+    if upper is None or lower is None or y is None or h is None:
+        return
+    yc = y + h / 2
+    expected = np.full(len(tr), np.nan)
+    near = np.zeros(len(tr), dtype=bool)
+    for marks, first_id in ((upper, 2), (lower, len(upper) + 2)):
+        m = np.asarray(marks)
+        k = np.searchsorted(m, yc, side="right")  # marks[k-1] <= yc < marks[k]
+        inside = (k >= 1) & (k < len(m))
+        expected = np.where(inside, first_id + k - 1, expected)
+        near |= np.min(np.abs(yc[:, None] - m[None, :]), axis=1) < LANE_MARGIN
+    ids = _num(tr, "id")
+    off = np.isfinite(yc) & np.isnan(expected) & ~near
+    first_off = pd.Series(np.flatnonzero(off), index=ids[off]).groupby(level=0).min().to_numpy() if off.any() else np.flatnonzero(off)
+    report.add_rows(
+        L, "y", "lane-coverage", first_off,
+        lambda i: f"track {ids[first_off[i]]:g}: centre y = {yc[first_off[i]]:.2f} m (line {first_off[i] + 2}) "
+        f"is outside every lane of {R} (upper {upper}, lower {lower})",
+    )  # fmt: skip
+    if lane is None:
+        return
+    bad = np.flatnonzero(np.isfinite(expected) & np.isfinite(lane) & (lane != expected) & ~near)
+    report.add_rows(
+        L, "laneId", "lane-mismatch", bad,
+        lambda i: f"laneId = {lane[bad[i]]:g} (line {bad[i] + 2}) but the centre y = {yc[bad[i]]:.2f} m lies in "
+        f"lane {expected[bad[i]]:g} of the markings",
+    )  # fmt: skip
 
 
 def _highd_sentinels(report: Report, labels: dict[str, str], tr: pd.DataFrame, tm: pd.DataFrame) -> None:

@@ -94,6 +94,11 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
         "a track's stated speed disagrees with the derivative of its positions (median difference over "
         "1 m/s and 10 %): wrong units, columns or frame rate",
     ),
+    (
+        "lane-mismatch",
+        "a row's laneId is not the lane that its centre lies in according to the recording's lane markings",
+    ),
+    ("lane-coverage", "a vehicle's centre lies outside every lane of the lane markings: the lanes do not cover the road"),
     ("implausible-acceleration", "(warning) an acceleration beyond 9 m/s^2 in magnitude"),
     ("implausible-jerk", "(warning) a jerk (change of acceleration) beyond 15 m/s^3 in magnitude"),
     ("overlap", "(warning) two vehicles' footprints overlap in a frame; one failure per pair of tracks"),

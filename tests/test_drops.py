@@ -243,3 +243,29 @@ def test_headerless_ngsim_text_is_read(exports: dict[str, Path], tmp_path: Path)
     bad = [f for f in report.failures if f.rule == "type"]
     assert [(f.table, f.column, f.row) for f in bad] == [("trajectories-0750am-0805am.txt", "Frame_ID", 2)]
     assert "(line 3)" in bad[0].message
+
+
+def test_lanes_that_do_not_cover_the_road(tmp_path: Path) -> None:
+    if not HIGHD_FIXTURE.is_dir():
+        pytest.skip(f"highD fixture not found at {HIGHD_FIXTURE}")
+    d = _copy(HIGHD_FIXTURE / "highD-dataset-v1.0" / "data", tmp_path / "hd")
+    for p in d.iterdir():
+        p.chmod(0o644)
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[0, "laneId"] = 6  # its centre (y = 22.74 m) is in lane 5
+    tr.loc[tr.id == 2, "y"] = 17.5  # between the upper and lower carriageways
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    report = validate_drop(d, "highd")
+    got = [(f.column, f.row, f.rule) for f in report.failures if f.rule.startswith("lane")]
+    assert ("laneId", 0, "lane-mismatch") in got and ("y", 2, "lane-coverage") in got
+    assert "lies in lane 5" in next(f.message for f in report.failures if f.rule == "lane-mismatch")
+
+
+def test_strict_fails_on_warnings(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["highd"], tmp_path / "hd")
+    tr = pd.read_csv(d / "01_tracks.csv")
+    tr.loc[(tr.id == 1) & (tr.frame == 20), "xAcceleration"] = 14.0
+    tr.to_csv(d / "01_tracks.csv", index=False)
+    assert _cli("--format", "highd", str(d)).exit_code == 0
+    res = _cli("--format", "highd", "--strict", str(d))
+    assert res.exit_code == 1 and "implausible-acceleration (warning)" in res.output

@@ -99,6 +99,22 @@ def test_highd_header_is_the_real_one() -> None:
     assert all(c in highd.RECORDING_META_COLUMNS for c in rec_header)
 
 
+def test_highd_reader_reads_real_highd() -> None:
+    if not HIGHD_FIXTURE.is_dir():
+        pytest.skip(f"highD fixture not found at {HIGHD_FIXTURE}")
+    rec = highd.HighdExporter().read(HIGHD_FIXTURE)[0]
+    t = rec.tracks.set_index(["trackId", "frame"])
+    # 01_tracks.csv line 2: frame 1, id 1, x 362.26, y 21.68, 4.85 x 2.12 m, no preceding, following 3.
+    row = t.loc[(1, 0)]
+    assert row.xCenter == pytest.approx(362.26 + 4.85 / 2) and row.yCenter == pytest.approx(-(21.68 + 2.12 / 2))
+    assert np.isnan(row.precedingId) and row.followingId == 3 and np.isnan(row.dhw) and row.laneId == 5
+    assert t.loc[(2, 1), "dhw"] == pytest.approx(112.62) and t.loc[(2, 1), "precedingId"] == 13
+    m = rec.tracksMeta.set_index("trackId")
+    assert np.isnan(m.loc[1, "minDHW"]) and m.loc[2, "minDHW"] == pytest.approx(112.62)
+    assert list(m["class"]) == ["car", "car"] and m.loc[2, "finalFrame"] == 129
+    assert rec.frame_rate == 25 and rec.recordingMeta.loc[0, "locationId"] == "2"
+
+
 def test_highd_round_trip(build: Path, original, tmp_path: Path) -> None:
     out = _export(build, "highd", tmp_path / "hd")
     back = highd.HighdExporter().read(out)[0]
@@ -276,7 +292,8 @@ def test_real_build_exports_to_every_format(tmp_path: Path) -> None:
     assert (tr[list(highd.NEIGHBOURS) + ["laneId", "dhw"]] == 0).all().all()
 
 
-def test_highd_highway_image_is_the_first_video_frame(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmt,name", [("highd", "01_highway.png"), ("ind", "01_background.png")])
+def test_site_image_is_the_first_video_frame(tmp_path: Path, fmt: str, name: str) -> None:
     import cv2
 
     from dtdata.synth.encode import VideoWriter
@@ -289,9 +306,9 @@ def test_highd_highway_image_is_the_first_video_frame(tmp_path: Path) -> None:
     manifest = json.loads((b / "rec1" / "manifest.json").read_text())
     manifest["inputs"] = {"video": {"path": "clip.mp4"}}  # relative to where the build ran
     (b / "rec1" / "manifest.json").write_text(json.dumps(manifest))
-    files = export_build(b, "highd", tmp_path / "hd")
-    assert "01_highway.png" in [f.name for f in files]
-    img = cv2.imread(str(tmp_path / "hd" / "01_highway.png"))
+    files = export_build(b, fmt, tmp_path / "out")
+    assert name in [f.name for f in files]
+    img = cv2.imread(str(tmp_path / "out" / name))
     assert img.shape == (48, 64, 3) and abs(float(img.mean()) - 40) < 5
 
 

@@ -29,24 +29,26 @@ FORMATS = ("dtdata", "highd", "ind", "ngsim")
     type=click.Path(dir_okay=False, allow_dash=True, path_type=Path),
     help="Also write the report as JSON to this file; '-' prints JSON instead of text.",
 )
+@click.option("--strict", is_flag=True, help="Exit 1 on warnings too (acceleration, jerk, overlaps, column case).")
 @click.option("--limit", type=click.IntRange(min=1), default=200, show_default=True, help="Most failures printed.")
 @click.pass_context
 @handle_errors
-def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, limit: int) -> None:
+def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, strict: bool, limit: int) -> None:
     """Check a recording, a build or a third-party drop.
 
     Prints every failure (file or table, column, row, reason code) and
-    exits 1 when any error is found; warnings alone exit 0.
+    exits 1 when any error is found; warnings alone exit 0 (1 with --strict).
     """
     from dtdata.drops import validate_drop
 
     report = validate_drop(path, fmt)
+    passed = report.count == 0 if strict else report.ok
     if json_out is not None:
         text = json.dumps(report.to_dict(), indent=2) + "\n"
         if str(json_out) == "-":
             click.echo(text, nl=False)
-            sys.exit(0 if report.ok else 1)
+            sys.exit(0 if passed else 1)
         json_out.write_text(text)
-    if not ctx.obj["quiet"] or not report.ok:
+    if not ctx.obj["quiet"] or not passed:
         click.echo(report.to_text(limit=limit))
-    sys.exit(0 if report.ok else 1)
+    sys.exit(0 if passed else 1)

@@ -6,7 +6,8 @@ degrees in [0, 360), and longitudinal/lateral components relative to the
 vehicle's heading (not to the lane, as dtdata's are). Classes are inD's:
 ``car``, ``van``, ``truck_bus``, ``motorcycle``, ``bicycle``,
 ``pedestrian``. A missing number is an empty cell; ``speedLimit`` is -1
-when unknown.
+when unknown. ``NN_background.png`` is the site's picture when one is at
+hand (as highD's ``NN_highway.png``).
 
 Example:
     >>> from dtdata.formats._common import export_build
@@ -20,16 +21,18 @@ from collections.abc import Sequence
 from datetime import date as Date  # noqa: N812
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 
-from dtdata.errors import InputError
+from dtdata.errors import InputError, OutputError
 from dtdata.formats._common import (
     EXPORT_MARKER,
     Exporter,
     Recording,
     ordered,
     read_export,
+    reference_image,
     write_csv,
 )
 
@@ -112,6 +115,12 @@ class IndExporter(Exporter):
                 path = folder / f"{prefix}_{table}.csv"
                 write_csv(df, path, _FLOAT)
                 written.append(path)
+            image = reference_image(rec)
+            if image is not None:
+                target = folder / f"{prefix}_background.png"
+                if not cv2.imwrite(str(target), image):
+                    raise OutputError(f"{target}: cannot write the reference image")
+                written.append(target)
             r = rec.recordingMeta.iloc[0]
             index.append(
                 {
