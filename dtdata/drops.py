@@ -34,8 +34,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import plausibility
-from dtdata.schema import TABLES, schema_version
-from dtdata.validation import MAX_ROWS, Failure, Report, validate_path
+from dtdata.schema import TABLES, columns, schema_version
+from dtdata.validation import MAX_ROWS, Failure, Report, validate_path, validate_tables
 
 logger = logging.getLogger(__name__)
 
@@ -875,16 +875,60 @@ def _newer_versions(report: Report, folder: Path, prefix: str) -> bool:
     return bool(found)
 
 
+def _read_dtdata_csv(report: Report, path: Path, table: str, label: str) -> pd.DataFrame | None:
+    """One table of a dtdata CSV export, typed by the schema; bad cells stay text for the validator."""
+    if not path.is_file():
+        report.add(Failure(label, None, None, "missing-table", f"{path} not found"))
+        return None
+    try:
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (ValueError, OSError, UnicodeDecodeError) as exc:
+        report.add(Failure(label, None, None, "unreadable", f"{path} cannot be read as CSV: {exc}"))
+        return None
+    kinds = {c.name: c.kind for c in columns(table)}
+    out = {}
+    for name in raw.columns:
+        text = raw[name]
+        if isinstance(text, pd.DataFrame):
+            text = text.iloc[:, 0]
+        empty = text.str.strip() == ""
+        kind = kinds.get(name, "string")
+        if kind in ("integer", "number"):
+            num = pd.to_numeric(text.where(~empty, None), errors="coerce")
+            bad = num.isna() & ~empty
+            out[name] = num if not bad.any() else text.where(bad, num).where(~empty, None).astype(object)
+        elif kind == "boolean":
+            flag = text.str.strip().str.lower().map({"true": True, "false": False})
+            bad = flag.isna() & ~empty
+            out[name] = flag.where(~bad, text).where(~empty, None).astype(object)
+        else:
+            out[name] = text.where(~empty, None).astype(object)
+    return pd.DataFrame(out)
+
+
 def _dtdata_recording(report: Report, folder: Path, prefix: str, max_rows: int) -> None:
     if _newer_versions(report, folder, prefix):
         return
-    report.extend(validate_path(folder, max_rows=max_rows), prefix=prefix)
-    try:
-        tracks = pq.read_table(folder / "tracks.parquet").to_pandas()
-        meta = pq.read_table(folder / "tracksMeta.parquet").to_pandas()
-        rec = pq.read_table(folder / "recordingMeta.parquet").to_pandas()
-    except Exception:  # noqa: BLE001 - unreadable tables were reported by validate_path
-        return
+    if (folder / "tracks.parquet").is_file() or not (folder / "tracks.csv").is_file():
+        report.extend(validate_path(folder, max_rows=max_rows), prefix=prefix)
+        try:
+            tracks = pq.read_table(folder / "tracks.parquet").to_pandas()
+            meta = pq.read_table(folder / "tracksMeta.parquet").to_pandas()
+            rec = pq.read_table(folder / "recordingMeta.parquet").to_pandas()
+        except Exception:  # noqa: BLE001 - unreadable tables were reported by validate_path
+            return
+    else:
+        sub = Report(max_rows)
+        frames = {t: _read_dtdata_csv(sub, folder / f"{t}.csv", t, f"{t}.csv") for t in TABLES}
+        sub.extend(validate_tables(frames, max_rows=max_rows))
+        report.extend(sub, prefix=prefix)
+        if any(frames[t] is None for t in TABLES):
+            return
+        tracks, meta, rec = (frames[t] for t in TABLES)
+        for df in (tracks, meta):
+            for col in df.columns:
+                if df[col].dtype == object and col != "class":
+                    df[col] = pd.to_numeric(df[col], errors="coerce")
     label = f"{prefix}/tracks" if prefix else "tracks"
     need = {"trackId", "frame", "time", "xCenter", "yCenter"}
     if not need <= set(tracks.columns):
@@ -925,7 +969,7 @@ def _dtdata_recording(report: Report, folder: Path, prefix: str, max_rows: int) 
 
 def _validate_dtdata(report: Report, path: Path, max_rows: int) -> None:
     def is_rec(p: Path) -> bool:
-        return any((p / f"{t}.parquet").is_file() for t in TABLES)
+        return any((p / f"{t}.parquet").is_file() or (p / f"{t}.csv").is_file() for t in TABLES)
 
     if path.is_dir() and is_rec(path):
         _dtdata_recording(report, path, "", max_rows)

@@ -807,13 +807,37 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
     """
     folder = Path(folder)
     report = Report(max_rows)
+    frames = {table: _read_table(report, folder, table) for table in TABLES}
+    _validate_frames_into(report, frames)
+    return report
+
+
+def validate_tables(
+    frames: dict[str, pd.DataFrame | pa.Table | None], *, max_rows: int = MAX_ROWS
+) -> Report:
+    """Validate a recording's tables held in memory, and their consistency.
+
+    The same checks as :func:`validate_recording`, for tables that were read
+    some other way (CSV, a database). A table that is None or absent is
+    skipped, not reported: the caller reports why it is missing.
+
+    Example:
+        >>> validate_tables({"tracksMeta": pd.DataFrame({"trackId": [1]})}).by_rule()["missing-column"]
+        22
+    """
+    report = Report(max_rows)
+    _validate_frames_into(report, frames)
+    return report
+
+
+def _validate_frames_into(report: Report, frames: dict[str, pd.DataFrame | pa.Table | None]) -> None:
     usable: dict[str, dict[str, pa.Array]] = {}
     num_rows: dict[str, int] = {}
     for table in TABLES:
-        data = _read_table(report, folder, table)
+        data = frames.get(table)
         if data is not None:
             usable[table] = _validate_into(report, table, data)
-            num_rows[table] = data.num_rows
+            num_rows[table] = len(data) if isinstance(data, pd.DataFrame) else data.num_rows
     tracks, meta, rec = usable.get("tracks"), usable.get("tracksMeta"), usable.get("recordingMeta")
     if tracks is not None and meta is not None:
         _check_tracks_vs_meta(report, tracks, meta)
@@ -832,7 +856,6 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
             _check_recording_row(report, rec, meta, num_rows.get("tracksMeta"))
             if tracks is not None:
                 _check_tracks_vs_recording(report, tracks, rec)
-    return report
 
 
 def _is_recording(folder: Path) -> bool:

@@ -269,3 +269,19 @@ def test_strict_fails_on_warnings(exports: dict[str, Path], tmp_path: Path) -> N
     assert _cli("--format", "highd", str(d)).exit_code == 0
     res = _cli("--format", "highd", "--strict", str(d))
     assert res.exit_code == 1 and "implausible-acceleration (warning)" in res.output
+
+
+def test_dtdata_csv_export_with_a_non_numeric_cell(tmp_path: Path) -> None:
+    b = make_build(tmp_path / "b")
+    d = tmp_path / "csv"
+    export_build(b, "csv", d)
+    assert validate_drop(d, "dtdata").ok
+    path = d / "rec1" / "tracks.csv"
+    lines = path.read_text().splitlines()
+    cells = lines[4].split(",")
+    cells[3] = "43.o"  # xCenter of data row 3
+    lines[4] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    report = validate_drop(d, "dtdata")
+    assert [(f.table, f.column, f.row, f.rule) for f in report.failures] == [("rec1/tracks", "xCenter", 3, "type")]
+    assert "'43.o'" in report.failures[0].message
