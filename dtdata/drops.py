@@ -205,13 +205,15 @@ NGSIM: list[Spec] = [
     Spec("v_Vel", unit="ft/s", minimum=0, maximum=300),
     Spec("v_Acc", unit="ft/s^2"),
     Spec("Lane_ID", "integer", minimum=0, sentinels=(0,)),
-    *(Spec(n, "integer", minimum=0, required=False) for n in ("O_Zone", "D_Zone", "Int_ID", "Section_ID")),
-    *(Spec(n, "integer", minimum=0, required=False) for n in ("Direction", "Movement")),
+    *(
+        Spec(n, "integer", minimum=0, required=False, nullable=True)
+        for n in ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction", "Movement")
+    ),
     Spec("Preceding", "integer", minimum=0, sentinels=(0,)),
     Spec("Following", "integer", minimum=0, sentinels=(0,)),
     Spec("Space_Headway", unit="ft", minimum=0, sentinels=(0,)),
     Spec("Time_Headway", unit="s", minimum=0, sentinels=(0, 9999.99)),
-    Spec("Location", "string", required=False),
+    Spec("Location", "string", required=False, nullable=True),
 ]
 
 

@@ -285,3 +285,16 @@ def test_dtdata_csv_export_with_a_non_numeric_cell(tmp_path: Path) -> None:
     report = validate_drop(d, "dtdata")
     assert [(f.table, f.column, f.row, f.rule) for f in report.failures] == [("rec1/tracks", "xCenter", 3, "type")]
     assert "'43.o'" in report.failures[0].message
+
+
+def test_ngsim_25_column_layout_with_blank_zones(exports: dict[str, Path], tmp_path: Path) -> None:
+    df = pd.read_csv(exports["ngsim"] / "01_trajectories.csv")
+    for name in ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction", "Movement"):
+        df.insert(14, name, "")
+    df["Location"] = "us-101"
+    d = tmp_path / "ng"
+    d.mkdir()
+    df.to_csv(d / "trajectories-0750am-0805am.csv", index=False)
+    report = validate_drop(d, "ngsim")
+    assert report.count == 0, report.to_text()
+    assert len(NgsimExporter().read(d)[0].tracksMeta) == 4
