@@ -7,7 +7,6 @@ import shutil
 from pathlib import Path
 
 import pandas as pd
-import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -219,7 +218,6 @@ def test_unreadable_parquet_is_a_finding(tmp_path: Path) -> None:
     (b / "rec1" / "tracksMeta.parquet").write_bytes(b"not parquet")
     report = validate_drop(b, "dtdata")
     assert ("rec1/tracksMeta", "unreadable") in {(f.table, f.rule) for f in report.failures}
-    assert isinstance(pa.__version__, str)
 
 
 def test_every_reason_code_is_documented_with_its_severity() -> None:

@@ -339,3 +339,13 @@ def test_synthetic_build_exports_validates_and_reimports(tmp_path: Path) -> None
             _same(original.tracks, back.tracks, {"frame": 0, "xCenter": tol, "yCenter": tol})
     assert (tmp_path / "highd" / "01_highway.png").is_file()
     assert CliRunner().invoke(main, ["validate", str(build)]).exit_code == 0
+
+
+def test_recording_without_tracks_exports_and_reads_back(tmp_path: Path) -> None:
+    b = make_build(tmp_path / "b")
+    for t in ("tracks", "tracksMeta"):
+        pq.write_table(pq.read_table(b / "rec1" / f"{t}.parquet").slice(0, 0), b / "rec1" / f"{t}.parquet")
+    for fmt in ("highd", "ind", "ngsim", "mot", "csv"):
+        export_build(b, fmt, tmp_path / fmt)
+        back = resolve("exporter", fmt)().read(tmp_path / fmt)[0]
+        assert len(back.tracks) == 0 and len(back.tracksMeta) == 0, fmt

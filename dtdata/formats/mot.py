@@ -72,6 +72,8 @@ def read_mot(path: Path, frame_rate: float | None = None, recording_id: str | No
     """
     try:
         raw = pd.read_csv(path, header=None)
+    except pd.errors.EmptyDataError:  # a recording without tracks
+        raw = pd.DataFrame({c: pd.Series(dtype=float) for c in range(len(COLUMNS))})
     except (ValueError, OSError) as exc:
         raise InputError(f"{path}: cannot read as MOTChallenge text: {exc}") from None
     if raw.shape[1] < 6:
