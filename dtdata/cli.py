@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "dtdata.commands.evaluate:evaluate",
     "calibrate": "dtdata.commands.calibrate:calibrate",
     "reference-frame": "dtdata.commands.reference_frame:reference_frame",
+    "export": "dtdata.commands.export:export",
 }
 
 

@@ -31,7 +31,13 @@ PLUGINS: dict[str, dict[str, str]] = {
         "deepsort": "dtdata.track.deepsort:DeepSortTracker",
         "ocsort": "dtdata.track.ocsort:OcSortTracker",
     },
-    "exporter": {},
+    "exporter": {
+        "highd": "dtdata.formats.highd:HighdExporter",
+        "ind": "dtdata.formats.ind:IndExporter",
+        "ngsim": "dtdata.formats.ngsim:NgsimExporter",
+        "mot": "dtdata.formats.mot:MotExporter",
+        "csv": "dtdata.formats.plain_csv:CsvExporter",
+    },
 }
 
 

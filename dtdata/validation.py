@@ -39,6 +39,7 @@ from dtdata.schema import (
     RULES,
     TABLES,
     TIME_TOLERANCE_S,
+    WARNING_RULES,
     Column,
     _accepts,
     _check_table_name,
@@ -76,10 +77,16 @@ class Failure:
     rule: str
     message: str
 
+    @property
+    def severity(self) -> str:
+        """``"warning"`` for the rules in :data:`dtdata.schema.WARNING_RULES`, else ``"error"``."""
+        return "warning" if self.rule in WARNING_RULES else "error"
+
     def __str__(self) -> str:
         column = "-" if self.column is None else self.column
         row = "-" if self.row is None else str(self.row)
-        return f"{self.table} {column} {row} {self.rule}: {self.message}"
+        tag = " (warning)" if self.severity == "warning" else ""
+        return f"{self.table} {column} {row} {self.rule}{tag}: {self.message}"
 
 
 _Key = tuple[str, str | None, str]
@@ -110,8 +117,14 @@ class Report:
 
     @property
     def ok(self) -> bool:
-        """True when nothing failed."""
-        return not self._failures and not self._omitted
+        """True when nothing failed, or only warnings (:data:`dtdata.schema.WARNING_RULES`)."""
+        return self.errors == 0
+
+    @property
+    def errors(self) -> int:
+        """Number of failures that are errors (not warnings), listed and omitted."""
+        listed = sum(f.rule not in WARNING_RULES for f in self._failures)
+        return listed + sum(n for (_, _, r), n in self._omitted.items() if r not in WARNING_RULES)
 
     @property
     def failures(self) -> list[Failure]:
@@ -205,8 +218,12 @@ class Report:
 
     def summary(self) -> str:
         """One line: how many failures of which rules, or that all is well."""
-        if self.ok:
+        if not self._failures and not self._omitted:
             return "OK: no failures"
+        if self.ok:
+            return f"OK: no errors, {self.count} warning(s): " + ", ".join(
+                f"{rule} {n}" for rule, n in self.by_rule().items()
+            )
         tables = {f.table for f in self._failures} | {t for t, _, _ in self._omitted}
         rules = ", ".join(f"{rule} {n}" for rule, n in self.by_rule().items())
         return f"FAILED: {self.count} failure(s) in {len(tables)} table(s): {rules}"
@@ -241,7 +258,8 @@ class Report:
             "ok": self.ok,
             "count": self.count,
             "by_rule": self.by_rule(),
-            "failures": [asdict(f) for f in self._failures],
+            "errors": self.errors,
+            "failures": [asdict(f) | {"severity": f.severity} for f in self._failures],
             "omitted": [
                 {"table": t, "column": c, "rule": r, "count": n}
                 for (t, c, r), n in self._omitted.items()
@@ -790,19 +808,43 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
     """
     folder = Path(folder)
     report = Report(max_rows)
-    usable: dict[str, dict[str, pa.Array]] = {}
-    num_rows: dict[str, int] = {}
-    for table in TABLES:
-        data = _read_table(report, folder, table)
-        if data is not None:
-            usable[table] = _validate_into(report, table, data)
-            num_rows[table] = data.num_rows
+    frames = {table: _read_table(report, folder, table) for table in TABLES}
+    _validate_frames_into(report, frames)
+    # Optional per-recording tables (frames.parquet) are checked when present.
     for table in EXTRA_TABLES:
         if (folder / f"{table}.parquet").is_file():
             data = _read_table(report, folder, table)
             if data is not None:
-                usable[table] = _validate_into(report, table, data)
-                num_rows[table] = data.num_rows
+                _validate_into(report, table, data)
+    return report
+
+
+def validate_tables(
+    frames: dict[str, pd.DataFrame | pa.Table | None], *, max_rows: int = MAX_ROWS
+) -> Report:
+    """Validate a recording's tables held in memory, and their consistency.
+
+    The same checks as :func:`validate_recording`, for tables that were read
+    some other way (CSV, a database). A table that is None or absent is
+    skipped, not reported: the caller reports why it is missing.
+
+    Example:
+        >>> validate_tables({"tracksMeta": pd.DataFrame({"trackId": [1]})}).by_rule()["missing-column"]
+        22
+    """
+    report = Report(max_rows)
+    _validate_frames_into(report, frames)
+    return report
+
+
+def _validate_frames_into(report: Report, frames: dict[str, pd.DataFrame | pa.Table | None]) -> None:
+    usable: dict[str, dict[str, pa.Array]] = {}
+    num_rows: dict[str, int] = {}
+    for table in TABLES:
+        data = frames.get(table)
+        if data is not None:
+            usable[table] = _validate_into(report, table, data)
+            num_rows[table] = len(data) if isinstance(data, pd.DataFrame) else data.num_rows
     tracks, meta, rec = usable.get("tracks"), usable.get("tracksMeta"), usable.get("recordingMeta")
     if tracks is not None and meta is not None:
         _check_tracks_vs_meta(report, tracks, meta)
@@ -822,7 +864,6 @@ def validate_recording(folder: str | Path, *, max_rows: int = MAX_ROWS) -> Repor
             _check_frames_vs_recording(report, num_rows.get("frames"), rec)
             if tracks is not None:
                 _check_tracks_vs_recording(report, tracks, rec)
-    return report
 
 
 def _check_frames_vs_recording(
