@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "synth": "dtdata.commands.synth:synth",
     "validate": "dtdata.commands.validate:validate",
     "evaluate": "dtdata.commands.evaluate:evaluate",
+    "render": "dtdata.commands.render:render",
 }
 
 

@@ -33,6 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
@@ -187,6 +188,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
+        _write_registration(staging / REGISTRATION_FILE, transforms)
         timer.add("write", t0)
         manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
         write_json_atomic(staging / "manifest.json", manifest)
@@ -479,6 +481,26 @@ def _recording_meta(
     return pd.DataFrame([row])
 
 
+#: Per-frame registration of a recording, beside its tables: one row per frame
+#: with the frame -> reference homography (``h00`` .. ``h22``), ``inliers``,
+#: ``errorPx`` and ``ok``. The renderer maps reference pixels back into each
+#: frame with it; the report plots registration quality over time from it.
+REGISTRATION_FILE = "registration.parquet"
+
+
+def _write_registration(path: Path, transforms: list[FrameTransform]) -> None:
+    """Write the per-frame transforms (frames relative to the recording start)."""
+    first = transforms[0].frame if transforms else 0
+    H = np.array([t.H for t in transforms], dtype=np.float64).reshape(-1, 9)
+    cols: dict[str, Any] = {"frame": np.array([t.frame - first for t in transforms], dtype=np.int32)}
+    for k in range(9):
+        cols[f"h{k // 3}{k % 3}"] = H[:, k]
+    cols["inliers"] = np.array([t.inliers for t in transforms], dtype=np.int32)
+    cols["errorPx"] = np.array([t.error_px for t in transforms], dtype=np.float64)
+    cols["ok"] = np.array([t.ok for t in transforms], dtype=bool)
+    pq.write_table(pa.table(cols), path)
+
+
 def _sha256_file(path: Path) -> str:
     h = hashlib.sha256()
     with path.open("rb") as fh:
@@ -514,8 +536,8 @@ def _manifest(
         "settingsSha256": hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest(),
         "synthetic": flight.synthetic.to_dict() if flight.synthetic else None,
         "inputs": {
-            "video": {"path": str(video), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
-            "truth": None if truth is None else {"path": str(truth), "sha256": _sha256_file(truth)},
+            "video": {"path": str(video.resolve()), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
+            "truth": None if truth is None else {"path": str(truth.resolve()), "sha256": _sha256_file(truth)},
         },
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
         "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES},
@@ -524,12 +546,17 @@ def _manifest(
             "rmseM": cal.rmse_m,
             "residualsM": [round(float(r), 6) for r in cal.residuals_m],
             "homography": cal.H.tolist(),
+            "gcps": [
+                {"pixel": [float(u), float(v)], "world": [float(x), float(y)], "residualM": round(float(r), 6)}
+                for (u, v), (x, y), r in zip(cal.pixels, cal.world, cal.residuals_m, strict=True)
+            ],
         },
         "registration": {
             "frames": len(transforms),
             "degradedFrames": degraded[:1000],
             "numDegraded": len(degraded),
             "medianErrorPx": float(np.median(errors)) if errors else None,
+            "file": REGISTRATION_FILE,
         },
         "timings": timings,
         "environment": {

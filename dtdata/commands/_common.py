@@ -12,7 +12,7 @@ import click
 
 from dtdata.errors import DtdataError
 
-__all__ = ["handle_errors", "ProgressPrinter"]
+__all__ = ["handle_errors", "ProgressPrinter", "progress_line"]
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -32,8 +32,31 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def progress_line(flight: str, stage: str, done: int, total: int, seconds: float, width: int = 24) -> str:
+    """One progress line: ``flight: stage [####----] done/total frames, N frames/s, ETA``.
+
+    Example:
+        >>> progress_line("f1", "render", 50, 100, 2.0, width=10)
+        'f1: render [#####-----]  50/100 frames, 25.0 frames/s, 2 s left'
+    """
+    rate = done / seconds if seconds > 0 else 0.0
+    if not total:
+        return f"{flight}: {stage} {done} frames, {rate:.1f} frames/s"
+    filled = int(width * min(done, total) / total)
+    bar = "#" * filled + "-" * (width - filled)
+    line = f"{flight}: {stage} [{bar}] {done:>{len(str(total))}}/{total} frames, {rate:.1f} frames/s"
+    if done < total and rate > 0:
+        line += f", {(total - done) / rate:.0f} s left"
+    return line
+
+
 class ProgressPrinter:
-    """Prints ``flight stage done/total fps`` lines to stderr, throttled."""
+    """Draws a progress bar with frames per second on stderr, throttled.
+
+    On a terminal the bar is redrawn in place; otherwise a line is printed
+    every few seconds and when a stage finishes. ``enabled=False`` (``-q``)
+    prints nothing.
+    """
 
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
@@ -51,10 +74,8 @@ class ProgressPrinter:
         if not finished and now - self._last < (0.2 if self._tty else 5.0):
             return
         self._last = now
-        rate = done / (now - t0) if now > t0 else 0.0
-        of = f"/{total}" if total else ""
-        line = f"{flight}: {stage} {done}{of} frames, {rate:.1f} frames/s"
+        line = progress_line(flight, stage, done, total, now - t0)
         if self._tty:
-            click.echo(f"\r{line:<72}", err=True, nl=bool(finished))
-        elif finished:
+            click.echo(f"\r{line:<96}", err=True, nl=bool(finished))
+        else:
             click.echo(line, err=True)

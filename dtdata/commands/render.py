@@ -1,0 +1,66 @@
+"""`dtdata render`: draw a recording's tracks on its video."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from dtdata.commands._common import ProgressPrinter, handle_errors
+
+
+@click.command()
+@click.argument("recording", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The MP4 file to write (H.264, plays in a browser).")
+@click.option("--start", type=click.FloatRange(min=0), default=None, help="First second to draw (recording time); default: the start.")
+@click.option("--end", type=click.FloatRange(min=0), default=None, help="Second to stop at (recording time); default: the end.")
+@click.option("--scale", type=click.FloatRange(0.1, 1.0), default=1.0, show_default=True, help="Output size relative to the video; 0.5 turns 4K into 1080p and renders about twice as fast.")
+@click.option("--layers", default="boxes,ids,speed,trails,lanes,gcps", show_default=True, help="Comma-separated layers: boxes (oriented footprints), bbox (the table's axis-aligned boxes), ids (id and class), speed (km/h), trails, lanes, gcps; or 'all'.")
+@click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None, help="The source video, if it has moved since the build; default: the one manifest.json names.")
+@click.option("--trail", "trail_seconds", type=click.FloatRange(0, 30), default=1.5, show_default=True, help="Length of the trails in seconds.")
+@click.option("--crf", type=click.IntRange(0, 51), default=23, show_default=True, help="x264 quality: lower is better and bigger.")
+@click.option("--preset", type=click.Choice(["ultrafast", "superfast", "veryfast", "faster", "fast", "medium"]), default="ultrafast", show_default=True, help="x264 speed preset; slower presets give smaller files.")
+@click.pass_context
+@handle_errors
+def render(
+    ctx: click.Context,
+    recording: Path,
+    out: Path,
+    start: float | None,
+    end: float | None,
+    scale: float,
+    layers: str,
+    video: Path | None,
+    trail_seconds: float,
+    crf: int,
+    preset: str,
+) -> None:
+    """Draw RECORDING's vehicles on its video and write OUT as H.264.
+
+    Oriented boxes, track id and class, current speed in km/h, trails,
+    lane centre lines (when the build has lanes) and GCPs with their
+    residuals, mapped into each frame through its registration. The video
+    is streamed; the file appears only when complete.
+    """
+    from dtdata.render.video import parse_layers, render_video
+
+    quiet = ctx.obj["quiet"]
+    printer = ProgressPrinter(not quiet)
+    result = render_video(
+        recording,
+        out,
+        start=start,
+        end=end,
+        scale=scale,
+        layers=parse_layers(layers),
+        video=video,
+        trail_seconds=trail_seconds,
+        crf=crf,
+        preset=preset,
+        progress=lambda d, t: printer(recording.name, "render", d, t),
+    )
+    if not quiet:
+        click.echo(
+            f"{result.path}: {result.frames} frames, {result.width}x{result.height}, "
+            f"{result.fps:.1f} frames/s"
+        )

@@ -1,0 +1,271 @@
+"""Annotated video of a recording: decode, draw, encode, one frame at a time.
+
+:func:`render_video` reads the recording's source video (named in its
+manifest, or given), draws the chosen layers on each frame of the time
+window and writes H.264 (yuv420p, MP4 with the index up front) that plays
+in a browser. Frames are streamed: memory stays bounded by a few frames
+whatever the length of the video. The file is written under a temporary
+name and moved into place only when complete.
+
+Example:
+    >>> render_video("build/demo/demo01", "demo01.mp4", start=0, end=4)  # doctest: +SKIP
+    RenderResult(path=PosixPath('demo01.mp4'), frames=120, ...)
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+
+from dtdata.errors import InputError, OutputError, UsageError
+from dtdata.render.canvas import YuvCanvas
+from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
+from dtdata.render.recording import Recording, open_recording
+from dtdata.video import probe
+
+__all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "parse_layers"]
+
+log = logging.getLogger(__name__)
+
+#: Layers drawn unless told otherwise.
+DEFAULT_LAYERS = ("boxes", "ids", "speed", "trails", "lanes", "gcps")
+
+_LANE_BGR = (255, 255, 255)
+_GCP_BGR = (255, 0, 255)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """A finished render.
+
+    Attributes:
+        path: The MP4 file written.
+        frames: Frames written.
+        width, height: Output size in pixels.
+        seconds: Wall time of the render.
+        fps: Frames rendered per second of wall time.
+    """
+
+    path: Path
+    frames: int
+    width: int
+    height: int
+    seconds: float
+
+    @property
+    def fps(self) -> float:
+        """Frames rendered per second of wall time."""
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def parse_layers(text: str) -> tuple[str, ...]:
+    """``"boxes,ids"`` -> ``("boxes", "ids")``; ``"all"`` gives every layer.
+
+    Raises:
+        UsageError: A layer name is unknown.
+    """
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["all"]:
+        return LAYERS
+    bad = [n for n in names if n not in LAYERS]
+    if bad:
+        raise UsageError(f"--layers: unknown layer {bad[0]!r}; available: {', '.join(LAYERS)}, all")
+    return tuple(names)
+
+
+def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
+    thick = max(1, int(round(canvas.width / 640)))
+    font = max(0.35, canvas.width / 2600)
+    if "lanes" in layers:
+        for line in s.lanes:
+            canvas.polyline(line * scale, _LANE_BGR, thick)
+    if "gcps" in layers:
+        for (x, y), text in zip(s.gcps * scale, s.gcp_labels, strict=True):
+            canvas.cross(x, y, 5 * thick, _GCP_BGR, thick)
+            canvas.label(f"GCP {text}", x + 6 * thick, y - 4 * thick, font * 0.8, _GCP_BGR)
+    colors = [CLASS_COLORS.get(str(c), CLASS_COLORS["unknown"]) for c in s.classes]
+    if "trails" in layers:
+        for trail, col in zip(s.trails, colors, strict=True):
+            canvas.polyline(trail * scale, col, max(1, thick // 2 + 1))
+    if "boxes" in layers:
+        for box, col in zip(s.boxes, colors, strict=False):
+            canvas.polyline(box * scale, col, thick, closed=True)
+    if "bbox" in layers:
+        for b in s.bboxes:
+            canvas.rect(*(b * scale), (230, 230, 230), thickness=max(1, thick // 2))
+    if "ids" in layers or "speed" in layers:
+        for k in range(len(s.track_ids)):
+            parts = []
+            if "ids" in layers:
+                parts.append(f"{s.track_ids[k]} {s.classes[k]}")
+            if "speed" in layers:
+                parts.append(f"{s.speeds_kmh[k]:.0f} km/h")
+            if len(s.boxes):
+                top = s.boxes[k] * scale
+                x, y = top[:, 0].min(), top[:, 1].min() - 2
+            elif len(s.trails[k]):
+                x, y = s.trails[k][-1] * scale
+            else:
+                continue
+            canvas.label(" ".join(parts), x, y, font, colors[k])
+
+
+def _resolve_video(rec: Recording, video: str | Path | None) -> Path:
+    if video is not None:
+        return Path(video)
+    path = rec.video_path
+    if path is None:
+        raise InputError(f"{rec.folder / 'manifest.json'}: names no source video; pass --video")
+    if not path.is_file():
+        raise InputError(
+            f"{path}: video named in {rec.folder / 'manifest.json'} not found (moved?); "
+            "pass its new place with --video"
+        )
+    return path
+
+
+def render_video(
+    recording: str | Path,
+    out: str | Path,
+    start: float | None = None,
+    end: float | None = None,
+    scale: float = 1.0,
+    layers: Sequence[str] = DEFAULT_LAYERS,
+    video: str | Path | None = None,
+    trail_seconds: float = 1.5,
+    crf: int = 23,
+    preset: str = "ultrafast",
+    progress: Callable[[int, int], None] | None = None,
+) -> RenderResult:
+    """Draw a recording's tracks on its video and write H.264.
+
+    Args:
+        recording: A recording folder of a build.
+        out: The MP4 file to write.
+        start, end: Time window in seconds of recording time (``tracks.time``);
+            default: the whole recording.
+        scale: Output size relative to the video (0.1 to 1); halves 4K to 1080p at 0.5.
+        layers: Which of :data:`~dtdata.render.overlay.LAYERS` to draw.
+        video: The source video; default: the one named in ``manifest.json``.
+        trail_seconds: Length of the trails, seconds.
+        crf: x264 constant rate factor (lower: better picture, bigger file).
+        preset: x264 preset; ``ultrafast`` is quickest, ``veryfast`` gives
+            files about a quarter the size at some cost in speed.
+        progress: Optional callback ``(frames done, frames total)``.
+
+    Returns:
+        What was written, with its frame count and speed.
+
+    Raises:
+        InputError: The tracks table or the video is missing or unreadable.
+        UsageError: An option is out of range.
+        OutputError: The output file cannot be written.
+    """
+    if not 0.1 <= scale <= 1.0:
+        raise UsageError(f"--scale: expected a value from 0.1 to 1, got {scale}")
+    layers = tuple(layers)
+    rec = open_recording(recording)
+    rec.require("tracks")
+    src = _resolve_video(rec, video)
+    info = probe(src)
+    overlay = Overlay.from_recording(rec, trail_seconds)
+    fps = rec.fps or info.fps
+    num_frames = rec.num_frames or max(info.num_frames - rec.video_start_frame, 0)
+    first = 0 if start is None else int(round(start * fps))
+    stop = num_frames if end is None else min(num_frames, int(round(end * fps)))
+    if start is not None and not 0 <= first < num_frames:
+        raise UsageError(f"--start: {start} s is outside the recording (0 to {num_frames / fps:.2f} s)")
+    if stop <= first:
+        raise UsageError(f"--end: {end} s must be after --start ({(start or 0.0):.2f} s)")
+    offset = rec.video_start_frame
+    w = max(2, int(round(info.width * scale / 2)) * 2)
+    h = max(2, int(round(info.height * scale / 2)) * 2)
+    f_scale = w / info.width
+    out = Path(out)
+    if out.is_dir():
+        raise UsageError(f"{out}: is a folder; expected the path of an .mp4 file")
+    if not out.parent.is_dir():
+        raise OutputError(f"{out.parent}: folder does not exist")
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp.mp4")
+    total = stop - first
+    done = 0
+    t0 = time.perf_counter()
+    try:
+        done = _stream(src, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers, crf, preset, progress, total)
+        os.replace(tmp, out)
+    except av.error.FFmpegError as exc:
+        raise InputError(f"{src}: decoding or encoding failed: {exc}") from None
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write the video: {exc}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    if done < total:
+        log.warning("%s: the video ended after %d of %d frames", src, done, total)
+    return RenderResult(out, done, w, h, time.perf_counter() - t0)
+
+
+def _stream(
+    src: Path,
+    dst: Path,
+    video_first: int,
+    video_stop: int,
+    rec_first: int,
+    w: int,
+    h: int,
+    f_scale: float,
+    fps: float,
+    overlay: Overlay,
+    layers: tuple[str, ...],
+    crf: int,
+    preset: str,
+    progress: Callable[[int, int], None] | None,
+    total: int,
+) -> int:
+    inp = av.open(str(src))
+    outp = av.open(str(dst), mode="w", format="mp4", options={"movflags": "+faststart"})
+    try:
+        ist = inp.streams.video[0]
+        ist.thread_type = "AUTO"
+        rate = Fraction(fps).limit_denominator(1001)
+        ost = outp.add_stream("libx264", rate=rate)
+        ost.width, ost.height, ost.pix_fmt = w, h, "yuv420p"
+        ost.options = {"crf": str(crf), "preset": preset}
+        ost.codec_context.thread_type = "AUTO"
+        index, done = -1, 0
+        for frame in inp.decode(ist):
+            index += 1
+            if index < video_first:
+                continue
+            if index >= video_stop:
+                break
+            if (frame.width, frame.height) != (w, h) or frame.format.name != "yuv420p":
+                frame = frame.reformat(width=w, height=h, format="yuv420p")
+            buf = frame.to_ndarray()
+            if buf.shape != (h * 3 // 2, w):  # padded or odd-sized planes: pack them
+                buf = np.ascontiguousarray(buf[: h * 3 // 2, :w])
+            canvas = YuvCanvas(buf, w, h)
+            _draw(canvas, overlay.frame(rec_first + done), layers, f_scale)
+            new = av.VideoFrame.from_ndarray(buf, format="yuv420p")
+            new.pts = done
+            new.time_base = Fraction(1) / rate
+            for packet in ost.encode(new):
+                outp.mux(packet)
+            done += 1
+            if progress is not None and (done % 10 == 0 or done == total):
+                progress(done, total)
+        for packet in ost.encode():
+            outp.mux(packet)
+    finally:
+        outp.close()
+        inp.close()
+    return done

@@ -1,0 +1,134 @@
+"""`dtdata render`: boxes land on the vehicles, the file plays, bad input is named."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import av
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+from dtdata.cli import main
+from dtdata.errors import UsageError
+from dtdata.render.canvas import YuvCanvas, bgr_to_yuv
+from dtdata.render.overlay import CLASS_COLORS, Overlay
+from dtdata.render.recording import open_recording
+from dtdata.render.video import parse_layers, render_video
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    with av.open(str(path)) as c:
+        return [f.to_ndarray(format="bgr24") for f in c.decode(video=0)]
+
+
+def test_oriented_boxes_follow_the_vehicles_while_the_camera_drifts(small_build: Path) -> None:
+    rec = open_recording(small_build / "a")
+    assert rec.registration is not None and not np.allclose(
+        rec.registration[["h02", "h12"]].to_numpy(), 0, atol=0.5
+    ), "the fixture's camera should drift"
+    ov = Overlay.from_recording(rec)
+    t = rec.tracks[rec.tracks.bboxLeft.notna() & ~rec.tracks.atBorder]
+    err = []
+    for frame, rows in t.groupby("frame"):
+        s = ov.frame(int(frame))
+        for _, r in rows.iterrows():
+            k = int(np.flatnonzero(s.track_ids == r.trackId)[0])
+            centre = s.boxes[k].mean(axis=0)
+            bbox_centre = (r.bboxLeft + r.bboxWidth / 2, r.bboxTop + r.bboxHeight / 2)
+            err.append(np.hypot(*(centre - bbox_centre)))
+    # The detection box (frame pixels) and the box drawn from ground
+    # position, heading and size agree to a few pixels.
+    assert len(err) > 100 and np.median(err) < 2.0 and np.percentile(err, 95) < 5.0
+
+
+def test_render_writes_browser_h264_with_boxes_in_class_colours(small_build: Path, tmp_path: Path) -> None:
+    out = tmp_path / "a.mp4"
+    res = CliRunner().invoke(main, ["render", str(small_build / "a"), "--out", str(out), "--start", "1", "--end", "2"])
+    assert res.exit_code == 0, res.output
+    assert "30 frames, 640x360" in res.output
+    with av.open(str(out)) as c:
+        s = c.streams.video[0]
+        assert (s.codec_context.name, s.codec_context.pix_fmt) == ("h264", "yuv420p")
+        assert s.codec_context.profile in ("Constrained Baseline", "Baseline", "Main", "High")
+    rendered = _frames(out)
+    assert len(rendered) == 30
+    rec = open_recording(small_build / "a")
+    ov = Overlay.from_recording(rec)
+    src = _frames(rec.video_path)
+    hits = 0
+    for k in (0, 15, 29):
+        s = ov.frame(30 + k)
+        diff = np.abs(rendered[k].astype(int) - src[30 + k].astype(int)).sum(axis=2)
+        for box, cls in zip(s.boxes, s.classes, strict=True):
+            corner = np.round(box[0]).astype(int)
+            x, y = corner
+            if not (2 <= x < 638 and 2 <= y < 358):
+                continue
+            patch = diff[y - 1 : y + 2, x - 1 : x + 2]
+            colours = rendered[k][y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).astype(int)
+            want = np.array(CLASS_COLORS[str(cls)])
+            assert patch.max() > 40, f"frame {k}: nothing drawn at box corner {corner}"
+            # The line is 1 px, anti-aliased and chroma-subsampled: its
+            # nearest pixel carries the class colour.
+            assert np.abs(colours - want).max(axis=1).min() < 80, (colours, want)
+            hits += 1
+    assert hits >= 5
+    # Away from every vehicle, trail and GCP the picture is the source picture.
+    assert np.median(np.abs(rendered[0].astype(int) - src[30].astype(int))) < 4
+
+
+def test_render_scale_layers_and_a_moved_video(small_build: Path, tmp_path: Path) -> None:
+    rec_dir = tmp_path / "a"
+    shutil.copytree(small_build / "a", rec_dir)
+    video = open_recording(rec_dir).video_path
+    moved = tmp_path / "moved.mp4"
+    shutil.copy(video, moved)
+    m = json.loads((rec_dir / "manifest.json").read_text())
+    m["inputs"]["video"]["path"] = str(tmp_path / "gone" / "video.mp4")
+    (rec_dir / "manifest.json").write_text(json.dumps(m))
+    res = CliRunner().invoke(main, ["render", str(rec_dir), "--out", str(tmp_path / "x.mp4")])
+    assert res.exit_code == 1
+    assert "gone/video.mp4" in res.output and "not found" in res.output and "--video" in res.output
+    assert not (tmp_path / "x.mp4").exists()
+    r = render_video(rec_dir, tmp_path / "x.mp4", end=0.5, scale=0.5, layers=("boxes",), video=moved)
+    assert (r.frames, r.width, r.height) == (15, 320, 180)
+
+
+def test_render_refuses_bad_options(small_build: Path, tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="unknown layer 'box'"):
+        parse_layers("box,ids")
+    assert parse_layers("all")[0] == "lanes"
+    res = CliRunner().invoke(main, ["render", str(small_build / "a"), "--out", str(tmp_path / "x.mp4"), "--start", "99"])
+    assert res.exit_code == 2 and "--start: 99" in res.output
+
+
+def test_render_without_tracks_table_names_the_file(small_build: Path, tmp_path: Path) -> None:
+    rec_dir = tmp_path / "b"
+    shutil.copytree(small_build / "b", rec_dir)
+    (rec_dir / "tracks.parquet").unlink()
+    res = CliRunner().invoke(main, ["render", str(rec_dir), "--out", str(tmp_path / "x.mp4")])
+    assert res.exit_code == 1 and "tracks.parquet: not found" in res.output
+
+
+def test_render_of_a_recording_without_vehicles_is_the_plain_video(small_build: Path, tmp_path: Path) -> None:
+    rec_dir = tmp_path / "b"
+    shutil.copytree(small_build / "b", rec_dir)
+    t = pq.read_table(rec_dir / "tracks.parquet")
+    pq.write_table(t.slice(0, 0), rec_dir / "tracks.parquet")
+    r = render_video(rec_dir, tmp_path / "e.mp4", end=0.2, layers=("boxes", "ids", "trails"))
+    assert r.frames == 6
+
+
+def test_canvas_draws_colour_into_all_three_planes() -> None:
+    buf = np.full((90, 80), 16, np.uint8)
+    buf[60:] = 128
+    c = YuvCanvas(buf, 80, 60)
+    c.rect(10, 10, 30, 30, (0, 0, 255), filled=True)
+    y, u, v = bgr_to_yuv((0, 0, 255))
+    assert (c.y[20, 20], c.u[10, 10], c.v[10, 10]) == (y, u, v)
+    with pytest.raises(ValueError, match="even"):
+        YuvCanvas(np.zeros((4, 3), np.uint8), 3, 3)
