@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "validate": "dtdata.commands.validate:validate",
     "evaluate": "dtdata.commands.evaluate:evaluate",
     "render": "dtdata.commands.render:render",
+    "plot": "dtdata.commands.plot:plot",
 }
 
 
