@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "dtdata.commands.evaluate:evaluate",
     "render": "dtdata.commands.render:render",
     "plot": "dtdata.commands.plot:plot",
+    "report": "dtdata.commands.report:report",
 }
 
 

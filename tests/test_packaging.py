@@ -53,7 +53,7 @@ def test_installed_wheel_finds_its_schemas(wheel: Path, tmp_path: Path) -> None:
 def test_import_dtdata_does_not_load_heavy_packages() -> None:
     code = (
         "import sys, dtdata;"
-        "heavy = {'torch', 'onnxruntime', 'ray', 'cv2', 'av', 'pandas', 'pyarrow'} & set(sys.modules);"
+        "heavy = {'torch', 'onnxruntime', 'ray', 'cv2', 'av', 'pandas', 'pyarrow', 'matplotlib'} & set(sys.modules);"
         "print(sorted(heavy))"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

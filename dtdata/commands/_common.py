@@ -32,7 +32,9 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def progress_line(flight: str, stage: str, done: int, total: int, seconds: float, width: int = 24) -> str:
+def progress_line(
+    flight: str, stage: str, done: int, total: int, seconds: float, width: int = 24, unit: str = "frames"
+) -> str:
     """One progress line: ``flight: stage [####----] done/total frames, N frames/s, ETA``.
 
     Example:
@@ -41,10 +43,10 @@ def progress_line(flight: str, stage: str, done: int, total: int, seconds: float
     """
     rate = done / seconds if seconds > 0 else 0.0
     if not total:
-        return f"{flight}: {stage} {done} frames, {rate:.1f} frames/s"
+        return f"{flight}: {stage} {done} {unit}, {rate:.1f} {unit}/s"
     filled = int(width * min(done, total) / total)
     bar = "#" * filled + "-" * (width - filled)
-    line = f"{flight}: {stage} [{bar}] {done:>{len(str(total))}}/{total} frames, {rate:.1f} frames/s"
+    line = f"{flight}: {stage} [{bar}] {done:>{len(str(total))}}/{total} {unit}, {rate:.1f} {unit}/s"
     if done < total and rate > 0:
         line += f", {(total - done) / rate:.0f} s left"
     return line
@@ -58,8 +60,10 @@ class ProgressPrinter:
     prints nothing.
     """
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, unit: str = "frames") -> None:
         self.enabled = enabled
+        self.unit = unit
+        self._created = time.perf_counter()
         self._last = 0.0
         self._start: dict[tuple[str, str], float] = {}
         self._tty = sys.stderr.isatty()
@@ -69,12 +73,13 @@ class ProgressPrinter:
             return
         key = (flight, stage)
         now = time.perf_counter()
-        t0 = self._start.setdefault(key, now)
+        # The first stage is timed from the start of the command.
+        t0 = self._start.setdefault(key, now if self._start else self._created)
         finished = total and done >= total
         if not finished and now - self._last < (0.2 if self._tty else 5.0):
             return
         self._last = now
-        line = progress_line(flight, stage, done, total, now - t0)
+        line = progress_line(flight, stage, done, total, now - t0, unit=self.unit)
         if self._tty:
             click.echo(f"\r{line:<96}", err=True, nl=bool(finished))
         else:

@@ -27,7 +27,7 @@ def plot(ctx: click.Context, build: Path, out: Path | None) -> None:
     from dtdata.render.plots import plot_build
 
     quiet = ctx.obj["quiet"]
-    printer = ProgressPrinter(not quiet)
+    printer = ProgressPrinter(not quiet, unit="recordings")
     plots = plot_build(build, out, progress=lambda d, t: printer(build.name, "plot", d, t))
     if quiet:
         return

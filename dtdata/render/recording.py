@@ -44,7 +44,8 @@ class Recording:
 
     Attributes:
         folder: The recording folder.
-        recording_id: Its id (``recordingMeta.recordingId``, else the folder name).
+        recording_id: The folder's name, which the build makes the recording id;
+            it names the recording's pictures, so it is unique within a build.
         tracks, tracksMeta, recordingMeta: The tables, ``None`` when absent.
         manifest: ``manifest.json`` as a dict, ``None`` when absent.
         registration: Per-frame registration (``frame``, ``h00``..``h22``,
@@ -181,8 +182,6 @@ def open_recording(folder: str | Path) -> Recording:
     else:
         rec.missing.append(f"manifest: {mpath} not found")
     rec.registration = _read_parquet(rec, "registration", REGISTRATION_FILE)
-    if rec.recordingMeta is not None and len(rec.recordingMeta):
-        rec.recording_id = str(rec.recordingMeta["recordingId"].iloc[0])
     video = rec.video_path
     if video is not None and not video.is_file():
         rec.missing.append(f"video: {video} (named in manifest.json) not found; it may have moved")

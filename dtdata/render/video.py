@@ -18,12 +18,13 @@ import logging
 import os
 import time
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
 import av
+import cv2
 import numpy as np
 
 from dtdata.errors import InputError, OutputError, UsageError
@@ -150,7 +151,8 @@ def render_video(
 
     Args:
         recording: A recording folder of a build.
-        out: The MP4 file to write.
+        out: The MP4 file to write; a ``.png`` name writes only the first
+            frame of the window, as a picture.
         start, end: Time window in seconds of recording time (``tracks.time``);
             default: the whole recording.
         scale: Output size relative to the video (0.1 to 1); halves 4K to 1080p at 0.5.
@@ -195,12 +197,16 @@ def render_video(
         raise UsageError(f"{out}: is a folder; expected the path of an .mp4 file")
     if not out.parent.is_dir():
         raise OutputError(f"{out.parent}: folder does not exist")
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp.mp4")
+    still = out.suffix.lower() == ".png"
+    if still:
+        stop = first + 1
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp{out.suffix.lower() if still else '.mp4'}")
     total = stop - first
     done = 0
     t0 = time.perf_counter()
     try:
-        done = _stream(src, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers, crf, preset, progress, total)
+        args = (src, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers)
+        done = _still(*args) if still else _stream(*args, crf, preset, progress, total)
         os.replace(tmp, out)
     except av.error.FFmpegError as exc:
         raise InputError(f"{src}: decoding or encoding failed: {exc}") from None
@@ -212,6 +218,52 @@ def render_video(
     if done < total:
         log.warning("%s: the video ended after %d of %d frames", src, done, total)
     return RenderResult(out, done, w, h, time.perf_counter() - t0)
+
+
+def _frames(
+    src: Path, video_first: int, video_stop: int, w: int, h: int
+) -> Iterator[np.ndarray]:
+    """Decoded frames ``video_first <= i < video_stop`` as packed yuv420p buffers of size w x h."""
+    inp = av.open(str(src))
+    try:
+        ist = inp.streams.video[0]
+        ist.thread_type = "AUTO"
+        for index, frame in enumerate(inp.decode(ist)):
+            if index < video_first:
+                continue
+            if index >= video_stop:
+                break
+            if (frame.width, frame.height) != (w, h) or frame.format.name != "yuv420p":
+                frame = frame.reformat(width=w, height=h, format="yuv420p")
+            buf = frame.to_ndarray()
+            if buf.shape != (h * 3 // 2, w):  # padded or odd-sized planes: pack them
+                buf = np.ascontiguousarray(buf[: h * 3 // 2, :w])
+            yield buf
+    finally:
+        inp.close()
+
+
+def _still(
+    src: Path,
+    dst: Path,
+    video_first: int,
+    video_stop: int,
+    rec_first: int,
+    w: int,
+    h: int,
+    f_scale: float,
+    fps: float,
+    overlay: Overlay,
+    layers: tuple[str, ...],
+) -> int:
+    """Draw one frame and write it as PNG."""
+    for buf in _frames(src, video_first, video_first + 1, w, h):
+        _draw(YuvCanvas(buf, w, h), overlay.frame(rec_first), layers, f_scale)
+        bgr = cv2.cvtColor(buf, cv2.COLOR_YUV2BGR_I420)
+        if not cv2.imwrite(str(dst), bgr):
+            raise OSError(f"cannot write {dst}")
+        return 1
+    return 0
 
 
 def _stream(
@@ -231,30 +283,16 @@ def _stream(
     progress: Callable[[int, int], None] | None,
     total: int,
 ) -> int:
-    inp = av.open(str(src))
     outp = av.open(str(dst), mode="w", format="mp4", options={"movflags": "+faststart"})
     try:
-        ist = inp.streams.video[0]
-        ist.thread_type = "AUTO"
         rate = Fraction(fps).limit_denominator(1001)
         ost = outp.add_stream("libx264", rate=rate)
         ost.width, ost.height, ost.pix_fmt = w, h, "yuv420p"
         ost.options = {"crf": str(crf), "preset": preset}
         ost.codec_context.thread_type = "AUTO"
-        index, done = -1, 0
-        for frame in inp.decode(ist):
-            index += 1
-            if index < video_first:
-                continue
-            if index >= video_stop:
-                break
-            if (frame.width, frame.height) != (w, h) or frame.format.name != "yuv420p":
-                frame = frame.reformat(width=w, height=h, format="yuv420p")
-            buf = frame.to_ndarray()
-            if buf.shape != (h * 3 // 2, w):  # padded or odd-sized planes: pack them
-                buf = np.ascontiguousarray(buf[: h * 3 // 2, :w])
-            canvas = YuvCanvas(buf, w, h)
-            _draw(canvas, overlay.frame(rec_first + done), layers, f_scale)
+        done = 0
+        for buf in _frames(src, video_first, video_stop, w, h):
+            _draw(YuvCanvas(buf, w, h), overlay.frame(rec_first + done), layers, f_scale)
             new = av.VideoFrame.from_ndarray(buf, format="yuv420p")
             new.pts = done
             new.time_base = Fraction(1) / rate
@@ -267,5 +305,4 @@ def _stream(
             outp.mux(packet)
     finally:
         outp.close()
-        inp.close()
     return done

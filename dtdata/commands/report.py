@@ -1,0 +1,31 @@
+"""`dtdata report`: one HTML page for a build."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from dtdata.commands._common import ProgressPrinter, handle_errors
+
+
+@click.command()
+@click.argument("build", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for report.html and its pictures (report_files/); default: BUILD.")
+@click.pass_context
+@handle_errors
+def report(ctx: click.Context, build: Path, out: Path | None) -> None:
+    """Write BUILD/report.html: recordings, vehicle counts by class, flags,
+    schema checks, calibration quality, accuracy where ground truth exists,
+    an annotated frame and the standard figures of every recording.
+
+    A missing table, a moved video or an empty recording is marked on the
+    page instead of stopping it.
+    """
+    from dtdata.render.report import write_report
+
+    quiet = ctx.obj["quiet"]
+    printer = ProgressPrinter(not quiet, unit="recordings")
+    path = write_report(build, out, progress=lambda d, t: printer(build.name, "report", d, t))
+    if not quiet:
+        click.echo(f"{path}")
