@@ -63,7 +63,7 @@ class ProgressPrinter:
     def __init__(self, enabled: bool, unit: str = "frames") -> None:
         self.enabled = enabled
         self.unit = unit
-        self._created = time.perf_counter()
+        self._prev = time.perf_counter()
         self._last = 0.0
         self._start: dict[tuple[str, str], float] = {}
         self._tty = sys.stderr.isatty()
@@ -73,8 +73,10 @@ class ProgressPrinter:
             return
         key = (flight, stage)
         now = time.perf_counter()
-        # The first stage is timed from the start of the command.
-        t0 = self._start.setdefault(key, now if self._start else self._created)
+        # A stage is timed from the previous call (the end of the stage before
+        # it) or, for the first, from the start of the command.
+        t0 = self._start.setdefault(key, self._prev)
+        self._prev = now
         finished = total and done >= total
         if not finished and now - self._last < (0.2 if self._tty else 5.0):
             return
