@@ -209,7 +209,7 @@ class Overlay:
         gcps = gcps or []
         self._gcp_ref = np.array([g["pixel"] for g in gcps], np.float64).reshape(-1, 2)
         self._gcp_labels = [
-            f"{100 * g['residualM']:.0f} cm" if g.get("residualM") is not None else "" for g in gcps
+            f"{100 * g['residualM']:.1f} cm" if g.get("residualM") is not None else "" for g in gcps
         ]
 
     @classmethod
