@@ -9,13 +9,15 @@ with the shape's colour converted once to BT.601 limited-range YUV.
 Example:
     >>> import numpy as np
     >>> buf = np.zeros((6 * 3 // 2, 8), np.uint8)  # an 8x6 yuv420p picture
-    >>> c = YuvCanvas(buf, 8, 6)
+    >>> c = YuvCanvas.from_buffer(buf, 8, 6)
     >>> c.polyline(np.array([[0, 0], [7, 5]]), (0, 0, 255), 1)
     >>> int(c.y[0, 0]) > 0
     True
 """
 
 from __future__ import annotations
+
+import functools
 
 import cv2
 import numpy as np
@@ -25,6 +27,7 @@ __all__ = ["YuvCanvas", "bgr_to_yuv"]
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
+@functools.lru_cache(maxsize=256)
 def bgr_to_yuv(bgr: tuple[int, int, int]) -> tuple[int, int, int]:
     """BT.601 limited-range Y, U (Cb), V (Cr) of a BGR colour (0-255 each)."""
     b, g, r = (c / 255.0 for c in bgr)
@@ -35,39 +38,66 @@ def bgr_to_yuv(bgr: tuple[int, int, int]) -> tuple[int, int, int]:
 
 
 class YuvCanvas:
-    """Views on the three planes of a contiguous yuv420p buffer, with drawing calls.
+    """Colour drawing on the three planes of a yuv420p picture, in place.
 
     Args:
-        buf: (height * 3 / 2, width) uint8 array, the layout of PyAV's
-            ``VideoFrame.to_ndarray()`` for ``yuv420p``; drawn on in place.
-        width, height: Picture size in pixels (both even).
+        y: (height, width) luma plane.
+        u, v: (height / 2, width / 2) chroma planes (Cb, Cr).
+
+    The planes may be views with padded rows, such as those of a PyAV
+    ``VideoFrame``; :meth:`from_buffer` takes the packed layout of
+    ``VideoFrame.to_ndarray()`` instead.
     """
 
-    def __init__(self, buf: np.ndarray, width: int, height: int) -> None:
+    def __init__(self, y: np.ndarray, u: np.ndarray, v: np.ndarray) -> None:
+        h, w = y.shape
+        if w % 2 or h % 2:
+            raise ValueError(f"yuv420p picture size must be even, got {w}x{h}")
+        if u.shape != (h // 2, w // 2) or v.shape != (h // 2, w // 2):
+            raise ValueError(f"expected chroma planes of {w // 2}x{h // 2}, got {u.shape[::-1]} and {v.shape[::-1]}")
+        self.width, self.height = w, h
+        self.y, self.u, self.v = y, u, v
+
+    @classmethod
+    def from_buffer(cls, buf: np.ndarray, width: int, height: int) -> YuvCanvas:
+        """Views on a packed (height * 3 / 2, width) yuv420p buffer.
+
+        Raises:
+            ValueError: The size is odd or the buffer does not match it.
+        """
         if width % 2 or height % 2:
             raise ValueError(f"yuv420p picture size must be even, got {width}x{height}")
         if buf.shape != (height * 3 // 2, width):
             raise ValueError(f"expected a ({height * 3 // 2}, {width}) yuv420p buffer, got {buf.shape}")
-        self.width, self.height = width, height
         flat = buf.reshape(-1)
         n = width * height
-        self.y = flat[:n].reshape(height, width)
-        self.u = flat[n : n + n // 4].reshape(height // 2, width // 2)
-        self.v = flat[n + n // 4 :].reshape(height // 2, width // 2)
+        return cls(
+            flat[:n].reshape(height, width),
+            flat[n : n + n // 4].reshape(height // 2, width // 2),
+            flat[n + n // 4 :].reshape(height // 2, width // 2),
+        )
+
+    def polylines(
+        self, lines: list[np.ndarray], bgr: tuple[int, int, int], thickness: int, closed: bool = False
+    ) -> None:
+        """Draw several polylines of one colour, each (K, 2) points in pixels."""
+        lines = [p for p in lines if len(p) >= 2 and np.isfinite(p).all()]
+        if not lines:
+            return
+        y, u, v = bgr_to_yuv(bgr)
+        cv2.polylines(self.y, [self._pts(p, 1.0) for p in lines], closed, y, thickness, cv2.LINE_AA, 4)
+        half = [self._pts(p, 0.5) for p in lines]
+        t = max(1, thickness // 2)
+        cv2.polylines(self.u, half, closed, u, t, cv2.LINE_8, 4)
+        cv2.polylines(self.v, half, closed, v, t, cv2.LINE_8, 4)
 
     @staticmethod
     def _pts(points: np.ndarray, f: float) -> np.ndarray:
         return np.round(np.asarray(points, np.float64) * f * 16).astype(np.int32).reshape(-1, 1, 2)
 
     def polyline(self, points: np.ndarray, bgr: tuple[int, int, int], thickness: int, closed: bool = False) -> None:
-        """Draw a polyline through (K, 2) points (pixels)."""
-        if len(points) < 2 or not np.isfinite(points).all():
-            return
-        y, u, v = bgr_to_yuv(bgr)
-        cv2.polylines(self.y, [self._pts(points, 1.0)], closed, y, thickness, cv2.LINE_AA, 4)
-        half = max(1, thickness // 2)
-        cv2.polylines(self.u, [self._pts(points, 0.5)], closed, u, half, cv2.LINE_8, 4)
-        cv2.polylines(self.v, [self._pts(points, 0.5)], closed, v, half, cv2.LINE_8, 4)
+        """Draw one polyline through (K, 2) points (pixels)."""
+        self.polylines([np.asarray(points)], bgr, thickness, closed)
 
     def rect(self, x1: float, y1: float, x2: float, y2: float, bgr: tuple[int, int, int], filled: bool = False, thickness: int = 1) -> None:
         """Draw an axis-aligned rectangle (pixels); ``filled`` paints it solid."""
@@ -100,6 +130,6 @@ class YuvCanvas:
         pad = max(1, int(round(2 * scale)))
         x = int(min(max(x, 0), self.width - w - 2 * pad))
         y = int(min(max(y, h + base + 2 * pad), self.height))
-        dark = tuple(int(c * 0.55) for c in bgr)
+        dark = (int(bgr[0] * 0.55), int(bgr[1] * 0.55), int(bgr[2] * 0.55))
         self.rect(x, y - h - base - 2 * pad, x + w + 2 * pad, y, dark, filled=True)
         cv2.putText(self.y, text, (x + pad, y - base - pad), _FONT, scale, 235, thick, cv2.LINE_AA)

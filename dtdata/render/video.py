@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import av
 import cv2
@@ -84,22 +87,25 @@ def parse_layers(text: str) -> tuple[str, ...]:
 
 
 def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
+    """Draw one frame's shapes (frame pixels, multiplied by ``scale``) on the canvas."""
     thick = max(1, int(round(canvas.width / 640)))
     font = max(0.35, canvas.width / 2600)
     if "lanes" in layers:
-        for line in s.lanes:
-            canvas.polyline(line * scale, _LANE_BGR, thick)
+        canvas.polylines([line * scale for line in s.lanes], _LANE_BGR, thick)
     if "gcps" in layers:
         for (x, y), text in zip(s.gcps * scale, s.gcp_labels, strict=True):
             canvas.cross(x, y, 5 * thick, _GCP_BGR, thick)
             canvas.label(f"GCP {text}", x + 6 * thick, y - 4 * thick, font * 0.8, _GCP_BGR)
-    colors = [CLASS_COLORS.get(str(c), CLASS_COLORS["unknown"]) for c in s.classes]
-    if "trails" in layers:
-        for trail, col in zip(s.trails, colors, strict=True):
-            canvas.polyline(trail * scale, col, max(1, thick // 2 + 1))
-    if "boxes" in layers:
-        for box, col in zip(s.boxes, colors, strict=False):
-            canvas.polyline(box * scale, col, thick, closed=True)
+    classes = [str(c) for c in s.classes]
+    colors = [CLASS_COLORS.get(c, CLASS_COLORS["unknown"]) for c in classes]
+    # One drawing call per class and layer: the vehicles of a class share a colour.
+    for cls in sorted(set(classes)):
+        sel = [k for k, c in enumerate(classes) if c == cls]
+        col = CLASS_COLORS.get(cls, CLASS_COLORS["unknown"])
+        if "trails" in layers:
+            canvas.polylines([s.trails[k] * scale for k in sel], col, max(1, thick // 2 + 1))
+        if "boxes" in layers and len(s.boxes):
+            canvas.polylines([s.boxes[k] * scale for k in sel], col, thick, closed=True)
     if "bbox" in layers:
         for b in s.bboxes:
             canvas.rect(*(b * scale), (230, 230, 230), thickness=max(1, thick // 2))
@@ -107,7 +113,7 @@ def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float
         for k in range(len(s.track_ids)):
             parts = []
             if "ids" in layers:
-                parts.append(f"{s.track_ids[k]} {s.classes[k]}")
+                parts.append(f"{s.track_ids[k]} {classes[k]}")
             if "speed" in layers:
                 parts.append(f"{s.speeds_kmh[k]:.0f} km/h")
             if len(s.boxes):
@@ -220,10 +226,22 @@ def render_video(
     return RenderResult(out, done, w, h, time.perf_counter() - t0)
 
 
-def _frames(
-    src: Path, video_first: int, video_stop: int, w: int, h: int
-) -> Iterator[np.ndarray]:
-    """Decoded frames ``video_first <= i < video_stop`` as packed yuv420p buffers of size w x h."""
+def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views on the Y, U and V planes of a yuv420p frame (rows may be padded)."""
+    w, h = frame.width, frame.height
+    out = []
+    for plane, (pw, ph) in zip(frame.planes, ((w, h), (w // 2, h // 2), (w // 2, h // 2)), strict=True):
+        a = np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)
+        out.append(a[:ph, :pw])
+    return out[0], out[1], out[2]
+
+
+def _frames(src: Path, video_first: int, video_stop: int, w: int, h: int) -> Iterator[av.VideoFrame]:
+    """Frames ``video_first <= i < video_stop`` as new yuv420p frames of w x h, ready to draw on.
+
+    The decoder's own frames are never written to (it may still refer to
+    them); each is copied, or scaled, into a new frame.
+    """
     inp = av.open(str(src))
     try:
         ist = inp.streams.video[0]
@@ -233,14 +251,74 @@ def _frames(
                 continue
             if index >= video_stop:
                 break
-            if (frame.width, frame.height) != (w, h) or frame.format.name != "yuv420p":
-                frame = frame.reformat(width=w, height=h, format="yuv420p")
-            buf = frame.to_ndarray()
-            if buf.shape != (h * 3 // 2, w):  # padded or odd-sized planes: pack them
-                buf = np.ascontiguousarray(buf[: h * 3 // 2, :w])
-            yield buf
+            if frame.format.name != "yuv420p" or frame.width % 2 or frame.height % 2:
+                yield frame.reformat(width=w, height=h, format="yuv420p")
+                continue
+            out = av.VideoFrame(w, h, "yuv420p")
+            for s_plane, d_plane in zip(_planes(frame), _planes(out), strict=True):
+                if s_plane.shape == d_plane.shape:
+                    np.copyto(d_plane, s_plane)
+                else:
+                    size = (d_plane.shape[1], d_plane.shape[0])
+                    np.copyto(d_plane, cv2.resize(s_plane, size, interpolation=cv2.INTER_AREA))
+            yield out
     finally:
         inp.close()
+
+
+class _Prefetch:
+    """Runs an iterator in a background thread, ``depth`` items ahead (bounded memory).
+
+    Decoding and scaling (FFmpeg, OpenCV) release the GIL, so the next
+    frames are decoded while this one is drawn and encoded.
+    """
+
+    _END = object()
+
+    def __init__(self, it: Iterator[Any], depth: int = 3) -> None:
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(it,), daemon=True)
+        self._thread.start()
+
+    def _run(self, it: Iterator[Any]) -> None:
+        try:
+            for item in it:
+                while not self._stop.is_set():
+                    try:
+                        self._q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    break
+        except BaseException as exc:  # handed to the consumer
+            self._error = exc
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+            while True:
+                try:
+                    self._q.put(self._END, timeout=0.1)
+                    break
+                except queue.Full:
+                    if self._stop.is_set():
+                        break
+
+    def __iter__(self) -> Iterator[Any]:
+        try:
+            while True:
+                item = self._q.get()
+                if item is self._END:
+                    break
+                yield item
+            if self._error is not None:
+                raise self._error
+        finally:
+            self._stop.set()
+            self._thread.join()
 
 
 def _still(
@@ -257,10 +335,11 @@ def _still(
     layers: tuple[str, ...],
 ) -> int:
     """Draw one frame and write it as PNG."""
-    for buf in _frames(src, video_first, video_first + 1, w, h):
-        _draw(YuvCanvas(buf, w, h), overlay.frame(rec_first), layers, f_scale)
-        bgr = cv2.cvtColor(buf, cv2.COLOR_YUV2BGR_I420)
-        if not cv2.imwrite(str(dst), bgr):
+    for frame in _frames(src, video_first, video_first + 1, w, h):
+        y, u, v = _planes(frame)
+        _draw(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
+        i420 = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(h * 3 // 2, w)
+        if not cv2.imwrite(str(dst), cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)):
             raise OSError(f"cannot write {dst}")
         return 1
     return 0
@@ -291,12 +370,11 @@ def _stream(
         ost.options = {"crf": str(crf), "preset": preset}
         ost.codec_context.thread_type = "AUTO"
         done = 0
-        for buf in _frames(src, video_first, video_stop, w, h):
-            _draw(YuvCanvas(buf, w, h), overlay.frame(rec_first + done), layers, f_scale)
-            new = av.VideoFrame.from_ndarray(buf, format="yuv420p")
-            new.pts = done
-            new.time_base = Fraction(1) / rate
-            for packet in ost.encode(new):
+        for frame in _Prefetch(_frames(src, video_first, video_stop, w, h)):
+            _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
+            frame.pts = done
+            frame.time_base = Fraction(1) / rate
+            for packet in ost.encode(frame):
                 outp.mux(packet)
             done += 1
             if progress is not None and (done % 10 == 0 or done == total):

@@ -126,9 +126,9 @@ def test_render_of_a_recording_without_vehicles_is_the_plain_video(small_build: 
 def test_canvas_draws_colour_into_all_three_planes() -> None:
     buf = np.full((90, 80), 16, np.uint8)
     buf[60:] = 128
-    c = YuvCanvas(buf, 80, 60)
+    c = YuvCanvas.from_buffer(buf, 80, 60)
     c.rect(10, 10, 30, 30, (0, 0, 255), filled=True)
     y, u, v = bgr_to_yuv((0, 0, 255))
     assert (c.y[20, 20], c.u[10, 10], c.v[10, 10]) == (y, u, v)
     with pytest.raises(ValueError, match="even"):
-        YuvCanvas(np.zeros((4, 3), np.uint8), 3, 3)
+        YuvCanvas.from_buffer(np.zeros((4, 3), np.uint8), 3, 3)
