@@ -3,8 +3,10 @@
 Decodes a recording's source video (PyAV, frame threads, no conversion)
 and renders it with every default layer at the given output scales,
 alternating the runs ``--rounds`` times so that a busy machine slows all
-of them alike, and prints the median frames per second of each and the
-ratio render / decode.
+of them alike. Prints, for each, the median frames per second of wall time
+and the CPU time per frame (all threads of the process), and the ratio
+render / decode of both: on a machine shared with other work the CPU
+ratio is the steadier figure.
 
 Usage:
     python benchmarks/render.py RECORDING [--scales 1,0.5] [--rounds 3] [--preset ultrafast]
@@ -28,9 +30,9 @@ from dtdata.render.recording import open_recording
 from dtdata.render.video import render_video
 
 
-def decode_fps(video: Path, frames: int) -> float:
-    """Frames per second of decoding ``frames`` frames (no colour conversion)."""
-    t0 = time.perf_counter()
+def decode_run(video: Path, frames: int) -> tuple[float, float]:
+    """(frames per second, CPU ms per frame) of decoding ``frames`` frames (no conversion)."""
+    c0, t0 = time.process_time(), time.perf_counter()
     n = 0
     with av.open(str(video)) as c:
         s = c.streams.video[0]
@@ -39,7 +41,15 @@ def decode_fps(video: Path, frames: int) -> float:
             n += 1
             if n >= frames:
                 break
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), 1e3 * (time.process_time() - c0) / n
+
+
+def render_run(recording: Path, out: Path, scale: float, preset: str) -> tuple[float, float, str]:
+    """(frames per second, CPU ms per frame, size) of rendering the whole recording."""
+    c0 = time.process_time()
+    r = render_video(recording, out, scale=scale, preset=preset)
+    cpu = 1e3 * (time.process_time() - c0) / r.frames
+    return r.fps, cpu, f"{r.width}x{r.height}, {out.stat().st_size / 1e6:.1f} MB"
 
 
 def main() -> None:
@@ -54,24 +64,30 @@ def main() -> None:
     assert video is not None and video.is_file(), f"{args.recording}: video not found"
     frames = rec.num_frames or 0
     scales = [float(s) for s in args.scales.split(",")]
-    results: dict[str, list[float]] = {"decode": []} | {f"render x{s:g}": [] for s in scales}
+    keys = ["decode"] + [f"render x{s:g}" for s in scales]
+    fps: dict[str, list[float]] = {k: [] for k in keys}
+    cpu: dict[str, list[float]] = {k: [] for k in keys}
     sizes: dict[str, str] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.rounds):
-            results["decode"].append(decode_fps(video, frames))
+            f, c = decode_run(video, frames)
+            fps["decode"].append(f)
+            cpu["decode"].append(c)
             for s in scales:
-                out = Path(tmp) / f"r{s}.mp4"
-                r = render_video(args.recording, out, scale=s, preset=args.preset)
-                results[f"render x{s:g}"].append(r.fps)
-                sizes[f"render x{s:g}"] = f"{r.width}x{r.height}, {out.stat().st_size / 1e6:.1f} MB"
-    dec = statistics.median(results["decode"])
-    print(f"video      {video.name}, {frames} frames; cpus {os.cpu_count()}; preset {args.preset}; {args.rounds} rounds")
-    print(f"decode     {dec:7.1f} frames/s (median; runs: {', '.join(f'{v:.1f}' for v in results['decode'])})")
-    for s in scales:
-        k = f"render x{s:g}"
-        med = statistics.median(results[k])
-        runs = ", ".join(f"{v:.1f}" for v in results[k])
-        print(f"{k:<10} {med:7.1f} frames/s = {med / dec:.2f} x decode ({sizes[k]}; runs: {runs})")
+                k = f"render x{s:g}"
+                f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{s}.mp4", s, args.preset)
+                fps[k].append(f)
+                cpu[k].append(c)
+    med_f = {k: statistics.median(v) for k, v in fps.items()}
+    med_c = {k: statistics.median(v) for k, v in cpu.items()}
+    print(f"video {video.name}, {frames} frames; {os.cpu_count()} cpus; preset {args.preset}; {args.rounds} rounds, medians")
+    print(f"{'':<11} {'frames/s':>9} {'x decode':>9} {'CPU ms/frame':>13} {'x decode (CPU)':>15}")
+    for k in keys:
+        runs = ", ".join(f"{v:.1f}" for v in fps[k])
+        print(
+            f"{k:<11} {med_f[k]:9.1f} {med_f[k] / med_f['decode']:9.2f} {med_c[k]:13.1f} "
+            f"{med_c['decode'] / med_c[k]:15.2f}   {sizes.get(k, '')} (runs: {runs} frames/s)"
+        )
 
 
 if __name__ == "__main__":
