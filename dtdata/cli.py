@@ -29,6 +29,9 @@ COMMANDS: dict[str, str] = {
     "calibrate": "dtdata.commands.calibrate:calibrate",
     "reference-frame": "dtdata.commands.reference_frame:reference_frame",
     "export": "dtdata.commands.export:export",
+    "render": "dtdata.commands.render:render",
+    "plot": "dtdata.commands.plot:plot",
+    "report": "dtdata.commands.report:report",
 }
 
 

@@ -777,8 +777,8 @@ def _manifest(
         "settingsSha256": hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest(),
         "synthetic": flight.synthetic.to_dict() if flight.synthetic else None,
         "inputs": {
-            "video": {"path": str(video), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
-            "truth": None if truth is None else {"path": str(truth), "sha256": _sha256_file(truth)},
+            "video": {"path": str(video.resolve()), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
+            "truth": None if truth is None else {"path": str(truth.resolve()), "sha256": _sha256_file(truth)},
         },
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
         "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},
@@ -787,6 +787,10 @@ def _manifest(
             "rmseM": cal.rmse_m,
             "residualsM": [round(float(r), 6) for r in cal.residuals_m],
             "homography": cal.H.tolist(),
+            "gcps": [
+                {"pixel": [float(u), float(v)], "world": [float(x), float(y)], "residualM": round(float(r), 6)}
+                for (u, v), (x, y), r in zip(cal.pixels, cal.world, cal.residuals_m, strict=True)
+            ],
         },
         "registration": {
             "frames": len(transforms),

@@ -1,0 +1,386 @@
+"""Annotated video of a recording: decode, draw, encode, one frame at a time.
+
+:func:`render_video` reads the recording's source video (named in its
+manifest, or given), draws the chosen layers on each frame of the time
+window and writes H.264 (yuv420p, MP4 with the index up front) that plays
+in a browser. Frames are streamed: memory stays bounded by a few frames
+whatever the length of the video. The file is written under a temporary
+name and moved into place only when complete.
+
+Example:
+    >>> render_video("build/demo/demo01", "demo01.mp4", start=0, end=4)  # doctest: +SKIP
+    RenderResult(path=PosixPath('demo01.mp4'), frames=120, ...)
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import av
+import cv2
+import numpy as np
+
+from dtdata.errors import InputError, OutputError, UsageError
+from dtdata.render.canvas import YuvCanvas
+from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
+from dtdata.render.recording import Recording, open_recording
+from dtdata.video import probe
+
+__all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "parse_layers"]
+
+log = logging.getLogger(__name__)
+
+#: Layers drawn unless told otherwise.
+DEFAULT_LAYERS = ("boxes", "ids", "speed", "trails", "lanes", "gcps")
+
+_LANE_BGR = (255, 255, 255)
+_GCP_BGR = (255, 0, 255)
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """A finished render.
+
+    Attributes:
+        path: The MP4 file written.
+        frames: Frames written.
+        width, height: Output size in pixels.
+        seconds: Wall time of the render.
+        fps: Frames rendered per second of wall time.
+    """
+
+    path: Path
+    frames: int
+    width: int
+    height: int
+    seconds: float
+
+    @property
+    def fps(self) -> float:
+        """Frames rendered per second of wall time."""
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def parse_layers(text: str) -> tuple[str, ...]:
+    """``"boxes,ids"`` -> ``("boxes", "ids")``; ``"all"`` gives every layer.
+
+    Raises:
+        UsageError: A layer name is unknown.
+    """
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["all"]:
+        return LAYERS
+    bad = [n for n in names if n not in LAYERS]
+    if bad:
+        raise UsageError(f"--layers: unknown layer {bad[0]!r}; available: {', '.join(LAYERS)}, all")
+    return tuple(names)
+
+
+def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
+    """Draw one frame's shapes (frame pixels, multiplied by ``scale``) on the canvas."""
+    thick = max(1, int(round(canvas.width / 640)))
+    font = max(0.35, canvas.width / 2600)
+    if "lanes" in layers:
+        canvas.polylines([line * scale for line in s.lanes], _LANE_BGR, thick)
+    if "gcps" in layers:
+        for (x, y), text in zip(s.gcps * scale, s.gcp_labels, strict=True):
+            canvas.cross(x, y, 5 * thick, _GCP_BGR, thick)
+            canvas.label(f"GCP {text}", x + 6 * thick, y - 4 * thick, font * 0.8, _GCP_BGR)
+    classes = [str(c) for c in s.classes]
+    colors = [CLASS_COLORS.get(c, CLASS_COLORS["unknown"]) for c in classes]
+    # One drawing call per class and layer: the vehicles of a class share a colour.
+    for cls in sorted(set(classes)):
+        sel = [k for k, c in enumerate(classes) if c == cls]
+        col = CLASS_COLORS.get(cls, CLASS_COLORS["unknown"])
+        if "trails" in layers:
+            canvas.polylines([s.trails[k] * scale for k in sel], col, max(1, thick // 2 + 1))
+        if "boxes" in layers and len(s.boxes):
+            canvas.polylines([s.boxes[k] * scale for k in sel], col, thick, closed=True)
+    if "bbox" in layers:
+        for b in s.bboxes:
+            canvas.rect(*(b * scale), (230, 230, 230), thickness=max(1, thick // 2))
+    if "ids" in layers or "speed" in layers:
+        for k in range(len(s.track_ids)):
+            parts = []
+            if "ids" in layers:
+                parts.append(f"{s.track_ids[k]} {classes[k]}")
+            if "speed" in layers:
+                parts.append(f"{s.speeds_kmh[k]:.0f} km/h")
+            if len(s.boxes):
+                top = s.boxes[k] * scale
+                x, y = top[:, 0].min(), top[:, 1].min() - 2
+            elif len(s.trails[k]):
+                x, y = s.trails[k][-1] * scale
+            else:
+                continue
+            canvas.label(" ".join(parts), x, y, font, colors[k])
+
+
+def _resolve_video(rec: Recording, video: str | Path | None) -> Path:
+    if video is not None:
+        return Path(video)
+    path = rec.video_path
+    if path is None:
+        raise InputError(f"{rec.folder / 'manifest.json'}: names no source video; pass --video")
+    if not path.is_file():
+        raise InputError(
+            f"{path}: video named in {rec.folder / 'manifest.json'} not found (moved?); "
+            "pass its new place with --video"
+        )
+    return path
+
+
+def render_video(
+    recording: str | Path,
+    out: str | Path,
+    start: float | None = None,
+    end: float | None = None,
+    scale: float = 1.0,
+    layers: Sequence[str] = DEFAULT_LAYERS,
+    video: str | Path | None = None,
+    trail_seconds: float = 1.5,
+    crf: int = 23,
+    preset: str = "ultrafast",
+    progress: Callable[[int, int], None] | None = None,
+) -> RenderResult:
+    """Draw a recording's tracks on its video and write H.264.
+
+    Args:
+        recording: A recording folder of a build.
+        out: The MP4 file to write; a ``.png`` name writes only the first
+            frame of the window, as a picture.
+        start, end: Time window in seconds of recording time (``tracks.time``);
+            default: the whole recording.
+        scale: Output size relative to the video (0.1 to 1); halves 4K to 1080p at 0.5.
+        layers: Which of :data:`~dtdata.render.overlay.LAYERS` to draw.
+        video: The source video; default: the one named in ``manifest.json``.
+        trail_seconds: Length of the trails, seconds.
+        crf: x264 constant rate factor (lower: better picture, bigger file).
+        preset: x264 preset; ``ultrafast`` is quickest, ``veryfast`` gives
+            files about a quarter the size at some cost in speed.
+        progress: Optional callback ``(frames done, frames total)``.
+
+    Returns:
+        What was written, with its frame count and speed.
+
+    Raises:
+        InputError: The tracks table or the video is missing or unreadable.
+        UsageError: An option is out of range.
+        OutputError: The output file cannot be written.
+    """
+    if not 0.1 <= scale <= 1.0:
+        raise UsageError(f"--scale: expected a value from 0.1 to 1, got {scale}")
+    layers = tuple(layers)
+    rec = open_recording(recording)
+    rec.require("tracks")
+    src = _resolve_video(rec, video)
+    info = probe(src)
+    overlay = Overlay.from_recording(rec, trail_seconds)
+    fps = rec.fps or info.fps
+    num_frames = rec.num_frames or max(info.num_frames - rec.video_start_frame, 0)
+    first = 0 if start is None else int(round(start * fps))
+    stop = num_frames if end is None else min(num_frames, int(round(end * fps)))
+    if start is not None and not 0 <= first < num_frames:
+        raise UsageError(f"--start: {start} s is outside the recording (0 to {num_frames / fps:.2f} s)")
+    if stop <= first:
+        raise UsageError(f"--end: {end} s must be after --start ({(start or 0.0):.2f} s)")
+    offset = rec.video_start_frame
+    w = max(2, int(round(info.width * scale / 2)) * 2)
+    h = max(2, int(round(info.height * scale / 2)) * 2)
+    f_scale = w / info.width
+    out = Path(out)
+    if out.is_dir():
+        raise UsageError(f"{out}: is a folder; expected the path of an .mp4 file")
+    if not out.parent.is_dir():
+        raise OutputError(f"{out.parent}: folder does not exist")
+    still = out.suffix.lower() == ".png"
+    if still:
+        stop = first + 1
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp{out.suffix.lower() if still else '.mp4'}")
+    total = stop - first
+    done = 0
+    t0 = time.perf_counter()
+    try:
+        args = (src, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers)
+        done = _still(*args) if still else _stream(*args, crf, preset, progress, total)
+        os.replace(tmp, out)
+    except av.error.FFmpegError as exc:
+        raise InputError(f"{src}: decoding or encoding failed: {exc}") from None
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write the video: {exc}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    if done < total:
+        log.warning("%s: the video ended after %d of %d frames", src, done, total)
+    return RenderResult(out, done, w, h, time.perf_counter() - t0)
+
+
+def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views on the Y, U and V planes of a yuv420p frame (rows may be padded)."""
+    w, h = frame.width, frame.height
+    out = []
+    for plane, (pw, ph) in zip(frame.planes, ((w, h), (w // 2, h // 2), (w // 2, h // 2)), strict=True):
+        a = np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)
+        out.append(a[:ph, :pw])
+    return out[0], out[1], out[2]
+
+
+def _frames(src: Path, video_first: int, video_stop: int, w: int, h: int) -> Iterator[av.VideoFrame]:
+    """Frames ``video_first <= i < video_stop`` as new yuv420p frames of w x h, ready to draw on.
+
+    The decoder's own frames are never written to (it may still refer to
+    them); each is copied, or scaled, into a new frame.
+    """
+    inp = av.open(str(src))
+    try:
+        ist = inp.streams.video[0]
+        ist.thread_type = "AUTO"
+        for index, frame in enumerate(inp.decode(ist)):
+            if index < video_first:
+                continue
+            if index >= video_stop:
+                break
+            if frame.format.name != "yuv420p" or frame.width % 2 or frame.height % 2:
+                yield frame.reformat(width=w, height=h, format="yuv420p")
+                continue
+            out = av.VideoFrame(w, h, "yuv420p")
+            for s_plane, d_plane in zip(_planes(frame), _planes(out), strict=True):
+                if s_plane.shape == d_plane.shape:
+                    np.copyto(d_plane, s_plane)
+                else:
+                    size = (d_plane.shape[1], d_plane.shape[0])
+                    np.copyto(d_plane, cv2.resize(s_plane, size, interpolation=cv2.INTER_AREA))
+            yield out
+    finally:
+        inp.close()
+
+
+class _Prefetch:
+    """Runs an iterator in a background thread, ``depth`` items ahead (bounded memory).
+
+    Decoding and scaling (FFmpeg, OpenCV) release the GIL, so the next
+    frames are decoded while this one is drawn and encoded.
+    """
+
+    _END = object()
+
+    def __init__(self, it: Iterator[Any], depth: int = 3) -> None:
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(it,), daemon=True)
+        self._thread.start()
+
+    def _run(self, it: Iterator[Any]) -> None:
+        try:
+            for item in it:
+                while not self._stop.is_set():
+                    try:
+                        self._q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    break
+        except BaseException as exc:  # handed to the consumer
+            self._error = exc
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+            while True:
+                try:
+                    self._q.put(self._END, timeout=0.1)
+                    break
+                except queue.Full:
+                    if self._stop.is_set():
+                        break
+
+    def __iter__(self) -> Iterator[Any]:
+        try:
+            while True:
+                item = self._q.get()
+                if item is self._END:
+                    break
+                yield item
+            if self._error is not None:
+                raise self._error
+        finally:
+            self._stop.set()
+            self._thread.join()
+
+
+def _still(
+    src: Path,
+    dst: Path,
+    video_first: int,
+    video_stop: int,
+    rec_first: int,
+    w: int,
+    h: int,
+    f_scale: float,
+    fps: float,
+    overlay: Overlay,
+    layers: tuple[str, ...],
+) -> int:
+    """Draw one frame and write it as PNG."""
+    for frame in _frames(src, video_first, video_first + 1, w, h):
+        y, u, v = _planes(frame)
+        _draw(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
+        i420 = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(h * 3 // 2, w)
+        if not cv2.imwrite(str(dst), cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)):
+            raise OSError(f"cannot write {dst}")
+        return 1
+    return 0
+
+
+def _stream(
+    src: Path,
+    dst: Path,
+    video_first: int,
+    video_stop: int,
+    rec_first: int,
+    w: int,
+    h: int,
+    f_scale: float,
+    fps: float,
+    overlay: Overlay,
+    layers: tuple[str, ...],
+    crf: int,
+    preset: str,
+    progress: Callable[[int, int], None] | None,
+    total: int,
+) -> int:
+    outp = av.open(str(dst), mode="w", format="mp4", options={"movflags": "+faststart"})
+    try:
+        rate = Fraction(fps).limit_denominator(1001)
+        ost = outp.add_stream("libx264", rate=rate)
+        ost.width, ost.height, ost.pix_fmt = w, h, "yuv420p"
+        ost.options = {"crf": str(crf), "preset": preset}
+        ost.codec_context.thread_type = "AUTO"
+        done = 0
+        for frame in _Prefetch(_frames(src, video_first, video_stop, w, h)):
+            _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
+            frame.pts = done
+            frame.time_base = Fraction(1) / rate
+            for packet in ost.encode(frame):
+                outp.mux(packet)
+            done += 1
+            if progress is not None and (done % 10 == 0 or done == total):
+                progress(done, total)
+        for packet in ost.encode():
+            outp.mux(packet)
+    finally:
+        outp.close()
+    return done
