@@ -369,6 +369,12 @@ def _num(df: pd.DataFrame | None, name: str) -> np.ndarray | None:
     return pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
 
 
+def _nan(df: pd.DataFrame | None, name: str) -> np.ndarray:
+    """A column as floats, all NaN when absent (for checks that skip missing values)."""
+    v = _num(df, name)
+    return np.full(0 if df is None else len(df), np.nan) if v is None else v
+
+
 def _check_unique(report: Report, label: str, df: pd.DataFrame, key: Sequence[str]) -> None:
     if not all(k in df for k in key):
         return
@@ -504,7 +510,7 @@ def _one_row(report: Report, label: str, df: pd.DataFrame | None) -> bool:
 
 
 def _neighbour_frame(tracks: pd.DataFrame, tid: str, frame: str, columns: dict[str, str]) -> pd.DataFrame:
-    c = pd.DataFrame({"row": np.arange(len(tracks)), "trackId": _num(tracks, tid), "frame": _num(tracks, frame)})
+    c = pd.DataFrame({"row": np.arange(len(tracks)), "trackId": _nan(tracks, tid), "frame": _nan(tracks, frame)})
     for kind, col in columns.items():
         v = _num(tracks, col)
         if v is not None:
@@ -585,23 +591,23 @@ def _highd_recording(report: Report, folder: Path, prefix: str) -> None:
     }
     plausibility.check_neighbours(report, L, _neighbour_frame(tr, "id", "frame", neighbours), neighbours)
     if fps:
-        w, h = _num(tr, "width"), _num(tr, "height")
+        w, h = _nan(tr, "width"), _nan(tr, "height")
         c = pd.DataFrame(
             {
                 "row": np.arange(len(tr)),
-                "trackId": _num(tr, "id"),
-                "frame": _num(tr, "frame"),
-                "time": _num(tr, "frame") / fps,
-                "x": _num(tr, "x") + w / 2,
-                "y": _num(tr, "y") + h / 2,
+                "trackId": _nan(tr, "id"),
+                "frame": _nan(tr, "frame"),
+                "time": _nan(tr, "frame") / fps,
+                "x": _nan(tr, "x") + w / 2,
+                "y": _nan(tr, "y") + h / 2,
                 "length": w,
                 "width": h,
             }
         )
-        vx, vy = _num(tr, "xVelocity"), _num(tr, "yVelocity")
+        vx, vy = _nan(tr, "xVelocity"), _nan(tr, "yVelocity")
         if vx is not None and vy is not None:
             c["speed"] = np.hypot(vx, vy)
-        ax, ay = _num(tr, "xAcceleration"), _num(tr, "yAcceleration")
+        ax, ay = _nan(tr, "xAcceleration"), _nan(tr, "yAcceleration")
         if ax is not None:
             c["ax"], c["ay"] = ax, ay if ay is not None else 0.0
         c = c[np.isfinite(c.trackId) & np.isfinite(c.time) & np.isfinite(c.x) & np.isfinite(c.y)]
@@ -729,24 +735,24 @@ def _validate_ind(report: Report, path: Path) -> None:
             c = pd.DataFrame(
                 {
                     "row": np.arange(len(tr)),
-                    "trackId": _num(tr, "trackId"),
-                    "frame": _num(tr, "frame"),
-                    "time": _num(tr, "frame") / fps,
-                    "x": _num(tr, "xCenter"),
-                    "y": _num(tr, "yCenter"),
-                    "speed": np.hypot(_num(tr, "xVelocity"), _num(tr, "yVelocity")),
-                    "ax": _num(tr, "xAcceleration"),
-                    "ay": _num(tr, "yAcceleration"),
-                    "length": _num(tr, "length"),
-                    "width": _num(tr, "width"),
-                    "heading": np.radians(_num(tr, "heading")),
+                    "trackId": _nan(tr, "trackId"),
+                    "frame": _nan(tr, "frame"),
+                    "time": _nan(tr, "frame") / fps,
+                    "x": _nan(tr, "xCenter"),
+                    "y": _nan(tr, "yCenter"),
+                    "speed": np.hypot(_nan(tr, "xVelocity"), _nan(tr, "yVelocity")),
+                    "ax": _nan(tr, "xAcceleration"),
+                    "ay": _nan(tr, "yAcceleration"),
+                    "length": _nan(tr, "length"),
+                    "width": _nan(tr, "width"),
+                    "heading": np.radians(_nan(tr, "heading")),
                 }
             )
             c = c[np.isfinite(c.trackId) & np.isfinite(c.time) & np.isfinite(c.x) & np.isfinite(c.y)]
             plausibility.check_motion(report, L, c, speed_column="xVelocity", acceleration_column="xAcceleration")
             vehicles = c
             if tm is not None and "class" in tm:
-                vru_ids = set(_num(tm, "trackId")[tm["class"].isin(["pedestrian", "bicycle"]).to_numpy()].tolist())
+                vru_ids = set(_nan(tm, "trackId")[tm["class"].isin(["pedestrian", "bicycle"]).to_numpy()].tolist())
                 vehicles = c[~c.trackId.isin(vru_ids)]
             plausibility.check_overlaps(report, L, vehicles, "xCenter")
 
@@ -851,9 +857,9 @@ def _ngsim_file(report: Report, path: Path) -> None:
         }
     )
     if "v_Vel" in df:
-        c["speed"] = _num(df, "v_Vel") * FEET
+        c["speed"] = _nan(df, "v_Vel") * FEET
     if "v_Acc" in df:
-        c["ax"], c["ay"] = _num(df, "v_Acc") * FEET, 0.0
+        c["ax"], c["ay"] = _nan(df, "v_Acc") * FEET, 0.0
     c = c[np.isfinite(c.trackId) & np.isfinite(c.frame) & np.isfinite(c.x) & np.isfinite(c.y)]
     plausibility.check_motion(report, label, c, speed_column="v_Vel", acceleration_column="v_Acc")
 
@@ -939,30 +945,32 @@ def _dtdata_recording(report: Report, folder: Path, prefix: str, max_rows: int) 
         n[:-2]: n for n in _NEIGHBOURS[2:]
     }
     present = {k: v for k, v in neighbours.items() if v in tracks}
-    nb = pd.DataFrame({"row": np.arange(len(tracks)), "trackId": tracks.trackId, "frame": tracks.frame})
+    nb = pd.DataFrame(
+        {"row": np.arange(len(tracks)), "trackId": _nan(tracks, "trackId"), "frame": _nan(tracks, "frame")}
+    )
     for kind, col in present.items():
-        nb[kind] = pd.to_numeric(tracks[col], errors="coerce").to_numpy(float)
-    nb = nb[nb.trackId.notna() & nb.frame.notna()].astype({"trackId": int, "frame": int})
+        nb[kind] = _nan(tracks, col)
+    nb = nb[np.isfinite(nb.trackId) & np.isfinite(nb.frame)].astype({"trackId": np.int64, "frame": np.int64})
     plausibility.check_neighbours(report, label, nb, present)
     size = meta.set_index("trackId")[["length", "width"]] if {"trackId", "length", "width"} <= set(meta) else None
     c = pd.DataFrame(
         {
             "row": np.arange(len(tracks)),
-            "trackId": tracks.trackId,
-            "frame": tracks.frame,
-            "time": tracks.time,
-            "x": tracks.xCenter,
-            "y": tracks.yCenter,
-            "speed": tracks.get("speed"),
-            "ax": tracks.get("xAcceleration"),
-            "ay": tracks.get("yAcceleration"),
-            "heading": np.radians(pd.to_numeric(tracks.get("heading"), errors="coerce")),
+            "trackId": _nan(tracks, "trackId"),
+            "frame": _nan(tracks, "frame"),
+            "time": _nan(tracks, "time"),
+            "x": _nan(tracks, "xCenter"),
+            "y": _nan(tracks, "yCenter"),
+            "speed": _nan(tracks, "speed"),
+            "ax": _nan(tracks, "xAcceleration"),
+            "ay": _nan(tracks, "yAcceleration"),
+            "heading": np.radians(_nan(tracks, "heading")),
         }
     )
     if size is not None and not size.index.duplicated().any():
-        c["length"] = tracks.trackId.map(size["length"]).to_numpy(float)
-        c["width"] = tracks.trackId.map(size["width"]).to_numpy(float)
-    c = c.dropna(subset=["trackId", "time", "x", "y"])
+        c["length"] = pd.Series(c["trackId"]).map(size["length"]).to_numpy(float)
+        c["width"] = pd.Series(c["trackId"]).map(size["width"]).to_numpy(float)
+    c = c[np.isfinite(c.trackId) & np.isfinite(c.time) & np.isfinite(c.x) & np.isfinite(c.y)]
     if len(rec) != 1:
         return
     plausibility.check_motion(report, label, c, speed_column="speed", acceleration_column="xAcceleration")

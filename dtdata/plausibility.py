@@ -233,12 +233,13 @@ def check_neighbours(
             "unknown-neighbour",
             rows[missing] if missing.size else missing,
             lambda i, m=missing, o=other, name=name: (
-                f"track {_id(ids[m[i]])} frame {_id(frames[m[i]])}: {name} = {int(o[m[i]])} is not present in that frame"
+                f"track {_id(ids[m[i]])} frame {_id(frames[m[i]])}: {name} = {_id(o[m[i]])} is not present in that frame"
             ),
         )
     if "preceding" not in c or "following" not in c:
         return
     index = pd.Series(np.arange(len(c)), index=pd.MultiIndex.from_arrays([ids, frames]))
+    index = index[~index.index.duplicated(keep="first")]  # duplicate keys are reported elsewhere
     for kind, back in (("preceding", "following"), ("following", "preceding")):
         other = c[kind].to_numpy(float)
         has = np.flatnonzero(np.isfinite(other))
@@ -256,7 +257,7 @@ def check_neighbours(
             "neighbour-mismatch",
             rows[bad],
             lambda i, bad=bad, rev=rev, kind=kind, back=back, other=other: (
-                f"track {_id(ids[bad[i]])} frame {_id(frames[bad[i]])}: {kind} vehicle {int(other[bad[i]])} has "
-                f"{back} = {'none' if np.isnan(rev[i]) else int(rev[i])}, not {_id(ids[bad[i]])}"
+                f"track {_id(ids[bad[i]])} frame {_id(frames[bad[i]])}: {kind} vehicle {_id(other[bad[i]])} has "
+                f"{back} = {'none' if np.isnan(rev[i]) else _id(rev[i])}, not {_id(ids[bad[i]])}"
             ),
         )

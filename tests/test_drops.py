@@ -296,3 +296,38 @@ def test_ngsim_25_column_layout_with_blank_zones(exports: dict[str, Path], tmp_p
     report = validate_drop(d, "ngsim")
     assert report.count == 0, report.to_text()
     assert len(NgsimExporter().read(d)[0].tracksMeta) == 4
+
+
+def test_random_damage_is_always_a_report_never_a_traceback(exports: dict[str, Path], tmp_path: Path) -> None:
+    """Cells, columns, headers and files broken at random: every run ends in a report."""
+    import random
+
+    exports = dict(exports)
+    exports["csv"] = tmp_path / "csv"
+    export_build(exports["dtdata"], "csv", exports["csv"])
+    rng = random.Random(7)
+    junk = ["abc", "", "1e400", "-1", "nan", "inf", "-inf", "1.5", "999999999999", " ", "True"]
+    for it in range(30):
+        fmt = rng.choice(["highd", "ind", "ngsim", "csv"])
+        d = _copy(exports[fmt], tmp_path / f"m{it}")
+        path = rng.choice(sorted(d.rglob("*.csv")))
+        lines = path.read_text().splitlines()
+        op = rng.random()
+        if op < 0.6:
+            i = rng.randrange(1, len(lines))
+            cells = lines[i].split(",")
+            cells[rng.randrange(len(cells))] = rng.choice(junk)
+            lines[i] = ",".join(cells)
+        elif op < 0.75:
+            j = rng.randrange(len(lines[0].split(",")))
+            lines = [",".join(c for k, c in enumerate(row.split(",")) if k != j) for row in lines]
+        elif op < 0.85:
+            cells = lines[0].split(",")
+            cells[rng.randrange(len(cells))] = cells[0]  # a repeated column name
+            lines[0] = ",".join(cells)
+        else:
+            lines = lines[: rng.randrange(1, len(lines) + 1)]
+            lines[-1] = lines[-1][: len(lines[-1]) // 2]  # cut mid-line
+        path.write_text("\n".join(lines) + "\n")
+        report = validate_drop(d, "dtdata" if fmt == "csv" else fmt)
+        assert report.to_text() and json.dumps(report.to_dict())
