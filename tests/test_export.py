@@ -345,7 +345,24 @@ def test_recording_without_tracks_exports_and_reads_back(tmp_path: Path) -> None
     b = make_build(tmp_path / "b")
     for t in ("tracks", "tracksMeta"):
         pq.write_table(pq.read_table(b / "rec1" / f"{t}.parquet").slice(0, 0), b / "rec1" / f"{t}.parquet")
+    from dtdata import schema
+
+    rec = pq.read_table(b / "rec1" / "recordingMeta.parquet").to_pandas()
+    rec[["numTracks", "numCars", "numVans", "numTrucks", "totalDrivenDistance", "totalDrivenTime"]] = 0
+    pq.write_table(schema.to_arrow("recordingMeta", rec), b / "rec1" / "recordingMeta.parquet")
     for fmt in ("highd", "ind", "ngsim", "mot", "csv"):
         export_build(b, fmt, tmp_path / fmt)
         back = resolve("exporter", fmt)().read(tmp_path / fmt)[0]
         assert len(back.tracks) == 0 and len(back.tracksMeta) == 0, fmt
+
+
+def test_a_build_that_breaks_its_schema_is_not_exported(tmp_path: Path) -> None:
+    from dtdata import schema
+
+    b = make_build(tmp_path / "b")
+    t = pq.read_table(b / "rec1" / "tracks.parquet").to_pandas()
+    t.loc[5, "speed"] = -3.0
+    pq.write_table(schema.to_arrow("tracks", t), b / "rec1" / "tracks.parquet")
+    res = CliRunner().invoke(main, ["export", str(b), "--to", "highd", "--dest", str(tmp_path / "hd")])
+    assert res.exit_code == 1 and "breaks its schema" in res.output and "speed 5 minimum" in res.output
+    assert not (tmp_path / "hd").exists()

@@ -33,6 +33,7 @@ from dtdata import __version__
 from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.io import recording_folders
 from dtdata.schema import TABLES, columns, schema_version
+from dtdata.validation import validate_path
 
 __all__ = [
     "Recording",
@@ -354,6 +355,11 @@ def export_build(build: str | Path, fmt: str, dest: str | Path) -> list[Path]:
     Returns:
         The files written, at their final place.
 
+    Raises:
+        InputError: The build cannot be read, is from a newer schema, or
+            breaks its schema (the first failures are in the message).
+        UsageError: ``dest`` holds files dtdata did not export.
+
     Example:
         >>> export_build("build/demo", "ngsim", "exports/ngsim")  # doctest: +SKIP
     """
@@ -361,6 +367,12 @@ def export_build(build: str | Path, fmt: str, dest: str | Path) -> list[Path]:
 
     exporter: Exporter = resolve("exporter", fmt)()
     recordings = read_build(build)
+    report = validate_path(build)
+    if not report.ok:
+        raise InputError(
+            f"{build}: the build breaks its schema, so it is not exported "
+            f"(run dtdata validate {build}):\n{report.to_text(limit=5)}"
+        )
     dest = Path(dest)
     with staged_folder(dest, fmt, str(build)) as staging:
         written = exporter.write(recordings, staging)
