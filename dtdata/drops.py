@@ -522,7 +522,9 @@ def _neighbour_frame(tracks: pd.DataFrame, tid: str, frame: str, columns: dict[s
 
 
 def _find_prefixes(path: Path, suffix: str = "_tracks.csv") -> tuple[Path, list[str]]:
-    """The folder holding ``NN_*.csv`` files (``path`` or the first one below it) and its prefixes."""
+    """The folder holding ``NN_*.csv`` files (``path``, its folder, or the first one below it) and its prefixes."""
+    if path.is_file():
+        path = path.parent
     candidates = [path] if path.is_dir() else []
     if path.is_dir():
         candidates += sorted({p.parent for p in path.rglob(f"*{suffix[:-4]}*.csv")})
