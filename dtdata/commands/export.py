@@ -7,8 +7,10 @@ from pathlib import Path
 import click
 
 from dtdata.commands._common import handle_errors
+from dtdata.registry import PLUGINS
 
-FORMATS = ("highd", "ind", "ngsim", "mot", "csv")
+#: The registered exporters, in registry order (highd, ind, ngsim, mot, csv).
+FORMATS = tuple(PLUGINS["exporter"])
 
 
 @click.command()
