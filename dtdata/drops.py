@@ -375,6 +375,32 @@ def _nan(df: pd.DataFrame | None, name: str) -> np.ndarray:
     return np.full(0 if df is None else len(df), np.nan) if v is None else v
 
 
+#: Plausible median vehicle length per unit, for the ``unit`` check: (low, high).
+LENGTH_RANGE = {"m": (2.5, 20.0), "ft": (8.0, 65.0)}
+
+
+def _check_unit(report: Report, label: str, column: str, values: np.ndarray | None, unit: str) -> None:
+    """Warn when the median vehicle length does not fit ``unit`` (m or ft)."""
+    if values is None:
+        return
+    v = values[np.isfinite(values) & (values > 0)]
+    if v.size == 0:
+        return
+    median = float(np.median(v))
+    lo, hi = LENGTH_RANGE[unit]
+    if lo <= median <= hi:
+        return
+    other = "ft" if unit == "m" else "m"
+    olo, ohi = LENGTH_RANGE[other]
+    hint = f"; it fits {other}" if olo <= median <= ohi else ""
+    report.add(
+        Failure(
+            label, column, None, "unit",
+            f"median {column} = {median:.2f}, not a vehicle length in {unit} ({lo:g} to {hi:g}){hint}",
+        )
+    )  # fmt: skip
+
+
 def _check_unique(report: Report, label: str, df: pd.DataFrame, key: Sequence[str]) -> None:
     if not all(k in df for k in key):
         return
@@ -569,6 +595,7 @@ def _highd_recording(report: Report, folder: Path, prefix: str) -> None:
             sizes=(("width", "width"), ("height", "height")),
         )  # fmt: skip
         _highd_sentinels(report, labels, tr, tm)
+    _check_unit(report, labels["tracksMeta"], "width", _num(tm, "width"), "m")
     fps = None
     if _one_row(report, labels["recordingMeta"], rm):
         fps = _scalar(rm, "frameRate")
@@ -721,6 +748,9 @@ def _validate_ind(report: Report, path: Path) -> None:
                 report, (L, labels["tracksMeta"]), tr, tm, tid="trackId", mid="trackId", frame="frame",
                 sizes=(("width", "width"), ("length", "length")), lifetime="trackLifetime",
             )  # fmt: skip
+        if tm is not None and "class" in tm:
+            vehicle = ~tm["class"].isin(["pedestrian", "bicycle"]).to_numpy()
+            _check_unit(report, labels["tracksMeta"], "length", _nan(tm, "length")[vehicle], "m")
         fps = None
         if _one_row(report, labels["recordingMeta"], rm):
             fps = _scalar(rm, "frameRate")
@@ -827,6 +857,9 @@ def _ngsim_file(report: Report, path: Path) -> None:
                 f"clock by {offset[rows[i]] - ref:g} ms",
             )  # fmt: skip
     length = _num(df, "v_length")
+    if length is not None and vid is not None:
+        per_vehicle = pd.Series(length).groupby(vid).median().to_numpy(float)
+        _check_unit(report, label, "v_length", per_vehicle, "ft")
     if length is not None:
         per = pd.DataFrame({"v": vid, "L": length}).groupby("v")["L"]
         spread = (per.transform("max") - per.transform("min")).to_numpy(float)

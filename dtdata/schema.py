@@ -99,6 +99,11 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
         "a row's laneId is not the lane that its centre lies in according to the recording's lane markings",
     ),
     ("lane-coverage", "a vehicle's centre lies outside every lane of the lane markings: the lanes do not cover the road"),
+    (
+        "unit",
+        "(warning) a column's typical value does not fit its unit (vehicle lengths in metres where feet are "
+        "expected, or the other way round)",
+    ),
     ("implausible-acceleration", "(warning) an acceleration beyond 9 m/s^2 in magnitude"),
     ("implausible-jerk", "(warning) a jerk (change of acceleration) beyond 15 m/s^3 in magnitude"),
     ("overlap", "(warning) two vehicles' footprints overlap in a frame; one failure per pair of tracks"),
@@ -106,7 +111,7 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
 """Every reason code a :class:`Failure` can carry, with what it means."""
 
 WARNING_RULES: frozenset[str] = frozenset(
-    {"column-case", "implausible-acceleration", "implausible-jerk", "overlap"}
+    {"column-case", "unit", "implausible-acceleration", "implausible-jerk", "overlap"}
 )
 """Reason codes that are warnings: reported, but a report with only these is ok."""
 

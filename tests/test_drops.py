@@ -331,3 +331,15 @@ def test_random_damage_is_always_a_report_never_a_traceback(exports: dict[str, P
         path.write_text("\n".join(lines) + "\n")
         report = validate_drop(d, "dtdata" if fmt == "csv" else fmt)
         assert report.to_text() and json.dumps(report.to_dict())
+
+
+def test_lengths_in_metres_where_feet_are_expected(exports: dict[str, Path], tmp_path: Path) -> None:
+    d = _copy(exports["ngsim"], tmp_path / "ng")
+    path = d / "01_trajectories.csv"
+    df = pd.read_csv(path)
+    df["v_length"] *= 0.3048  # metres written into a feet column
+    df.to_csv(path, index=False)
+    report = validate_drop(d, "ngsim")
+    (f,) = [f for f in report.failures if f.rule == "unit"]
+    assert f.table == "01_trajectories.csv" and f.column == "v_length" and "it fits m" in f.message
+    assert f.severity == "warning"
