@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import __version__, schema
+from dtdata import __version__, schema, stage_cache
 from dtdata.calib_report import calibrate_flight, write_report_png
 from dtdata.calibrate import (
     CLASS_HEIGHT_M,
@@ -45,7 +45,7 @@ from dtdata.calibrate import (
 )
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import InputError, SchemaError
-from dtdata.executor import default_jobs, flight_key, recorded_key, run_tasks
+from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
     HYSTERESIS_SECONDS,
@@ -93,6 +93,7 @@ class RecordingResult:
     num_frames: int
     timings: dict[str, float]
     skipped: bool = False
+    reused: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -270,21 +271,19 @@ def _build_flight(
     cal, cal_report = calibrate_flight(flight, (info.width, info.height))
     roi_mask = _roi_mask(flight, info)
 
-    t0 = time.perf_counter()
-    transforms, samples = _register(flight, video, info, first, stop, progress)
-    timer.add("register", t0)
-    if not transforms:
-        raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
-    t0 = time.perf_counter()
-    background = median_background(samples)
-    del samples
-    timer.add("background", t0)
-
-    t0 = time.perf_counter()
-    tracked = _detect_and_track(
-        flight, video, info, transforms, background, roi_mask, first, stop, progress, to_ground=cal.to_ground
-    )
-    timer.add("detect+track", t0)
+    # Registration, detection and tracking are the slow stages: their result
+    # is cached under the build folder, keyed by everything they depend on,
+    # so a change of smoothing or lanes re-runs only the later stages.
+    stage_key = _tracking_key(flight, video, folder)
+    cached = stage_cache.load(folder.cache, flight.id, "tracking", stage_key)
+    if cached is not None:
+        transforms, tracked = cached
+        reused = ("tracking",)
+        log.info("%s: registration, detection and tracking reused from the cache", flight.id)
+    else:
+        reused = ()
+        transforms, tracked = _track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer)
+        stage_cache.store(folder.cache, flight.id, "tracking", stage_key, (transforms, tracked))
 
     t0 = time.perf_counter()
     inputs = _kinematics(flight, tracked, cal, info, first, transforms)
@@ -314,9 +313,58 @@ def _build_flight(
         manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
         manifest["lanes"] = _lanes_manifest(lane_map)
         manifest["flightKey"] = key
+        manifest["stageKeys"] = {"tracking": stage_key}
+        manifest["reusedStages"] = list(reused)
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
-    return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
+    return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings, reused=reused)
+
+
+def _track_flight(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    roi_mask: np.ndarray | None,
+    cal: Calibration,
+    progress: Progress,
+    timer: _Timer,
+) -> tuple[list[FrameTransform], TrackedBoxes]:
+    """Registration, background, detection and tracking of one flight."""
+    t0 = time.perf_counter()
+    transforms, samples = _register(flight, video, info, first, stop, progress)
+    timer.add("register", t0)
+    if not transforms:
+        raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
+    t0 = time.perf_counter()
+    background = median_background(samples)
+    del samples
+    timer.add("background", t0)
+
+    t0 = time.perf_counter()
+    tracked = _detect_and_track(
+        flight, video, info, transforms, background, roi_mask, first, stop, progress, to_ground=cal.to_ground
+    )
+    timer.add("detect+track", t0)
+    return transforms, tracked
+
+
+def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
+    """Hash of what registration, detection and tracking depend on."""
+    settings = flight.settings.to_dict()
+    parts = {
+        "dtdata": __version__,
+        "video": file_sha256(video, folder.cache),
+        "window": [flight.start, flight.end, flight.reference_frame],
+        "roi": flight.roi,
+        "view": flight.view,
+        "altitude": flight.altitude,
+        # Trackers may gate in metres: the calibration counts too.
+        "gcps": [dataclasses.asdict(g) for g in flight.gcps],
+        "settings": {k: v for k, v in settings.items() if k not in ("smoothing", "anchor")},
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def _write_calibration(

@@ -43,8 +43,8 @@ def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_parallel_build_writes_the_same_tables_as_a_serial_one(serial: Path, tmp_path: Path) -> None:
-    # Render caches are shared so the comparison is of the processing alone.
-    shutil.copytree(serial / ".cache", tmp_path / "parallel" / ".cache")
+    # Renders are shared (not the stage cache) so the comparison is of the processing alone.
+    shutil.copytree(serial / ".cache" / "synth", tmp_path / "parallel" / ".cache" / "synth")
     (tmp_path / "parallel" / ".dtdata-build.json").write_text((serial / ".dtdata-build.json").read_text())
     seen: list[tuple[str, str]] = []
     res = dtdata.build(_recipe(tmp_path, "parallel"), jobs=2, progress=lambda f, s, d, t: seen.append((f, s)))
@@ -68,11 +68,31 @@ def test_rebuild_skips_up_to_date_flights_and_resumes_an_interrupted_build(seria
     assert [r.skipped for r in res.recordings] == [False, False]
 
 
+def test_cli_says_what_it_skipped_and_reused(serial: Path, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from dtdata.cli import main
+
+    out = tmp_path / "cli"
+    shutil.copytree(serial, out)
+    res = CliRunner().invoke(main, ["build", str(_recipe(tmp_path, "cli")), "--jobs", "1"])
+    assert res.exit_code == 0, res.output
+    assert res.output.count("up to date, skipped") == 2
+    res = CliRunner().invoke(main, ["build", str(_recipe(tmp_path, "cli", {"jerk_std": 0.3})), "-j", "1"])
+    assert res.exit_code == 0, res.output
+    assert res.output.count("tracking reused from the cache") == 2
+    res = CliRunner().invoke(main, ["build", str(_recipe(tmp_path, "cli")), "--address", "x:1"])
+    assert res.exit_code != 0 and "--address needs --executor ray" in res.output
+
+
 def test_changed_smoothing_rebuilds_the_flights(serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "smooth"
     shutil.copytree(serial, out)
     res = dtdata.build(_recipe(tmp_path, "smooth", {"method": "moving-average"}), jobs=1)
     assert [r.skipped for r in res.recordings] == [False, False]
+    # Only kinematics and later stages ran again.
+    assert [r.reused for r in res.recordings] == [("tracking",), ("tracking",)]
+    assert "register" not in res.recordings[0].timings
     assert (out / "f1" / "tracks.parquet").read_bytes() != (serial / "f1" / "tracks.parquet").read_bytes()
 
 
@@ -95,7 +115,7 @@ def test_unknown_executor_is_named() -> None:
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'dtdata[ray]')")
 def test_ray_executor_builds_the_same_tables(serial: Path, tmp_path: Path) -> None:
-    shutil.copytree(serial / ".cache", tmp_path / "ray" / ".cache")
+    shutil.copytree(serial / ".cache" / "synth", tmp_path / "ray" / ".cache" / "synth")
     (tmp_path / "ray" / ".dtdata-build.json").write_text((serial / ".dtdata-build.json").read_text())
     res = dtdata.build(_recipe(tmp_path, "ray"), jobs=2, executor="ray")
     assert _table_bytes(res.output) == _table_bytes(serial)

@@ -69,4 +69,6 @@ def build(
     if not quiet:
         for r in result.recordings:
             state = "up to date, skipped" if r.skipped else "built"
+            if r.reused:
+                state += f"; {', '.join(r.reused)} reused from the cache"
             click.echo(f"{r.folder}: {r.num_tracks} tracks, {r.num_frames} frames ({state})")
