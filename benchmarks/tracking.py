@@ -61,11 +61,21 @@ def render(spec: dict[str, Any], cache: Path) -> Path:
     return out
 
 
-def track_flight(folder: Path, trackers: dict[str, dict[str, Any]]) -> tuple[dict[str, TrackRows], dict[str, float], int]:
-    """Detect once per frame, run every tracker; returns rows (frame pixels), seconds per tracker, detections."""
+def track_flight(
+    folder: Path, trackers: dict[str, dict[str, Any]], detector: dict[str, Any] | None = None
+) -> tuple[dict[str, TrackRows], dict[str, float], int]:
+    """Detect once per frame, run every tracker; returns rows (frame pixels), seconds per tracker, detections.
+
+    ``detector`` overrides the recipe's detector settings (as a recipe ``detector`` block would).
+    """
+    import dataclasses
+
     from dtdata import pipeline as P  # the build's own registration and warping
 
     flight = load_recipe(folder / "recipe.yaml").flights[0]
+    if detector:
+        det = dataclasses.replace(flight.settings.detector, **detector)
+        flight = dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
     video = folder / "video.mp4"
     info = probe(video)
     first, stop = P._frame_range(flight, info)

@@ -63,7 +63,7 @@ class DetectorSettings:
 class TrackerSettings:
     """Tracker name and parameters (see docs/recipe.md); each tracker uses its own."""
 
-    name: str = "sort"
+    name: str = "bytetrack"
     iou_threshold: float = 0.1
     max_age: int = 10
     min_hits: int = 3
@@ -78,6 +78,7 @@ class TrackerSettings:
     max_appearance_distance: float = 0.3
     feature_momentum: float = 0.9
     reid_model: str | None = None
+    merge_fragments: bool = True
 
     def params(self) -> dict[str, Any]:
         """Keyword arguments for :func:`dtdata.track.make_tracker` (unset options left out)."""

@@ -9,7 +9,7 @@ dataset:
 defaults:
   anchor: auto
   tracker:
-    name: sort
+    name: bytetrack
     max_age: 10
     min_hits: 3
   smoothing:

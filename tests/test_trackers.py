@@ -154,7 +154,7 @@ def test_ground_gate_in_metres() -> None:
         return np.asarray(p) * 0.1  # 0.1 m per pixel
 
     def ids(gate: float) -> set[int]:
-        tracker = make_tracker("sort", {"gate_m": gate, "min_hits": 1}, to_ground=to_ground)
+        tracker = make_tracker("sort", {"gate_m": gate, "min_hits": 1, "merge_fragments": False}, to_ground=to_ground)
         return {r[1] for f in range(10) for r in tracker.update(_dets(f, [[8 * f, 0, 8 * f + 50, 20]]))}
 
     assert ids(2.0) == {1}  # 0.8 m per frame passes a 2 m gate

@@ -108,6 +108,12 @@ class Tracker(abc.ABC):
             that may be matched; needs ``to_ground``. None: no ground gate.
         to_ground: Reference pixels -> ground metres, for ``gate_m``.
         history: Recent observations kept per track (used by OC-SORT).
+        merge_fragments: Treat detections that lie inside one confirmed
+            track's predicted box as pieces of that vehicle: two or more are
+            merged into their union box, and none of them starts a track.
+            Blob detectors split vehicles whose colour is close to the road
+            (a grey roof leaves only the windows); in top-down views vehicles
+            do not overlap, so a box inside a tracked vehicle is that vehicle.
     """
 
     #: Registry name, set by subclasses.
@@ -122,6 +128,7 @@ class Tracker(abc.ABC):
         gate_m: float | None = None,
         to_ground: GroundMap | None = None,
         history: int = 1,
+        merge_fragments: bool = True,
     ) -> None:
         self.iou_threshold = float(iou_threshold)
         self.max_age = int(max_age)
@@ -130,6 +137,7 @@ class Tracker(abc.ABC):
         self.gate_m = gate_m
         self.to_ground = to_ground
         self._history = max(1, int(history))
+        self.merge_fragments = bool(merge_fragments)
         self.tracks: list[Track] = []
         self.kf = KalmanBank()
         self._next_id = 1
@@ -206,7 +214,11 @@ class Tracker(abc.ABC):
         self.frame = dets.frame
         self.image = image
         self.kf.predict()
+        inside = np.zeros(len(dets), bool)
+        if self.merge_fragments and len(dets) and self.tracks:
+            dets, inside = self._merge_fragments(dets)
         matches, may_start = self.associate(dets, image)
+        may_start = may_start & ~inside
         self.correct(matches, dets)
         if matches:
             self.on_update(np.array([m[0] for m in matches]), dets, np.array([m[1] for m in matches]))
@@ -261,6 +273,35 @@ class Tracker(abc.ABC):
                 self.tracks.append(t)
             self.on_new(len(self.tracks) - len(new), dets, np.array(new))
         return out
+
+    def _merge_fragments(self, dets: Detections) -> tuple[Detections, np.ndarray]:
+        """Merge detections inside one confirmed track's predicted box; mark those inside one."""
+        conf = np.flatnonzero([t.confirmed for t in self.tracks])
+        if not len(conf):
+            return dets, np.zeros(len(dets), bool)
+        pred = self.kf.boxes()[conf]
+        b = dets.boxes
+        ix = np.maximum(0.0, np.minimum(b[:, None, 2], pred[None, :, 2]) - np.maximum(b[:, None, 0], pred[None, :, 0]))
+        iy = np.maximum(0.0, np.minimum(b[:, None, 3], pred[None, :, 3]) - np.maximum(b[:, None, 1], pred[None, :, 1]))
+        area = np.maximum((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]), 1e-9)
+        share = ix * iy / area[:, None]  # (dets, tracks): share of each detection inside each prediction
+        within = share >= 0.6
+        single = within.sum(1) == 1
+        owner = np.where(single, within.argmax(1), -1)
+        keep = np.ones(len(b), bool)
+        boxes, scores = b.copy(), dets.scores.copy()
+        pred_area = (pred[:, 2] - pred[:, 0]) * (pred[:, 3] - pred[:, 1])
+        for t in np.unique(owner[owner >= 0]):
+            group = np.flatnonzero(owner == t)
+            if len(group) < 2:
+                continue
+            u = np.concatenate([b[group, :2].min(0), b[group, 2:].max(0)])
+            if (u[2] - u[0]) * (u[3] - u[1]) > 1.5 * pred_area[t]:
+                continue  # the pieces span more than one vehicle
+            boxes[group[0]], scores[group[0]] = u, scores[group].max()
+            keep[group[1:]] = False
+        merged = Detections(dets.frame, boxes[keep], scores[keep], space=dets.space)
+        return merged, (owner >= 0)[keep]
 
     def on_new(self, first: int, dets: Detections, det_index: np.ndarray) -> None:
         """Hook after tracks ``first:`` were born from detections ``det_index``."""

@@ -41,6 +41,8 @@ class ByteTracker(Tracker):
         second_iou_threshold: Smallest IoU for matching low-score boxes.
         gate_m: Optional ground gate in metres (needs ``to_ground``).
         to_ground: Reference pixels -> ground metres.
+        merge_fragments: Merge pieces of one tracked vehicle (see
+            :class:`~dtdata.track.base.Tracker`).
     """
 
     name = "bytetrack"
@@ -55,8 +57,9 @@ class ByteTracker(Tracker):
         second_iou_threshold: float = 0.3,
         gate_m: float | None = None,
         to_ground: GroundMap | None = None,
+        merge_fragments: bool = True,
     ) -> None:
-        super().__init__(iou_threshold, max_age, min_hits, high_score, gate_m, to_ground)
+        super().__init__(iou_threshold, max_age, min_hits, high_score, gate_m, to_ground, merge_fragments=merge_fragments)
         self.high_score = float(high_score)
         self.low_score = float(low_score)
         self.second_iou_threshold = float(second_iou_threshold)

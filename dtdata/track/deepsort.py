@@ -57,6 +57,8 @@ class DeepSortTracker(Tracker):
         reid_model: Optional ONNX re-id model; default: OpenCV descriptors.
         gate_m: Optional ground gate in metres (needs ``to_ground``).
         to_ground: Reference pixels -> ground metres.
+        merge_fragments: Merge pieces of one tracked vehicle (see
+            :class:`~dtdata.track.base.Tracker`).
     """
 
     name = "deepsort"
@@ -72,8 +74,9 @@ class DeepSortTracker(Tracker):
         reid_model: str | Path | None = None,
         gate_m: float | None = None,
         to_ground: GroundMap | None = None,
+        merge_fragments: bool = True,
     ) -> None:
-        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground)
+        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground, merge_fragments=merge_fragments)
         self.appearance_weight = float(appearance_weight)
         self.max_appearance_distance = float(max_appearance_distance)
         self.feature_momentum = float(feature_momentum)

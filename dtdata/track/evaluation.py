@@ -140,17 +140,25 @@ class _Space:
         return sim >= (self.threshold if self.space == "image" else 0.5)
 
 
-def _need(rows: TrackRows, space: _Space, what: str) -> None:
+def _usable(rows: TrackRows, space: _Space, what: str) -> TrackRows:
+    """Rows that have what the space needs.
+
+    dtdata tables carry interpolated rows (gaps filled by the smoother) with
+    a ground position but no pixel box; they are left out of an image-space
+    evaluation. A source where no row has what is needed is an error.
+    """
     if not len(rows.df):
-        return
-    vals = rows.df[space.columns()].to_numpy()
-    bad = ~np.isfinite(vals).all(axis=1)
-    if bad.any():
-        r = rows.df[bad].iloc[0]
+        return rows
+    ok = np.isfinite(rows.df[space.columns()].to_numpy()).all(axis=1)
+    if ok.all():
+        return rows
+    if not ok.any():
         kind = "pixel boxes" if space.space == "image" else "ground positions (xCenter, yCenter in metres)"
         raise InputError(
-            f"{rows.source}: row {int(r.row)}: {what} has no {kind}; expected them for --space {space.space}"
+            f"{rows.source}: row {int(rows.df.row.iloc[0])}: {what} has no {kind}; "
+            f"expected them for --space {space.space}"
         )
+    return TrackRows(rows.source, rows.df[ok].reset_index(drop=True), rows.num_frames)
 
 
 def _frames(
@@ -189,8 +197,8 @@ def _accumulate(
 ) -> tuple[Any, list[tuple[np.ndarray, np.ndarray, np.ndarray]], int, int]:
     import motmetrics as mm
 
-    _need(gt, space, "ground truth")
-    _need(pred, space, "prediction")
+    gt = _usable(gt, space, "ground truth")
+    pred = _usable(pred, space, "prediction")
     g = _mark_ignored(gt, min_visibility)
     acc = mm.MOTAccumulator(auto_id=False)
     frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []

@@ -42,6 +42,8 @@ class OcSortTracker(Tracker):
         inertia: Weight of the direction agreement in the cost (0 = SORT).
         gate_m: Optional ground gate in metres (needs ``to_ground``).
         to_ground: Reference pixels -> ground metres.
+        merge_fragments: Merge pieces of one tracked vehicle (see
+            :class:`~dtdata.track.base.Tracker`).
     """
 
     name = "ocsort"
@@ -55,8 +57,9 @@ class OcSortTracker(Tracker):
         inertia: float = 0.2,
         gate_m: float | None = None,
         to_ground: GroundMap | None = None,
+        merge_fragments: bool = True,
     ) -> None:
-        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground, history=delta_t + 1)
+        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground, history=delta_t + 1, merge_fragments=merge_fragments)
         self.delta_t = int(delta_t)
         self.inertia = float(inertia)
 

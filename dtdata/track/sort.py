@@ -32,6 +32,8 @@ class SortTracker(Tracker):
         min_hits: Matched frames before a track is confirmed and reported.
         gate_m: Optional ground gate in metres (needs ``to_ground``).
         to_ground: Reference pixels -> ground metres.
+        merge_fragments: Merge pieces of one tracked vehicle (see
+            :class:`~dtdata.track.base.Tracker`).
     """
 
     name = "sort"
@@ -43,8 +45,9 @@ class SortTracker(Tracker):
         min_hits: int = 3,
         gate_m: float | None = None,
         to_ground: GroundMap | None = None,
+        merge_fragments: bool = True,
     ) -> None:
-        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground)
+        super().__init__(iou_threshold, max_age, min_hits, gate_m=gate_m, to_ground=to_ground, merge_fragments=merge_fragments)
 
     def associate(self, dets: Detections, image: np.ndarray | None) -> tuple[list[tuple[int, int]], np.ndarray]:
         preds = self.kf.boxes()
