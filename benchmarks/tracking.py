@@ -124,7 +124,8 @@ def study(args: argparse.Namespace) -> None:
                 )
                 folder = render(spec, args.cache)
                 gt = read_tracks(folder / "gt.txt", "gt")
-                rows, secs, _ = track_flight(folder, trackers)
+                det = {"threshold": args.threshold, "morph_kernel_px": args.morph_kernel}
+                rows, secs, _ = track_flight(folder, trackers, det)
                 nf = gt.df.frame.nunique()
                 for n, r in rows.items():
                     m = evaluate_tracks(gt, r, min_visibility=args.min_visibility)
@@ -195,6 +196,8 @@ def main() -> None:
     s.add_argument("--resolution", default="1280x720")
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--min-visibility", type=float, default=0.0)
+    s.add_argument("--threshold", type=float, default=30.0, help="detector.threshold")
+    s.add_argument("--morph-kernel", type=int, default=3, help="detector.morph_kernel_px")
     s.add_argument("--cache", type=Path, default=Path("/tmp/dtdata-tracking-bench"))
     s.set_defaults(fn=study)
     p = sub.add_parser("speed")
