@@ -38,7 +38,7 @@ from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.recipe import load_recipe
 from dtdata.track import make_tracker
 from dtdata.track.evaluation import evaluate_tracks
-from dtdata.track.readers import TrackRows, _frame, read_tracks
+from dtdata.track.readers import TrackRows, read_tracks
 from dtdata.video import iter_frames, probe
 
 TRACKERS: dict[str, dict[str, Any]] = {
@@ -101,13 +101,9 @@ def track_flight(
             secs[n] += time.perf_counter() - t0
     out = {}
     for n, rs in rows.items():
-        if rs:
-            f = np.array([r[0] for r in rs])
-            boxes = np.array([P._box_to_frame(r[2], transforms[r[0] - first].H) for r in rs])
-            df = _frame(Path(n), f, np.array([r[1] for r in rs]), boxes, None, None, None, np.arange(1, len(rs) + 1))
-        else:
-            df = _frame(Path(n), np.zeros(0), np.zeros(0), np.zeros((0, 4)), None, None, None, np.zeros(0))
-        out[n] = TrackRows(Path(n), df)
+        # Back to each frame's own pixels, where gt.txt is.
+        framed = [(r[0], r[1], P._box_to_frame(r[2], transforms[r[0] - first].H), r[3]) for r in rs]
+        out[n] = TrackRows.from_tracker(framed, n)
     return out, secs, n_dets
 
 

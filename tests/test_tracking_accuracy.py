@@ -15,7 +15,7 @@ from dtdata.synth import render_flight
 from dtdata.synth.spec import SynthSpec
 from dtdata.track import make_tracker
 from dtdata.track.evaluation import evaluate_tracks
-from dtdata.track.readers import TrackRows, _frame, read_tracks
+from dtdata.track.readers import TrackRows, read_tracks
 from dtdata.types import Detections
 
 
@@ -36,10 +36,7 @@ def test_true_boxes_as_detections_give_perfect_identities(dense_flight: Path, na
         g = gt.df[gt.df.frame == f]
         boxes = g[["x1", "y1", "x2", "y2"]].to_numpy()
         rows += tracker.update(Detections(f, boxes, np.ones(len(boxes)), space="reference"))
-    f = np.array([r[0] for r in rows])
-    pred = TrackRows(
-        Path(name), _frame(Path(name), f, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]), None, None, None, f)
-    )
+    pred = TrackRows.from_tracker(rows, name)
     # A sliver of a vehicle leaving the frame (under 10 % in view) is not scored.
     m = evaluate_tracks(gt, pred, min_visibility=0.1)
     assert gt.df.id.nunique() > 20

@@ -17,8 +17,8 @@ ground plane).
 Example:
     >>> import numpy as np
     >>> frames = [(np.array([1]), np.array([7]), np.array([[0.9]]))]
-    >>> round(hota(frames)["hota"], 3)
-    0.9
+    >>> round(hota(frames)["hota"], 3)  # similarity 0.9 passes 18 of the 19 thresholds
+    0.947
 """
 
 from __future__ import annotations

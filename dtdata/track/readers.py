@@ -59,6 +59,21 @@ class TrackRows:
     df: pd.DataFrame
     num_frames: int | None = None
 
+    @classmethod
+    def from_tracker(cls, rows: list, source: str | Path = "<tracker>") -> TrackRows:
+        """Tracker output rows ``(frame, id, box, score)`` as TrackRows (boxes as given).
+
+        Example:
+            >>> import numpy as np
+            >>> len(TrackRows.from_tracker([(0, 1, np.array([0, 0, 10, 10.0]), 0.9)]).df)
+            1
+        """
+        n = len(rows)
+        f = np.array([r[0] for r in rows], np.int64).reshape(n)
+        ids = np.array([r[1] for r in rows], np.int64).reshape(n)
+        boxes = np.array([r[2] for r in rows], np.float64).reshape(n, 4)
+        return cls(Path(source), _frame(Path(source), f, ids, boxes, None, None, None, np.arange(1, n + 1)))
+
     @property
     def has_boxes(self) -> bool:
         """True when every row has a pixel box."""
@@ -276,6 +291,8 @@ def read_cvat_xml(path: str | Path) -> TrackRows:
             occluded.append(box.get("occluded", "0") == "1")
             rows.append(k)
     size = root.find("meta/task/size")
+    if size is None:
+        size = root.find("meta/job/size")
     n = int(size.text) if size is not None and (size.text or "").strip().isdigit() else None
     b = np.array(boxes, dtype=np.float64).reshape(-1, 4)
     df = _frame(path, np.array(frames), np.array(ids), b, None, None, None, np.array(rows))
