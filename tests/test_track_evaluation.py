@@ -158,3 +158,16 @@ def test_ignored_truth_removes_predictions(tmp_path: Path) -> None:
     pred = _write_mot(tmp_path / "pred.txt", rows)
     m = evaluate_tracks(read_tracks(gt, "gt"), read_tracks(pred))
     assert m["num_false_positives"] == 0 and m["num_gt_tracks"] == 1 and m["mota"] == pytest.approx(1.0)
+
+
+def test_cli_several_sequences_add_overall(tmp_path: Path) -> None:
+    args = ["evaluate", "tracks"]
+    for seq in ("TUD-Campus", "TUD-Stadtmitte"):
+        args += ["--gt", str(TUD / seq / "gt.txt"), "--pred", str(TUD / seq / "test.txt")]
+    r = CliRunner().invoke(main, [*args, "--json", str(tmp_path / "m.json")])
+    assert r.exit_code == 0, r.output
+    assert r.output.splitlines()[0].split()[-1] == "overall"
+    m = json.loads((tmp_path / "m.json").read_text())
+    assert m["overall"]["idf1"] == pytest.approx(EXPECTED["overall"]["idf1"], abs=1e-6)
+    r = CliRunner().invoke(main, [*args[:6], "--gt", str(TUD / "TUD-Stadtmitte" / "gt.txt")])
+    assert r.exit_code == 2 and "expected one --gt per --pred" in r.output
