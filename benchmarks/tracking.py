@@ -38,7 +38,7 @@ from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.recipe import load_recipe
 from dtdata.track import make_tracker
 from dtdata.track.evaluation import evaluate_tracks
-from dtdata.track.readers import TrackRows, _frame, read_tracks
+from dtdata.track.readers import TrackRows, read_tracks
 from dtdata.video import iter_frames, probe
 
 TRACKERS: dict[str, dict[str, Any]] = {
@@ -61,11 +61,21 @@ def render(spec: dict[str, Any], cache: Path) -> Path:
     return out
 
 
-def track_flight(folder: Path, trackers: dict[str, dict[str, Any]]) -> tuple[dict[str, TrackRows], dict[str, float], int]:
-    """Detect once per frame, run every tracker; returns rows (frame pixels), seconds per tracker, detections."""
+def track_flight(
+    folder: Path, trackers: dict[str, dict[str, Any]], detector: dict[str, Any] | None = None
+) -> tuple[dict[str, TrackRows], dict[str, float], int]:
+    """Detect once per frame, run every tracker; returns rows (frame pixels), seconds per tracker, detections.
+
+    ``detector`` overrides the recipe's detector settings (as a recipe ``detector`` block would).
+    """
+    import dataclasses
+
     from dtdata import pipeline as P  # the build's own registration and warping
 
     flight = load_recipe(folder / "recipe.yaml").flights[0]
+    if detector:
+        det = dataclasses.replace(flight.settings.detector, **detector)
+        flight = dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
     video = folder / "video.mp4"
     info = probe(video)
     first, stop = P._frame_range(flight, info)
@@ -91,13 +101,9 @@ def track_flight(folder: Path, trackers: dict[str, dict[str, Any]]) -> tuple[dic
             secs[n] += time.perf_counter() - t0
     out = {}
     for n, rs in rows.items():
-        if rs:
-            f = np.array([r[0] for r in rs])
-            boxes = np.array([P._box_to_frame(r[2], transforms[r[0] - first].H) for r in rs])
-            df = _frame(Path(n), f, np.array([r[1] for r in rs]), boxes, None, None, None, np.arange(1, len(rs) + 1))
-        else:
-            df = _frame(Path(n), np.zeros(0), np.zeros(0), np.zeros((0, 4)), None, None, None, np.zeros(0))
-        out[n] = TrackRows(Path(n), df)
+        # Back to each frame's own pixels, where gt.txt is.
+        framed = [(r[0], r[1], P._box_to_frame(r[2], transforms[r[0] - first].H), r[3]) for r in rs]
+        out[n] = TrackRows.from_tracker(framed, n)
     return out, secs, n_dets
 
 
@@ -114,7 +120,8 @@ def study(args: argparse.Namespace) -> None:
                 )
                 folder = render(spec, args.cache)
                 gt = read_tracks(folder / "gt.txt", "gt")
-                rows, secs, _ = track_flight(folder, trackers)
+                det = {"threshold": args.threshold, "morph_kernel_px": args.morph_kernel}
+                rows, secs, _ = track_flight(folder, trackers, det)
                 nf = gt.df.frame.nunique()
                 for n, r in rows.items():
                     m = evaluate_tracks(gt, r, min_visibility=args.min_visibility)
@@ -185,6 +192,8 @@ def main() -> None:
     s.add_argument("--resolution", default="1280x720")
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--min-visibility", type=float, default=0.0)
+    s.add_argument("--threshold", type=float, default=30.0, help="detector.threshold")
+    s.add_argument("--morph-kernel", type=int, default=3, help="detector.morph_kernel_px")
     s.add_argument("--cache", type=Path, default=Path("/tmp/dtdata-tracking-bench"))
     s.set_defaults(fn=study)
     p = sub.add_parser("speed")
