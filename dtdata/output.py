@@ -31,6 +31,8 @@ __all__ = ["BuildFolder", "write_json_atomic", "MARKER"]
 
 MARKER = ".dtdata-build.json"
 RECORDING_MARKER = "manifest.json"
+#: Folder of the build that exposes all recordings as partitioned Parquet datasets.
+DATASET_VIEW = "_dataset"
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -132,3 +134,44 @@ class BuildFolder:
             raise OutputError(f"{target}: cannot move the finished recording into place: {exc}") from None
         if trash.exists():
             shutil.rmtree(trash, ignore_errors=True)
+
+    def write_dataset_view(self, tables: tuple[str, ...]) -> Path:
+        """Expose every recording as one partitioned Parquet dataset per table.
+
+        Writes ``<build>/_dataset/<table>/recording=<id>/part-0.parquet`` for
+        each recording folder of the build, as hard links to the recording's
+        own files (a copy where the file system has no hard links), so the
+        data is stored once. pandas (``pd.read_parquet(".../_dataset/tracks")``),
+        pyarrow, DuckDB (``read_parquet('.../_dataset/tracks/*/*.parquet',
+        hive_partitioning = true)``) and Spark then read all recordings as one
+        table with a ``recording`` column. The view is rebuilt in a temporary
+        folder and swapped in, so it always matches the finished recordings.
+        """
+        view = self.path / DATASET_VIEW
+        tmp = self.path / f".{DATASET_VIEW}-{uuid.uuid4().hex[:8]}"
+        recordings = sorted(
+            d for d in self.path.iterdir()
+            if d.is_dir() and not d.name.startswith((".", "_")) and (d / RECORDING_MARKER).is_file()
+        )
+        try:
+            for table in tables:
+                for rec in recordings:
+                    src = rec / f"{table}.parquet"
+                    if not src.is_file():
+                        continue
+                    dst = tmp / table / f"recording={rec.name}" / "part-0.parquet"
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    try:
+                        os.link(src, dst)
+                    except OSError:
+                        shutil.copy2(src, dst)
+            tmp.mkdir(exist_ok=True)
+            trash = self.path / f".old{DATASET_VIEW}-{uuid.uuid4().hex[:8]}"
+            if view.exists():
+                os.replace(view, trash)
+            os.replace(tmp, view)
+            shutil.rmtree(trash, ignore_errors=True)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise OutputError(f"{view}: cannot write the dataset view: {exc}") from None
+        return view

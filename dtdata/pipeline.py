@@ -176,6 +176,7 @@ def build(
             failures.append((fid, exc))
         else:
             results[fid] = res
+    folder.write_dataset_view(schema.TABLES + schema.EXTRA_TABLES)
     if failures:
         fid, exc = failures[0]
         if len(failures) > 1:

@@ -119,3 +119,19 @@ def test_ray_executor_builds_the_same_tables(serial: Path, tmp_path: Path) -> No
     (tmp_path / "ray" / ".dtdata-build.json").write_text((serial / ".dtdata-build.json").read_text())
     res = dtdata.build(_recipe(tmp_path, "ray"), jobs=2, executor="ray")
     assert _table_bytes(res.output) == _table_bytes(serial)
+
+
+def test_build_is_one_partitioned_parquet_dataset_per_table(serial: Path) -> None:
+    import pandas as pd
+    import pyarrow.dataset as ds
+
+    per_rec = {r: pd.read_parquet(serial / r / "tracks.parquet") for r in ("f1", "f2")}
+    whole = pd.read_parquet(serial / "_dataset" / "tracks")
+    assert len(whole) == sum(len(t) for t in per_rec.values())
+    assert set(whole["recording"].astype(str)) == {"f1", "f2"}
+    f2 = whole[whole["recording"].astype(str) == "f2"].drop(columns="recording").reset_index(drop=True)
+    pd.testing.assert_frame_equal(f2, per_rec["f2"])
+    meta = ds.dataset(serial / "_dataset" / "recordingMeta", partitioning="hive").to_table()
+    assert sorted(meta.column("recordingId").to_pylist()) == ["f1", "f2"]
+    # The view is not mistaken for a recording.
+    assert sorted(set(dtdata.load(serial).tracks["recordingId"])) == ["f1", "f2"]

@@ -1,0 +1,143 @@
+"""Build throughput and scaling: pipeline vs decode, memory vs clip length, --jobs speed-up.
+
+Each part renders the synthetic flights it needs (once, into --work) and
+prints Markdown table rows for docs/benchmarks.md:
+
+    python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 4
+    python benchmarks/build_scaling.py memory --resolution 1280x720 --seconds 30 120
+    python benchmarks/build_scaling.py jobs --flights 4 --seconds 4
+
+``decode`` times decoding the rendered video to frames (PyAV, the same
+reader the pipeline uses) and the whole build of it, side by side, then
+prints the build's own per-stage timings (manifest.json). ``memory`` runs
+each build in a fresh process and reports its peak resident memory.
+``jobs`` builds the same flights with --jobs 1 and --jobs 2 and checks the
+tables are byte-identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+HERE = Path(__file__).resolve().parent
+
+
+def _recipe(work: Path, name: str, flights: list[dict]) -> Path:
+    path = work / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({"dataset": {"name": name, "output": f"out-{name}"}, "flights": flights}))
+    return path
+
+
+def _flight(fid: str, resolution: str, seconds: float, seed: int) -> dict:
+    return {
+        "id": fid,
+        "synthetic": {"altitude": 50, "view": "top-down", "resolution": resolution, "seconds": seconds,
+                      "density": "moderate", "seed": seed},
+    }
+
+
+def _build_cli(recipe: Path, *args: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "dtdata.cli", "-q", "build", str(recipe), *args], check=True)
+    return time.perf_counter() - t0
+
+
+def _fresh(recipe: Path) -> None:
+    """Drop the recordings and stage caches of a build, keep the rendered videos."""
+    out = recipe.parent / yaml.safe_load(recipe.read_text())["dataset"]["output"]
+    if not out.exists():
+        return
+    for p in out.iterdir():
+        if p.name == ".cache":
+            shutil.rmtree(p / "stages", ignore_errors=True)
+        elif p.is_dir():
+            shutil.rmtree(p)
+
+
+def _render(recipe: Path) -> Path:
+    """Build once (renders the video into the cache) and return the build folder."""
+    _build_cli(recipe)
+    return recipe.parent / yaml.safe_load(recipe.read_text())["dataset"]["output"]
+
+
+def decode(args: argparse.Namespace) -> None:
+    from dtdata.video import iter_frames
+
+    recipe = _recipe(args.work, "decode", [_flight("d1", args.resolution, args.seconds, 1)])
+    out = _render(recipe)
+    video = next((out / ".cache" / "synth").glob("d1-*/video.mp4"))
+    t0 = time.perf_counter()
+    n = sum(1 for _ in iter_frames(video, 0, None))
+    t_decode = time.perf_counter() - t0
+    _fresh(recipe)
+    t_build = _build_cli(recipe, "--jobs", "1")
+    timings = json.loads((out / "d1" / "manifest.json").read_text())["timings"]
+    print(f"| {args.resolution} | {n} | {t_decode:.1f} | {n / t_decode:.1f} | {t_build:.1f} | {t_build / t_decode:.1f}x |")
+    total = sum(timings.values())
+    for stage, t in sorted(timings.items(), key=lambda kv: -kv[1]):
+        print(f"| {stage} | {t:.2f} | {t / total:.0%} |")
+
+
+def memory(args: argparse.Namespace) -> None:
+    for seconds in args.seconds_list:
+        recipe = _recipe(args.work, f"mem{int(seconds)}", [_flight("m1", args.resolution, seconds, 2)])
+        _render(recipe)
+        _fresh(recipe)
+        code = (
+            "import resource, sys, dtdata; dtdata.build(sys.argv[1], jobs=1); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+        )
+        t0 = time.perf_counter()
+        res = subprocess.run([sys.executable, "-c", code, str(recipe)], check=True, capture_output=True, text=True)
+        peak_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
+        print(f"| {args.resolution} | {seconds:g} s | {time.perf_counter() - t0:.0f} s | {peak_mb:.0f} MB |")
+
+
+def jobs(args: argparse.Namespace) -> None:
+    flights = [_flight(f"j{i}", args.resolution, args.seconds, 10 + i) for i in range(args.flights)]
+    recipe = _recipe(args.work, "jobs", flights)
+    out = _render(recipe)
+    results = {}
+    tables = {}
+    for n in (1, 2):
+        _fresh(recipe)
+        results[n] = _build_cli(recipe, "--jobs", str(n))
+        tables[n] = {
+            f"{f['id']}/{t}": (out / f["id"] / f"{t}.parquet").read_bytes()
+            for f in flights
+            for t in ("tracks", "tracksMeta", "recordingMeta")
+        }
+    same = tables[1] == tables[2]
+    print(f"| {args.flights} x {args.resolution}, {args.seconds:g} s | {results[1]:.1f} | {results[2]:.1f} | "
+          f"{results[1] / results[2]:.2f}x | {'identical' if same else 'DIFFERENT'} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--work", type=Path, default=Path("/tmp/dtdata-bench-build"))
+    sub = ap.add_subparsers(dest="part", required=True)
+    d = sub.add_parser("decode")
+    d.add_argument("--resolution", default="3840x2160")
+    d.add_argument("--seconds", type=float, default=4)
+    m = sub.add_parser("memory")
+    m.add_argument("--resolution", default="1280x720")
+    m.add_argument("--seconds", dest="seconds_list", type=float, nargs="+", default=[30, 120])
+    j = sub.add_parser("jobs")
+    j.add_argument("--flights", type=int, default=4)
+    j.add_argument("--resolution", default="1280x720")
+    j.add_argument("--seconds", type=float, default=4)
+    args = ap.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    {"decode": decode, "memory": memory, "jobs": jobs}[args.part](args)
+
+
+if __name__ == "__main__":
+    main()
