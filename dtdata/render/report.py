@@ -190,11 +190,17 @@ def _calibration(recs: list[Recording]) -> str:
 
 
 def _accuracy(recs: list[Recording]) -> str:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     from dtdata.evaluate import evaluate_kinematics
+    from dtdata.render.tracking import box_tracking_metrics
 
     keys = [("trueVehicles", "{:.0f}"), ("foundVehicles", "{:.0f}"), ("foundFraction", "{:.3f}"),
             ("positionErrorMedianM", "{:.3f}"), ("speedErrorMedianKmh", "{:.2f}"),
             ("speedErrorP95Kmh", "{:.2f}"), ("headingErrorMedianDeg", "{:.2f}")]
+    box_keys = [("mota", "{:.3f}"), ("idf1", "{:.3f}"), ("idSwitches", "{:.0f}"),
+                ("precision", "{:.3f}"), ("recall", "{:.3f}")]
     rows, notes = [], []
     for r in recs:
         truth = r.truth_path
@@ -209,11 +215,13 @@ def _accuracy(recs: list[Recording]) -> str:
             continue
         try:
             m = evaluate_kinematics(r.folder, truth)
-        except (DtdataError, KeyError, ValueError) as exc:
+            m |= box_tracking_metrics(r.tracks, pq.read_table(truth).to_pandas(), r.video_start_frame)
+        except (DtdataError, KeyError, ValueError, OSError, pa.ArrowException) as exc:
             notes.append(f"{_e(r.recording_id)}: accuracy not computed ({_e(exc)})")
             continue
-        rows.append([_e(r.recording_id)] + [_num(m.get(k), f) for k, f in keys])
-    out = _table(["recording"] + [k for k, _ in keys], rows) if rows else ""
+        rows.append([_e(r.recording_id)] + [_num(m.get(k), f) for k, f in keys + box_keys])
+    head = ["recording"] + [k for k, _ in keys] + [k for k, _ in box_keys]
+    out = _table(head, rows) if rows else ""
     out += "".join(f'<p class="missing">{n}</p>' for n in notes)
     return out or "<p>No recording has ground truth.</p>"
 
@@ -355,7 +363,9 @@ def _page(
               "the result of <code>dtdata validate</code>.</p>", _flags(recs, reports)]
     parts += ["<h2>Calibration quality</h2>", _calibration(recs)]
     parts += ["<h2>Accuracy against ground truth</h2>",
-              "<p>Matched frame by frame on the ground (2 m gate), as <code>dtdata evaluate kinematics</code>.</p>",
+              "<p>Vehicles, positions, speeds and headings matched frame by frame on the ground "
+              "(2 m gate), as <code>dtdata evaluate kinematics</code>; MOTA, IDF1, identity switches, "
+              "precision and recall of the boxes in frame pixels (IoU &ge; 0.5, vehicles fully in view).</p>",
               _accuracy(recs)]
     parts.append("<h2>Dataset</h2>")
     parts += [_figure(p, files) for p in figures if p.recording is None]
