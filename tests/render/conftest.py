@@ -10,12 +10,12 @@ from click.testing import CliRunner
 from dtdata.cli import main
 from tests.conftest import write_recipe
 
-SMALL = {"altitude": 50, "view": "top-down", "resolution": "640x360", "seconds": 3, "density": "moderate"}
+SMALL = {"altitude": 50, "view": "top-down", "resolution": "640x360", "seconds": 2.5, "density": "moderate"}
 
 
 @pytest.fixture(scope="session")
 def small_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """BUILD with recordings ``a`` (drifting camera) and ``b``, 3 s at 640x360 each."""
+    """BUILD with recordings ``a`` (drifting camera) and ``b``, 2.5 s at 640x360 each."""
     root = tmp_path_factory.mktemp("pictures")
     recipe = write_recipe(
         root,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import av
 import numpy as np
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -15,7 +16,7 @@ from click.testing import CliRunner
 from dtdata.cli import main
 from dtdata.errors import UsageError
 from dtdata.render.canvas import YuvCanvas, bgr_to_yuv
-from dtdata.render.overlay import CLASS_COLORS, Overlay
+from dtdata.render.overlay import CLASS_COLORS, Overlay, lane_centre_lines
 from dtdata.render.recording import open_recording
 from dtdata.render.video import parse_layers, render_video
 
@@ -132,3 +133,24 @@ def test_canvas_draws_colour_into_all_three_planes() -> None:
     assert (c.y[20, 20], c.u[10, 10], c.v[10, 10]) == (y, u, v)
     with pytest.raises(ValueError, match="even"):
         YuvCanvas.from_buffer(np.zeros((4, 3), np.uint8), 3, 3)
+
+
+def test_lane_lines_follow_the_lanes_of_the_rows(small_build: Path) -> None:
+    rec = open_recording(small_build / "b")
+    t = rec.tracks.copy()
+    # Lanes as a lane stage would number them: tracks grouped by their
+    # lateral position (gaps of over 1.5 m between groups).
+    y = t.groupby("trackId").yCenter.median().sort_values()
+    lane_of = pd.Series(np.r_[1, 1 + np.cumsum(np.diff(y.to_numpy()) > 1.5)], index=y.index)
+    t["laneId"] = t.trackId.map(lane_of)
+    lines = lane_centre_lines(t)
+    assert sorted(lines) == sorted(lane_of.unique()) and len(lines) >= 2
+    for lane, line in lines.items():
+        rows = t[t.laneId == lane]
+        # Each vertex lies among the lane's rows, never between two lanes' rows.
+        assert len(line) >= 2
+        assert ((line[:, 1] > rows.yCenter.min() - 0.3) & (line[:, 1] < rows.yCenter.max() + 0.3)).all()
+    rec.tracks = t
+    ov = Overlay.from_recording(rec)
+    assert ov.num_lanes == len(lines) and len(ov.frame(0).lanes) == len(lines)
+    assert lane_centre_lines(rec.tracks.assign(laneId=None)) == {}
