@@ -107,3 +107,20 @@ def test_report_of_a_folder_without_recordings_is_an_error(tmp_path: Path) -> No
     res = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert res.exit_code == 1 and "holds no recording" in res.output
     assert not (tmp_path / "report.html").exists()
+
+
+def test_rendered_video_plays_in_headless_chromium(small_build: Path, tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["-q", "render", str(small_build / "a"), "--out", str(tmp_path / "a.mp4"), "--end", "1"])
+    assert res.exit_code == 0, res.output
+    (tmp_path / "play.html").write_text(
+        '<!DOCTYPE html><html><body><video id="v" src="a.mp4" muted preload="auto"></video><script>'
+        "var v=document.getElementById('v');"
+        "function mark(s){document.body.setAttribute('data-state',s);"
+        "document.body.setAttribute('data-width',v.videoWidth);document.body.setAttribute('data-duration',v.duration);}"
+        "v.addEventListener('loadeddata',function(){mark('decoded')});"
+        "v.addEventListener('error',function(){mark('error '+(v.error&&v.error.code))});"
+        "</script></body></html>"
+    )
+    body = re.search(r"<body[^>]*>", _dom(tmp_path / "play.html")).group(0)
+    assert 'data-state="decoded"' in body and 'data-width="640"' in body, body
+    assert abs(float(re.search(r'data-duration="([\d.]+)"', body).group(1)) - 1.0) < 0.05

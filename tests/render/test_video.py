@@ -147,7 +147,7 @@ def test_lane_lines_follow_the_lanes_of_the_rows(small_build: Path) -> None:
     assert sorted(lines) == sorted(lane_of.unique()) and len(lines) >= 2
     for lane, line in lines.items():
         rows = t[t.laneId == lane]
-        # Each vertex lies among the lane's rows, never between two lanes' rows.
+        # Each vertex lies within the band of the lane's own rows.
         assert len(line) >= 2
         assert ((line[:, 1] > rows.yCenter.min() - 0.3) & (line[:, 1] < rows.yCenter.max() + 0.3)).all()
     rec.tracks = t
