@@ -88,8 +88,8 @@ def parse_layers(text: str) -> tuple[str, ...]:
 
 def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
     """Draw one frame's shapes (frame pixels, multiplied by ``scale``) on the canvas."""
-    thick = max(1, int(round(canvas.width / 640)))
-    font = max(0.35, canvas.width / 2600)
+    thick = max(1, int(round(canvas.width / 960)))
+    font = max(0.33, canvas.width / 4200)
     if "lanes" in layers:
         canvas.polylines([line * scale for line in s.lanes], _LANE_BGR, thick)
     if "gcps" in layers:
@@ -182,6 +182,13 @@ def render_video(
         raise UsageError(f"--scale: expected a value from 0.1 to 1, got {scale}")
     layers = tuple(layers)
     rec = open_recording(recording)
+    if rec.tracks is None and rec.manifest is None:
+        subs = sorted(p.name for p in rec.folder.iterdir() if (p / "manifest.json").is_file())
+        if subs:
+            raise UsageError(
+                f"{rec.folder}: is a build folder; expected one of its recordings, "
+                f"e.g. {rec.folder / subs[0]} (recordings: {', '.join(subs[:8])})"
+            )
     rec.require("tracks")
     src = _resolve_video(rec, video)
     info = probe(src)

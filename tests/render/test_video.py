@@ -105,6 +105,9 @@ def test_render_refuses_bad_options(small_build: Path, tmp_path: Path) -> None:
     assert parse_layers("all")[0] == "lanes"
     res = CliRunner().invoke(main, ["render", str(small_build / "a"), "--out", str(tmp_path / "x.mp4"), "--start", "99"])
     assert res.exit_code == 2 and "--start: 99" in res.output
+    res = CliRunner().invoke(main, ["render", str(small_build), "--out", str(tmp_path / "x.mp4")])
+    assert res.exit_code == 2 and "is a build folder; expected one of its recordings" in res.output
+    assert "recordings: a, b" in res.output
 
 
 def test_render_without_tracks_table_names_the_file(small_build: Path, tmp_path: Path) -> None:
