@@ -1,7 +1,8 @@
 """Rendering speed against decoding speed of the same video.
 
-Decodes a recording's source video (PyAV, frame threads, no conversion)
-and renders it with every default layer at the given output scales,
+Decodes a recording's source video (PyAV, frame threads, no conversion;
+and, for comparison, with ``dtdata.video.iter_frames``, which also turns
+each frame into a BGR array as the build reads it) and renders it with every default layer at the given output scales,
 alternating the runs ``--rounds`` times so that a busy machine slows all
 of them alike. Prints, for each, the median frames per second of wall time
 and the CPU time per frame (all threads of the process), and the ratio
@@ -28,6 +29,7 @@ import av
 
 from dtdata.render.recording import open_recording
 from dtdata.render.video import render_video
+from dtdata.video import iter_frames
 
 
 def decode_run(video: Path, frames: int) -> tuple[float, float]:
@@ -41,6 +43,15 @@ def decode_run(video: Path, frames: int) -> tuple[float, float]:
             n += 1
             if n >= frames:
                 break
+    return n / (time.perf_counter() - t0), 1e3 * (time.process_time() - c0) / n
+
+
+def iter_frames_run(video: Path, frames: int) -> tuple[float, float]:
+    """(frames per second, CPU ms per frame) of ``dtdata.video.iter_frames``: decode to BGR arrays."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    n = 0
+    for _ in iter_frames(video, 0, frames):
+        n += 1
     return n / (time.perf_counter() - t0), 1e3 * (time.process_time() - c0) / n
 
 
@@ -64,7 +75,7 @@ def main() -> None:
     assert video is not None and video.is_file(), f"{args.recording}: video not found"
     frames = rec.num_frames or 0
     scales = [float(s) for s in args.scales.split(",")]
-    keys = ["decode"] + [f"render x{s:g}" for s in scales]
+    keys = ["decode", "iter_frames"] + [f"render x{s:g}" for s in scales]
     fps: dict[str, list[float]] = {k: [] for k in keys}
     cpu: dict[str, list[float]] = {k: [] for k in keys}
     sizes: dict[str, str] = {}
@@ -73,6 +84,9 @@ def main() -> None:
             f, c = decode_run(video, frames)
             fps["decode"].append(f)
             cpu["decode"].append(c)
+            f, c = iter_frames_run(video, frames)
+            fps["iter_frames"].append(f)
+            cpu["iter_frames"].append(c)
             for s in scales:
                 k = f"render x{s:g}"
                 f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{s}.mp4", s, args.preset)
