@@ -346,7 +346,8 @@ def _still(
         y, u, v = _planes(frame)
         _draw(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
         i420 = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(h * 3 // 2, w)
-        if not cv2.imwrite(str(dst), cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)):
+        bgr = cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)
+        if not cv2.imwrite(str(dst), bgr, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
             raise OSError(f"cannot write {dst}")
         return 1
     return 0
