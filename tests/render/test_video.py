@@ -7,8 +7,10 @@ import shutil
 from pathlib import Path
 
 import av
+import cv2
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -157,3 +159,28 @@ def test_lane_lines_follow_the_lanes_of_the_rows(small_build: Path) -> None:
     ov = Overlay.from_recording(rec)
     assert ov.num_lanes == len(lines) and len(ov.frame(0).lanes) == len(lines)
     assert lane_centre_lines(rec.tracks.assign(laneId=None)) == {}
+
+
+def test_a_recording_that_starts_late_in_its_video_is_drawn_on_the_right_frames(small_build: Path, tmp_path: Path) -> None:
+    # The same recording as if the recipe had said start: 0.5 s.
+    late = tmp_path / "late"
+    shutil.copytree(small_build / "b", late)
+    k = 15
+    t = pq.read_table(late / "tracks.parquet").to_pandas()
+    t = t[t.frame >= k].assign(frame=lambda d: (d.frame - k).astype("int32"), time=lambda d: d.time - 0.5)
+    pq.write_table(pa.Table.from_pandas(t, schema=pq.read_schema(late / "tracks.parquet"), preserve_index=False), late / "tracks.parquet")
+    rm = pq.read_table(late / "recordingMeta.parquet").to_pandas()
+    rm["videoStart"] = 0.5
+    rm["numFrames"] = rm["numFrames"] - k
+    pq.write_table(pa.Table.from_pandas(rm, schema=pq.read_schema(late / "recordingMeta.parquet"), preserve_index=False), late / "recordingMeta.parquet")
+    reg = pq.read_table(late / "registration.parquet").to_pandas()
+    reg = reg[reg.frame >= k].assign(frame=lambda d: (d.frame - k).astype("int32"))
+    pq.write_table(pa.Table.from_pandas(reg, preserve_index=False), late / "registration.parquet")
+    layers = ("boxes", "ids", "speed", "gcps")
+    render_video(small_build / "b", tmp_path / "orig.png", start=k / 30, layers=layers)
+    render_video(late, tmp_path / "late.png", start=0, layers=layers)
+    a, b = cv2.imread(str(tmp_path / "orig.png")), cv2.imread(str(tmp_path / "late.png"))
+    assert a.shape == (360, 640, 3) and np.array_equal(a, b)
+    # ... and not the frame at the start of the video.
+    render_video(small_build / "b", tmp_path / "first.png", start=0, layers=layers)
+    assert not np.array_equal(cv2.imread(str(tmp_path / "first.png")), b)
