@@ -74,6 +74,12 @@ function dtdataCheckImages(){
   if(bad){w.style.display='block';w.textContent=bad+' of '+imgs.length+' pictures did not load.';}
 }
 window.addEventListener('load',dtdataCheckImages);
+document.addEventListener('DOMContentLoaded',function(){
+  document.querySelectorAll('video').forEach(function(v){
+    v.addEventListener('loadeddata',function(){v.setAttribute('data-loaded','1');
+      v.setAttribute('data-video-width',String(v.videoWidth));});
+    v.addEventListener('error',function(){v.setAttribute('data-loaded','0');});});
+});
 """
 
 
@@ -254,6 +260,30 @@ def _still(rec: Recording, files: Path) -> Plot:
     return Plot("frame", f"{title} (frame {frame})", rec.recording_id, path)
 
 
+def _clip(rec: Recording, files: Path, seconds: float, still: Plot) -> str:
+    """A short annotated clip around the still's frame, as a <video> element (or why there is none)."""
+    if still.path is None:
+        return f'<div class="absent">Annotated clip: not available<br>({_e(still.note)})</div>'
+    from dtdata.render.video import render_video
+
+    fps = rec.fps or 30.0
+    n = rec.num_frames or 1
+    centre = int(rec.tracks["frame"].value_counts().idxmax()) if rec.tracks is not None and len(rec.tracks) else 0
+    start = max(0.0, min(centre / fps - seconds / 2, n / fps - seconds))
+    width = int(_meta(rec, "frameWidth") or 960)
+    path = files / f"{rec.recording_id}_clip.mp4"
+    try:
+        r = render_video(rec.folder, path, start=start, end=start + seconds, scale=min(1.0, 960 / max(1, width)))
+    except DtdataError as exc:
+        return f'<div class="absent">Annotated clip: not available<br>({_e(exc)})</div>'
+    return (
+        f'<figure><video controls muted preload="auto" src="{FILES_DIR}/{_e(path.name)}" '
+        f'width="{r.width}"></video><figcaption>Annotated clip, {start:.1f} to {start + r.frames / fps:.1f} s '
+        f"(<code>dtdata render {_e(rec.folder)} --start {start:.1f} --end {start + seconds:.1f}</code>)"
+        "</figcaption></figure>"
+    )
+
+
 def _dataset_name(build: Path, recs: list[Recording]) -> str:
     marker = build / ".dtdata-build.json"
     if marker.is_file():
@@ -269,6 +299,7 @@ def write_report(
     build: str | Path,
     out: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
+    clip_seconds: float = 0.0,
 ) -> Path:
     """Write the HTML report of a build.
 
@@ -276,6 +307,9 @@ def write_report(
         build: A build folder (the output of ``dtdata build``).
         out: Folder for ``report.html`` and ``report_files/``; default: ``build``.
         progress: Optional callback ``(recordings done, recordings total)``.
+        clip_seconds: When above 0, each recording also gets an annotated
+            H.264 clip of this many seconds (at most 960 px wide) around
+            its busiest frame.
 
     Returns:
         The path of ``report.html``.
@@ -298,13 +332,16 @@ def write_report(
         staging.mkdir()
         figures = plot_recordings(recs, staging)
         stills = {}
+        clips: dict[str, str] = {}
         reports = {}
         for i, r in enumerate(recs):
             stills[r.recording_id] = _still(r, staging)
+            if clip_seconds > 0:
+                clips[r.recording_id] = _clip(r, staging, clip_seconds, stills[r.recording_id])
             reports[r.recording_id] = validate_recording(r.folder)
             if progress is not None:
                 progress(i + 1, len(recs))
-        page = _page(build, recs, figures, stills, reports, staging)
+        page = _page(build, recs, figures, stills, reports, staging, clips)
         _swap_in(staging, out / FILES_DIR)
     except OSError as exc:
         raise OutputError(f"{out}: cannot write the report: {exc}") from None
@@ -339,6 +376,7 @@ def _page(
     stills: dict[str, Plot],
     reports: dict[str, Any],
     files: Path,
+    clips: dict[str, str] | None = None,
 ) -> str:
     name = _dataset_name(build, recs)
     parts = [
@@ -372,6 +410,8 @@ def _page(
     for r in recs:
         parts.append(f'<h2 id="rec-{_e(r.recording_id)}">Recording {_e(r.recording_id)}</h2>')
         parts.append(_figure(stills[r.recording_id], files))
+        if clips and r.recording_id in clips:
+            parts.append(clips[r.recording_id])
         parts += [_figure(p, files) for p in figures if p.recording == r.recording_id]
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

@@ -50,7 +50,7 @@ def _images(dom: str) -> list[dict[str, str]]:
 def site(small_build: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The report of the small build, written with the CLI into its own folder."""
     out = tmp_path_factory.mktemp("site")
-    res = CliRunner().invoke(main, ["report", str(small_build), "--out", str(out)])
+    res = CliRunner().invoke(main, ["report", str(small_build), "--out", str(out), "--clips", "1"])
     assert res.exit_code == 0, res.output
     assert res.output.strip().endswith(str(out / "report.html"))
     return out
@@ -65,6 +65,10 @@ def test_report_pictures_load_in_headless_chromium(site: Path) -> None:
     assert all(i["data-loaded"] == "1" and int(i["data-natural-width"]) > 300 for i in imgs), imgs
     assert 'data-images-failed="0"' in dom
     assert all(i["src"].startswith(f"{FILES_DIR}/") for i in imgs)
+    # One annotated clip per recording, decoded by the browser.
+    videos = [dict(re.findall(r'([\w-]+)="([^"]*)"', tag)) for tag in re.findall(r"<video [^>]*>", dom)]
+    assert [v["src"] for v in videos] == [f"{FILES_DIR}/a_clip.mp4", f"{FILES_DIR}/b_clip.mp4"]
+    assert all(v.get("data-loaded") == "1" and v["data-video-width"] == "640" for v in videos), videos
     html = page.read_text()
     for text in ("Recordings", "Vehicles by class", "Calibration quality", "foundFraction", "valid"):
         assert text in html
@@ -90,7 +94,7 @@ def test_report_marks_missing_table_moved_video_and_empty_recording(small_build:
     (build / "b" / "manifest.json").write_text(json.dumps(m))
     t = pq.read_table(build / "c" / "tracks.parquet")
     pq.write_table(pa.Table.from_batches([], schema=t.schema), build / "c" / "tracks.parquet")
-    res = CliRunner().invoke(main, ["-q", "report", str(build)])
+    res = CliRunner().invoke(main, ["-q", "report", str(build), "--clips", "0.5"])
     assert res.exit_code == 0, res.output
     html = (build / "report.html").read_text()
     assert f"a: tracksMeta: {build / 'a' / 'tracksMeta.parquet'} not found" in html
@@ -98,6 +102,8 @@ def test_report_marks_missing_table_moved_video_and_empty_recording(small_build:
     assert "c: no vehicles (the tracks table is empty)" in html
     assert "Speed distribution: not available<br>(no vehicles in this recording)" in html
     assert "Annotated frame: not available<br>(video /nowhere/video.mp4 not found" in html
+    assert "Annotated clip: not available<br>(video /nowhere/video.mp4 not found" in html
+    assert html.count("<video ") == 2  # a and c still have their video
     assert "failures" in html  # a's schema check fails without tracksMeta
     dom = _dom(build / "report.html")
     assert 'data-images-failed="0"' in dom and all(i["data-loaded"] == "1" for i in _images(dom))
