@@ -135,6 +135,8 @@ class Overlay:
         frame_size: (width, height) of the video, for the nadir.
         gcps: Recorded GCPs (``pixel``, ``residualM``), reference pixels.
         trail_frames: Length of the trails in frames.
+        lanes: laneId -> (K, 2) centre line in ground metres (the lanes the
+            build used, from manifest.json); estimated from laneId when empty.
     """
 
     def __init__(
@@ -148,6 +150,7 @@ class Overlay:
         frame_size: tuple[int, int] = (0, 0),
         gcps: list[dict] | None = None,
         trail_frames: int = 45,
+        lanes: dict[int, np.ndarray] | None = None,
     ) -> None:
         t = tracks.sort_values(["trackId", "frame"], kind="stable").reset_index(drop=True)
         n = len(t)
@@ -203,8 +206,10 @@ class Overlay:
         self._frame_sorted = self._frame[self._by_frame]
         starts = np.r_[0, np.flatnonzero(np.diff(self._tid)) + 1] if n else np.zeros(0, np.int64)
         self._track_start = np.repeat(starts, np.diff(np.r_[starts, n])) if n else np.zeros(0, np.int64)
+        # The lane geometry the build used (manifest.json), else estimated from laneId.
+        lane_lines = lanes if lanes else lane_centre_lines(t)
         self._lanes_ref = {
-            lid: _apply(ground_to_ref, line) for lid, line in lane_centre_lines(t).items()
+            lid: _apply(ground_to_ref, line) for lid, line in lane_lines.items()
         } if ground_to_ref is not None else {}
         gcps = gcps or []
         self._gcp_ref = np.array([g["pixel"] for g in gcps], np.float64).reshape(-1, 2)
@@ -239,6 +244,10 @@ class Overlay:
             frame_size=size,
             gcps=rec.gcps,
             trail_frames=int(round(trail_seconds * (rec.fps or 30.0))),
+            lanes={
+                int(ln["id"]): np.asarray(ln["centerline"], np.float64)
+                for ln in ((rec.manifest or {}).get("lanes") or {}).get("lanes") or []
+            },
         )
 
     @property

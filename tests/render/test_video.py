@@ -7,7 +7,10 @@ import shutil
 from pathlib import Path
 
 import av
+import cv2
 import numpy as np
+import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -15,7 +18,7 @@ from click.testing import CliRunner
 from dtdata.cli import main
 from dtdata.errors import UsageError
 from dtdata.render.canvas import YuvCanvas, bgr_to_yuv
-from dtdata.render.overlay import CLASS_COLORS, Overlay
+from dtdata.render.overlay import CLASS_COLORS, Overlay, lane_centre_lines
 from dtdata.render.recording import open_recording
 from dtdata.render.video import parse_layers, render_video
 
@@ -104,6 +107,9 @@ def test_render_refuses_bad_options(small_build: Path, tmp_path: Path) -> None:
     assert parse_layers("all")[0] == "lanes"
     res = CliRunner().invoke(main, ["render", str(small_build / "a"), "--out", str(tmp_path / "x.mp4"), "--start", "99"])
     assert res.exit_code == 2 and "--start: 99" in res.output
+    res = CliRunner().invoke(main, ["render", str(small_build), "--out", str(tmp_path / "x.mp4")])
+    assert res.exit_code == 2 and "is a build folder; expected one of its recordings" in res.output
+    assert "recordings: a, b" in res.output
 
 
 def test_render_without_tracks_table_names_the_file(small_build: Path, tmp_path: Path) -> None:
@@ -132,3 +138,56 @@ def test_canvas_draws_colour_into_all_three_planes() -> None:
     assert (c.y[20, 20], c.u[10, 10], c.v[10, 10]) == (y, u, v)
     with pytest.raises(ValueError, match="even"):
         YuvCanvas.from_buffer(np.zeros((4, 3), np.uint8), 3, 3)
+
+
+def test_lane_lines_follow_the_lanes_of_the_rows(small_build: Path) -> None:
+    rec = open_recording(small_build / "b")
+    t = rec.tracks.copy()
+    # Lanes as a lane stage would number them: tracks grouped by their
+    # lateral position (gaps of over 1.5 m between groups).
+    y = t.groupby("trackId").yCenter.median().sort_values()
+    lane_of = pd.Series(np.r_[1, 1 + np.cumsum(np.diff(y.to_numpy()) > 1.5)], index=y.index)
+    t["laneId"] = t.trackId.map(lane_of)
+    lines = lane_centre_lines(t)
+    assert sorted(lines) == sorted(lane_of.unique()) and len(lines) >= 2
+    for lane, line in lines.items():
+        rows = t[t.laneId == lane]
+        # Each vertex lies within the band of the lane's own rows.
+        assert len(line) >= 2
+        assert ((line[:, 1] > rows.yCenter.min() - 0.3) & (line[:, 1] < rows.yCenter.max() + 0.3)).all()
+    rec.tracks = t
+    # With the build's lane geometry in the manifest, those lanes are drawn ...
+    recorded = rec.manifest["lanes"]["lanes"]
+    assert len(recorded) >= 2
+    ov = Overlay.from_recording(rec)
+    assert ov.num_lanes == len(recorded) and len(ov.frame(0).lanes) == len(recorded)
+    # ... else the lines estimated from the rows' laneId.
+    rec.manifest = {k: v for k, v in rec.manifest.items() if k != "lanes"}
+    ov = Overlay.from_recording(rec)
+    assert ov.num_lanes == len(lines) and len(ov.frame(0).lanes) == len(lines)
+    assert lane_centre_lines(rec.tracks.assign(laneId=None)) == {}
+
+
+def test_a_recording_that_starts_late_in_its_video_is_drawn_on_the_right_frames(small_build: Path, tmp_path: Path) -> None:
+    # The same recording as if the recipe had said start: 0.5 s.
+    late = tmp_path / "late"
+    shutil.copytree(small_build / "b", late)
+    k = 15
+    t = pq.read_table(late / "tracks.parquet").to_pandas()
+    t = t[t.frame >= k].assign(frame=lambda d: (d.frame - k).astype("int32"), time=lambda d: d.time - 0.5)
+    pq.write_table(pa.Table.from_pandas(t, schema=pq.read_schema(late / "tracks.parquet"), preserve_index=False), late / "tracks.parquet")
+    rm = pq.read_table(late / "recordingMeta.parquet").to_pandas()
+    rm["videoStart"] = 0.5
+    rm["numFrames"] = rm["numFrames"] - k
+    pq.write_table(pa.Table.from_pandas(rm, schema=pq.read_schema(late / "recordingMeta.parquet"), preserve_index=False), late / "recordingMeta.parquet")
+    reg = pq.read_table(late / "frames.parquet").to_pandas()
+    reg = reg[reg.frame >= k].assign(frame=lambda d: (d.frame - k).astype("int32"))
+    pq.write_table(pa.Table.from_pandas(reg, preserve_index=False), late / "frames.parquet")
+    layers = ("boxes", "ids", "speed", "gcps")
+    render_video(small_build / "b", tmp_path / "orig.png", start=k / 30, layers=layers)
+    render_video(late, tmp_path / "late.png", start=0, layers=layers)
+    a, b = cv2.imread(str(tmp_path / "orig.png")), cv2.imread(str(tmp_path / "late.png"))
+    assert a.shape == (360, 640, 3) and np.array_equal(a, b)
+    # ... and not the frame at the start of the video.
+    render_video(small_build / "b", tmp_path / "first.png", start=0, layers=layers)
+    assert not np.array_equal(cv2.imread(str(tmp_path / "first.png")), b)
