@@ -24,7 +24,7 @@ import logging
 import platform
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -44,7 +44,7 @@ from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, identity_transform
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
-from dtdata.types import FrameTransform, TrackedBoxes
+from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
@@ -169,7 +169,9 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     timer.add("background", t0)
 
     t0 = time.perf_counter()
-    tracked = _detect_and_track(flight, video, info, transforms, background, roi_mask, first, stop, progress)
+    tracked = _detect_and_track(
+        flight, video, info, transforms, background, roi_mask, first, stop, progress, cal
+    )
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
@@ -288,6 +290,52 @@ def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     return cv2.erode(m, np.ones((5, 5), np.uint8))
 
 
+def _make_detector(
+    flight: Flight, info: VideoInfo, background: np.ndarray, roi_mask: np.ndarray | None, cal: Calibration | None
+) -> MotionDetector:
+    """The built-in detector of a flight, with its metric scale from the calibration."""
+    d = flight.settings.detector
+    return MotionDetector(
+        background,
+        d.threshold,
+        d.min_area_px,
+        d.max_area_fraction,
+        d.morph_kernel_px,
+        roi_mask,
+        to_ground=None if cal is None else cal.to_ground,
+        min_area_m2=d.min_area_m2,
+        max_vehicle_width_m=d.max_vehicle_width_m,
+        max_car_length_m=d.max_car_length_m,
+        update_seconds=d.update_seconds,
+        fps=info.fps,
+        shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
+        hold_frames=int(round(d.hold_seconds * info.fps)),
+        low_threshold=d.low_threshold,
+    )
+
+
+def iter_detections(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    transforms: list[FrameTransform],
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    first: int,
+    cal: Calibration | None = None,
+) -> Iterator[tuple[int, Detections]]:
+    """Detections of every frame in reference pixels, as ``(frame index, Detections)``.
+
+    Frames are decoded one at a time, warped into the reference frame with
+    their transform and given to the flight's detector.
+    """
+    detector = _make_detector(flight, info, background, roi_mask, cal)
+    size = (info.width, info.height)
+    for i, img in iter_frames(video, first, first + len(transforms)):
+        t = transforms[i - first]
+        yield i, detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
+
+
 def _detect_and_track(
     flight: Flight,
     video: Path,
@@ -298,19 +346,15 @@ def _detect_and_track(
     first: int,
     stop: int,
     progress: Progress,
+    cal: Calibration | None = None,
 ) -> TrackedBoxes:
     """Pass 2: detect in reference pixels, track, map boxes back to frame pixels."""
-    d, tr = flight.settings.detector, flight.settings.tracker
-    detector = MotionDetector(
-        background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px, roi_mask
-    )
+    tr = flight.settings.tracker
     tracker = registry.resolve("tracker", tr.name)(tr.iou_threshold, tr.max_age, tr.min_hits)
-    size = (info.width, info.height)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
-    for n, (i, img) in enumerate(iter_frames(video, first, first + total)):
-        t = transforms[i - first]
-        dets = detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
+    dets_iter = iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
+    for n, (_, dets) in enumerate(dets_iter):
         rows.extend(tracker.update(dets))
         if (n + 1) % 25 == 0:
             progress(flight.id, "detect+track", n + 1, total)

@@ -57,6 +57,15 @@ class DetectorSettings:
     min_area_px: float = 60.0
     max_area_fraction: float = 0.05
     morph_kernel_px: int = 3
+    low_threshold: float = 12.0
+    min_area_m2: float = 1.0
+    max_vehicle_width_m: float = 3.0
+    max_car_length_m: float = 6.5
+    update_seconds: float = 60.0
+    shadow_suppression: bool = True
+    shadow_low: float = 0.45
+    shadow_high: float = 0.9
+    hold_seconds: float = 30.0
 
 
 @dataclass(frozen=True)

@@ -38,20 +38,45 @@ class Detections:
         scores: (N,) confidence in [0, 1].
         space: ``"frame"`` (the video frame's own pixels) or ``"reference"``
             (pixels of the flight's reference frame, after stabilisation).
+        oriented: Optional (N, 5) oriented boxes ``cx, cy, length, width,
+            angle`` in pixels and degrees: ``length >= width``, the angle of
+            the long side from the +x axis, in (-90, 90], y down.
+        labels: Optional (N,) class names (``car``, ``van``, ``truck``,
+            ``bus``, ``motorcycle``, ... or ``unknown``).
     """
 
     frame: int
     boxes: np.ndarray
     scores: np.ndarray
     space: str = "frame"
+    oriented: np.ndarray | None = None
+    labels: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         boxes = _as_array("Detections.boxes", self.boxes, (None, 4), np.float64)
-        scores = _as_array("Detections.scores", self.scores, (len(boxes),), np.float64)
+        n = len(boxes)
+        scores = _as_array("Detections.scores", self.scores, (n,), np.float64)
         if self.space not in ("frame", "reference"):
             raise ValueError(f"Detections.space: expected 'frame' or 'reference', got {self.space!r}")
         object.__setattr__(self, "boxes", boxes)
         object.__setattr__(self, "scores", scores)
+        if self.oriented is not None:
+            object.__setattr__(
+                self, "oriented", _as_array("Detections.oriented", self.oriented, (n, 5), np.float64)
+            )
+        if self.labels is not None:
+            object.__setattr__(self, "labels", _as_array("Detections.labels", self.labels, (n,), object))
+
+    def select(self, keep: np.ndarray) -> Detections:
+        """The detections picked by a boolean mask or index array, other fields alike."""
+        return Detections(
+            frame=self.frame,
+            boxes=self.boxes[keep],
+            scores=self.scores[keep],
+            space=self.space,
+            oriented=None if self.oriented is None else self.oriented[keep],
+            labels=None if self.labels is None else self.labels[keep],
+        )
 
     def __len__(self) -> int:
         return len(self.boxes)

@@ -23,6 +23,7 @@ from dtdata.commands._common import ProgressPrinter, handle_errors
 @click.option("--jitter", type=click.FloatRange(0, 10), default=1.0, show_default=True, help="Scale of camera jitter and drift (0 = still camera).")
 @click.option("--noise", type=click.FloatRange(0, 50), default=2.0, show_default=True, help="Sensor noise, grey levels (std dev).")
 @click.option("--gcp-noise", "gcp_noise_px", type=click.FloatRange(0, 20), default=0.0, show_default=True, help="Noise on GCP pixels (std dev, px).")
+@click.option("--red-light", type=(float, float), default=None, metavar="START END", help="Seconds of the clip during which a traffic light mid-view is red for +x traffic (stop-and-go).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for video.mp4, truth.parquet, gt.txt, recipe.yaml.")
 @click.pass_context
 @handle_errors

@@ -1,29 +1,52 @@
 """The built-in weight-free detector: a background model plus blobs.
 
-The background is the per-pixel median of frames sampled across the flight,
-in reference pixels (frames are stabilised first), so camera drift does not
-smear it and vehicles that pass a pixel quickly vanish from it. A frame's
-foreground is where it differs from the background by more than a
-threshold in any colour channel; connected blobs of foreground become boxes.
+The background lives in reference pixels (frames are stabilised first), so
+camera drift does not smear it. It starts as the per-pixel median of frames
+sampled across the whole flight (a long horizon: a vehicle that stops for
+less than half the flight is not part of it) and is then updated slowly,
+only where a frame shows road, so a slow change of light is followed while
+stopped vehicles never melt into it. Each frame is corrected for a global
+change of brightness (clouds, auto exposure) before it is compared, and
+pixels that are a darker copy of the background with the same colour
+(shadows) are not counted as foreground.
+
+Connected blobs of foreground become vehicles. With a ground mapping
+(``to_ground``, reference pixels -> metres, from the calibration) each blob
+gets its size in metres: blobs too wide or too long for one vehicle are
+split where the foreground is thinnest, too small ones are dropped, and the
+class follows from length and width. Every detection carries an oriented
+box (``cv2.minAreaRect``) and a confidence from its contrast and fill.
+
+A vehicle whose blob vanishes while it still looks as it did when last seen
+(normalised cross-correlation of its patch) is kept as a held detection, so
+a vehicle that has stopped long enough to blend into the background is
+still reported until it drives off.
 
 Example:
-    >>> det = MotionDetector(background)  # doctest: +SKIP
+    >>> det = MotionDetector(background, to_ground=cal.to_ground)  # doctest: +SKIP
     >>> d = det.detect(reference_aligned_frame, index=12)  # doctest: +SKIP
+    >>> d.labels  # doctest: +SKIP
+    array(['car', 'car', 'truck'], dtype=object)
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from dtdata.types import Detections
 
-__all__ = ["MotionDetector", "median_background"]
+__all__ = ["MotionDetector", "median_background", "classify_metric_size"]
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
+# Every n-th pixel (both axes) is used to estimate the global gain.
+_GAIN_STRIDE = 8
+
+ToGround = Callable[[np.ndarray], np.ndarray]
 
 
 def median_background(frames: Sequence[np.ndarray]) -> np.ndarray:
@@ -37,8 +60,44 @@ def median_background(frames: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+def classify_metric_size(length_m: float, width_m: float) -> str:
+    """Vehicle class from its footprint in metres.
+
+    Motorcycle: shorter than 3 m and narrower than 1.3 m; car: up to 5.4 m;
+    van: up to 7.5 m; bus: 10.5 to 13.5 m long and at least 2.3 m wide;
+    truck: any other longer vehicle. ``unknown`` without a finite size.
+
+    Example:
+        >>> classify_metric_size(4.5, 1.8), classify_metric_size(12.0, 2.5)
+        ('car', 'bus')
+    """
+    if not (np.isfinite(length_m) and np.isfinite(width_m)):
+        return "unknown"
+    if length_m < 3.0 and width_m < 1.3:
+        return "motorcycle"
+    if length_m < 5.4:
+        return "car"
+    if length_m < 7.5:
+        return "van"
+    if 10.5 <= length_m <= 13.5 and width_m >= 2.3:
+        return "bus"
+    return "truck"
+
+
+@dataclass
+class _Held:
+    """A vehicle remembered from an earlier frame."""
+
+    box: np.ndarray  # x1, y1, x2, y2 (int)
+    template: np.ndarray  # grey patch when last seen as foreground
+    oriented: np.ndarray
+    label: str
+    score: float
+    held_frames: int = 0
+
+
 class MotionDetector:
-    """Finds vehicles as blobs that differ from a median background.
+    """Finds vehicles as blobs that differ from a background in reference pixels.
 
     Args:
         background: Background image in reference pixels (BGR uint8).
@@ -47,6 +106,26 @@ class MotionDetector:
         max_area_fraction: Largest blob area kept, as a fraction of the frame.
         morph_kernel_px: Size of the opening that removes speckle noise.
         roi_mask: Optional uint8 mask in reference pixels (non-zero = inside).
+        to_ground: Optional mapping of (N, 2) reference pixels to (N, 2)
+            ground metres; enables metric size filtering, splitting and classes.
+        min_area_m2: Smallest blob footprint kept, m² (with ``to_ground``).
+        max_vehicle_width_m: Blobs wider than this (m) are split across.
+        max_car_length_m: Narrow blobs (under 2.2 m wide, so not a truck or
+            bus) longer than this (m) are split along.
+        update_seconds: Time constant (s) of the background update on road
+            pixels; 0 turns the update off.
+        fps: Frame rate, for ``update_seconds``.
+        shadow_ratio: ``(low, high)`` brightness ratio to the background in
+            which a pixel of unchanged colour is taken for shadow; ``None``
+            turns shadow suppression off.
+        hold_frames: Frames a vehicle that no longer differs from the
+            background is held while its patch is unchanged; 0 turns it off.
+        hold_ncc: Normalised cross-correlation (0-1) above which a held
+            patch counts as unchanged.
+        low_threshold: Weaker grey-level difference that still counts as
+            foreground where it is connected to a pixel above ``threshold``
+            (hysteresis), so vehicles of nearly the road's colour stay whole;
+            ``None`` uses ``threshold`` alone.
     """
 
     def __init__(
@@ -57,29 +136,161 @@ class MotionDetector:
         max_area_fraction: float = 0.05,
         morph_kernel_px: int = 3,
         roi_mask: np.ndarray | None = None,
+        *,
+        to_ground: ToGround | None = None,
+        min_area_m2: float = 1.0,
+        max_vehicle_width_m: float = 3.0,
+        max_car_length_m: float = 6.5,
+        update_seconds: float = 60.0,
+        fps: float = 30.0,
+        shadow_ratio: tuple[float, float] | None = (0.45, 0.9),
+        hold_frames: int = 900,
+        hold_ncc: float = 0.8,
+        low_threshold: float | None = 12.0,
     ) -> None:
-        self.background = background.astype(np.int16)
-        self.threshold = threshold
-        self.min_area_px = min_area_px
+        self.background = background.astype(np.float32)
+        self.threshold = float(threshold)
+        self.low_threshold = self.threshold if low_threshold is None else min(float(low_threshold), self.threshold)
+        self.min_area_px = float(min_area_px)
         h, w = background.shape[:2]
+        self.size = (w, h)
         self.max_area_px = max_area_fraction * h * w
         k = max(1, int(morph_kernel_px))
         self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
         c = max(3, k)
         self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c, c))
         self.roi_mask = roi_mask
+        self.to_ground = to_ground
+        self.min_area_m2 = float(min_area_m2)
+        self.max_vehicle_width_m = float(max_vehicle_width_m)
+        self.max_car_length_m = float(max_car_length_m)
+        self.alpha = 0.0 if update_seconds <= 0 else min(1.0, 1.0 / (update_seconds * fps))
+        self.shadow_ratio = shadow_ratio
+        self.hold_frames = int(hold_frames)
+        self.hold_ncc = float(hold_ncc)
+        self._held: list[_Held] = []
+        self.gain = np.ones(3, np.float32)
+
+    # -- foreground ---------------------------------------------------------------
+
+    def _gain(self, frame: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+        """Per-channel brightness ratio frame / background over likely-road pixels."""
+        s = _GAIN_STRIDE
+        f = frame[::s, ::s].reshape(-1, 3).astype(np.float32)
+        b = self.background[::s, ::s].reshape(-1, 3)
+        ok = (b.min(axis=1) > 8) & (f.min(axis=1) > 8)
+        if valid is not None:
+            ok &= valid[::s, ::s].reshape(-1) > 0
+        if ok.sum() < 100:
+            return np.ones(3, np.float32)
+        r = f[ok] / b[ok]
+        # Most pixels are road; the median ratio ignores vehicles and shadows.
+        return np.median(r, axis=0).astype(np.float32)
 
     def foreground(self, frame_ref: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Binary foreground mask (uint8 0/255) of a reference-aligned frame."""
-        diff = np.abs(frame_ref.astype(np.int16) - self.background).max(axis=2)
-        mask = (diff > self.threshold).astype(np.uint8) * 255
+        return self._foreground(frame_ref, valid)[0]
+
+    def _foreground(
+        self, frame_ref: np.ndarray, valid: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        self.gain = self._gain(frame_ref, valid)
+        g = self.gain
+        bg = cv2.multiply(self.background, (float(g[0]), float(g[1]), float(g[2]), 0.0))
+        f = frame_ref.astype(np.float32)
+        c0, c1, c2 = cv2.split(cv2.absdiff(f, bg))
+        diff = cv2.max(cv2.max(c0, c1), c2)
+        m = (diff > self.low_threshold).view(np.uint8)
+        if self.shadow_ratio is not None:
+            ys, xs = np.nonzero(m)
+            if len(ys):
+                lo, hi = self.shadow_ratio
+                fp, bp = f[ys, xs], bg[ys, xs]
+                fs, bs = fp.sum(axis=1), bp.sum(axis=1) + 1e-3
+                ratio = fs / bs
+                # Colour direction unchanged: chromaticities agree within a few percent.
+                chroma = np.abs(fp / (fs[:, None] + 1e-3) - bp / bs[:, None]).max(axis=1)
+                shadow = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
+                m[ys[shadow], xs[shadow]] = 0
+        m = m * np.uint8(255)
         if valid is not None:
-            mask &= valid
+            m &= valid
         if self.roi_mask is not None:
-            mask &= self.roi_mask
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
-        return mask
+            m &= self.roi_mask
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
+        if self.low_threshold < self.threshold:
+            # Hysteresis: keep weak regions only where they hold a strong pixel.
+            n, labels = cv2.connectedComponents(m, connectivity=8)
+            strong = labels[(diff > self.threshold) & (m > 0)]
+            lut = np.zeros(n, np.uint8)
+            lut[np.unique(strong)] = 255
+            lut[0] = 0
+            m = lut[labels]
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
+        return m, diff
+
+    def _update_background(self, frame_ref: np.ndarray, fg: np.ndarray, valid: np.ndarray | None) -> None:
+        if self.alpha <= 0:
+            return
+        road = cv2.bitwise_not(cv2.dilate(fg, np.ones((7, 7), np.uint8)))
+        for h in self._held:
+            x1, y1, x2, y2 = h.box
+            road[y1:y2, x1:x2] = 0
+        if valid is not None:
+            road &= valid
+        # Follow the light in the background's own brightness (undo the gain).
+        g = np.maximum(self.gain, 1e-3)
+        target = cv2.multiply(frame_ref.astype(np.float32), tuple(float(1.0 / x) for x in g) + (0.0,))
+        cv2.accumulateWeighted(target, self.background, self.alpha, mask=road)
+
+    # -- blobs ---------------------------------------------------------------------
+
+    def _metres_per_px(self, x: float, y: float) -> float:
+        assert self.to_ground is not None
+        p = np.array([[x, y], [x + 1.0, y], [x, y + 1.0]])
+        g = self.to_ground(p)
+        j = np.stack([g[1] - g[0], g[2] - g[0]], axis=1)
+        return float(np.sqrt(abs(np.linalg.det(j))))
+
+    def _blobs(self, mask: np.ndarray) -> list[np.ndarray]:
+        """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        out: list[np.ndarray] = []
+        for k in range(1, n):
+            area = stats[k, cv2.CC_STAT_AREA]
+            if area < self.min_area_px or area > self.max_area_px:
+                continue
+            x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
+            w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
+            ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
+            pts = np.stack([xs + x, ys + y], axis=1)
+            out.extend(self._split(pts) if self.to_ground is not None else [pts])
+        return out
+
+    def _split(self, pts: np.ndarray, depth: int = 0) -> list[np.ndarray]:
+        """Split a blob that is too wide or too long for one vehicle (by its metric size)."""
+        (cx, cy), (rw, rh), ang = cv2.minAreaRect(pts.astype(np.float32))
+        mpp = self._metres_per_px(cx, cy)
+        length_px, width_px = max(rw, rh), min(rw, rh)
+        if len(pts) * mpp * mpp < self.min_area_m2:
+            return []
+        if depth >= 4:
+            return [pts]
+        axis_deg = ang if rw >= rh else ang + 90.0
+        t = np.radians(axis_deg)
+        along = np.array([np.cos(t), np.sin(t)])
+        across = np.array([-np.sin(t), np.cos(t)])
+        if width_px * mpp > self.max_vehicle_width_m:
+            parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
+        elif width_px * mpp < 2.2 and length_px * mpp > self.max_car_length_m:
+            parts = _cut(pts, along, 2.5 / mpp)
+        else:
+            return [pts]
+        if len(parts) < 2:
+            return [pts]
+        return [q for p in parts for q in self._split(p, depth + 1)]
+
+    # -- detection -----------------------------------------------------------------
 
     def detect(
         self, frame_ref: np.ndarray, index: int, valid: np.ndarray | None = None
@@ -92,19 +303,130 @@ class MotionDetector:
             valid: Optional uint8 mask of pixels that the warped frame covers.
 
         Returns:
-            Detections in reference pixels; the score is the share of the
-            box covered by foreground.
+            Detections in reference pixels with oriented boxes, labels (from
+            metric size; ``unknown`` without ``to_ground``) and scores in
+            [0, 1] from contrast and fill.
         """
-        mask = self.foreground(frame_ref, valid)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n <= 1:
+        mask, diff = self._foreground(frame_ref, valid)
+        grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
+        boxes, obbs, scores, labels = [], [], [], []
+        for pts in self._blobs(mask):
+            x1, y1 = pts.min(axis=0)
+            x2, y2 = pts.max(axis=0) + 1
+            rect = cv2.minAreaRect(pts.astype(np.float32))
+            obb = _oriented(rect)
+            contrast = float(diff[pts[:, 1], pts[:, 0]].mean()) / (3.0 * self.threshold)
+            fill = len(pts) / max(obb[2] * obb[3], 1.0)
+            label = "unknown"
+            if self.to_ground is not None:
+                mpp = self._metres_per_px(obb[0], obb[1])
+                label = classify_metric_size(obb[2] * mpp, obb[3] * mpp)
+            boxes.append([x1, y1, x2, y2])
+            obbs.append(obb)
+            scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
+            labels.append(label)
+        fresh = np.array(boxes, np.float64).reshape(-1, 4)
+        held = self._hold(grey, fresh, index)
+        for h in held:
+            boxes.append(h.box.astype(np.float64))
+            obbs.append(h.oriented)
+            scores.append(h.score)
+            labels.append(h.label)
+        self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held)
+        self._update_background(frame_ref, mask, valid)
+        if not boxes:
             return Detections.empty(index, space="reference")
-        st = stats[1:]
-        area = st[:, cv2.CC_STAT_AREA].astype(np.float64)
-        keep = (area >= self.min_area_px) & (area <= self.max_area_px)
-        st, area = st[keep], area[keep]
-        x, y = st[:, cv2.CC_STAT_LEFT], st[:, cv2.CC_STAT_TOP]
-        w, h = st[:, cv2.CC_STAT_WIDTH], st[:, cv2.CC_STAT_HEIGHT]
-        boxes = np.stack([x, y, x + w, y + h], axis=1).astype(np.float64)
-        scores = np.clip(area / np.maximum(w * h, 1), 0.0, 1.0)
-        return Detections(frame=index, boxes=boxes, scores=scores, space="reference")
+        return Detections(
+            frame=index,
+            boxes=np.array(boxes, np.float64),
+            scores=np.array(scores),
+            space="reference",
+            oriented=np.array(obbs, np.float64),
+            labels=np.array(labels, dtype=object),
+        )
+
+    def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int) -> list[_Held]:
+        """Remembered vehicles with no fresh blob whose patch has not changed."""
+        out = []
+        for h in self._held:
+            if h.held_frames >= self.hold_frames:
+                continue
+            if len(fresh) and _iou(h.box.astype(np.float64), fresh).max() > 0.1:
+                continue
+            x1, y1, x2, y2 = h.box
+            patch = grey[y1:y2, x1:x2]
+            if patch.shape != h.template.shape or _ncc(patch, h.template) < self.hold_ncc:
+                continue
+            h.held_frames += 1
+            h.score = 0.5 * h.score if h.held_frames == 1 else h.score
+            out.append(h)
+        return out
+
+    def _remember(
+        self,
+        grey: np.ndarray,
+        fresh: np.ndarray,
+        obbs: np.ndarray,
+        scores: list[float],
+        labels: list[str],
+        held: list[_Held],
+    ) -> None:
+        if self.hold_frames <= 0:
+            return
+        mem = list(held)
+        for k, b in enumerate(fresh.astype(int)):
+            x1, y1, x2, y2 = b
+            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k]))
+        self._held = mem
+
+
+def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> np.ndarray:
+    """``cv2.minAreaRect`` output as ``cx, cy, length, width, angle`` (length >= width)."""
+    (cx, cy), (w, h), ang = rect
+    if h > w:
+        w, h, ang = h, w, ang + 90.0
+    ang = (ang + 90.0) % 180.0 - 90.0
+    if ang <= -90.0:
+        ang += 180.0
+    return np.array([cx, cy, w, h, ang], np.float64)
+
+
+def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.ndarray]:
+    """Cut a blob across ``direction`` at the thinnest place of its profile.
+
+    The cut is only made where the profile dips below 60 % of the thinner of
+    the two parts' peaks and both parts are at least ``min_part_px`` long.
+    """
+    s = pts @ direction
+    lo = s.min()
+    bins = np.floor(s - lo).astype(int)
+    prof = np.bincount(bins).astype(np.float64)
+    if len(prof) < 2 * min_part_px + 1:
+        return [pts]
+    prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
+    a, b = int(np.ceil(min_part_px)), len(prof) - int(np.ceil(min_part_px))
+    if b <= a:
+        return [pts]
+    i = a + int(np.argmin(prof[a:b]))
+    peak = min(prof[:i].max(), prof[i + 1 :].max())
+    if prof[i] > 0.6 * peak:
+        return [pts]
+    return [pts[bins < i], pts[bins >= i]]
+
+
+def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    x1 = np.maximum(box[0], boxes[:, 0])
+    y1 = np.maximum(box[1], boxes[:, 1])
+    x2 = np.minimum(box[2], boxes[:, 2])
+    y2 = np.minimum(box[3], boxes[:, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    a = (box[2] - box[0]) * (box[3] - box[1])
+    b = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    return inter / np.maximum(a + b - inter, 1e-9)
+
+
+def _ncc(a: np.ndarray, b: np.ndarray) -> float:
+    a = a.astype(np.float32) - a.mean()
+    b = b.astype(np.float32) - b.mean()
+    d = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / d) if d > 1e-6 else 0.0

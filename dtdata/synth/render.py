@@ -177,6 +177,9 @@ def render_flight(
         1.0 / (spec.fps * substeps),
         WARM_UP_SECONDS,
         rng_traffic,
+        red_light=None
+        if spec.red_light is None
+        else (0.5 * (ref_range[0] + ref_range[1]), *spec.red_light),
     )
     noise = SensorNoise(spec.resolution, spec.noise, rng_noise)
     gcps = select_gcps(road, ref, ref_range, spec.gcp_noise_px, rng_gcp)

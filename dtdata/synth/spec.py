@@ -64,6 +64,20 @@ def _resolution(value: Any) -> tuple[int, int]:
     return int(w), int(h)
 
 
+def _red_light(value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    expected = "SynthSpec.red_light must be None or (start, end) seconds with 0 <= start < end"
+    try:
+        start, end = value
+        start, end = _number("red_light", start, 0.0, 600.0), _number("red_light", end, 0.0, 600.0)
+    except (TypeError, ValueError):
+        raise ValueError(f"{expected}, got {value!r}") from None
+    if end <= start:
+        raise ValueError(f"{expected}, got {value!r}")
+    return start, end
+
+
 @dataclass(frozen=True)
 class SynthSpec:
     """What to render: camera, clip, road, traffic, noise and encoding.
@@ -89,6 +103,10 @@ class SynthSpec:
         gcp_noise_px: Standard deviation of Gaussian noise on the GCP pixel
             coordinates written to the recipe, 0 to 20.
         crf: x264 constant rate factor, 0 (lossless) to 51.
+        red_light: ``(start, end)`` in seconds of the clip during which a
+            traffic light in the middle of the view is red for traffic
+            towards +x: vehicles queue at its stop line and drive off when it
+            turns green (stop-and-go). ``None`` (default): no light.
 
     Example:
         >>> spec = SynthSpec(view="oblique", seconds=2.0, resolution=(640, 360))
@@ -109,6 +127,7 @@ class SynthSpec:
     noise: float = 2.0
     gcp_noise_px: float = 0.0
     crf: int = 18
+    red_light: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         checked: dict[str, Any] = {
@@ -125,6 +144,7 @@ class SynthSpec:
             "noise": _number("noise", self.noise, 0.0, 50.0),
             "gcp_noise_px": _number("gcp_noise_px", self.gcp_noise_px, 0.0, 20.0),
             "crf": _integer("crf", self.crf, 0, 51),
+            "red_light": _red_light(self.red_light),
         }
         if round(checked["seconds"] * checked["fps"]) < 1:
             raise ValueError(
@@ -157,4 +177,8 @@ class SynthSpec:
         """The fields as plain JSON-able values (resolution as a list)."""
         d = asdict(self)
         d["resolution"] = list(self.resolution)
+        if self.red_light is None:
+            del d["red_light"]  # keeps hashes of specs without a light unchanged
+        else:
+            d["red_light"] = list(self.red_light)
         return d

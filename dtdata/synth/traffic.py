@@ -152,6 +152,10 @@ class TrafficSim:
         dt: Integration step, s.
         warm_up: Seconds simulated before time 0 (the first frame).
         rng: Source of all randomness.
+        red_light: Optional ``(x_stop, t_start, t_end)``: a stop line at
+            ``x = x_stop`` m for traffic towards +x, red from ``t_start`` to
+            ``t_end`` s (clip time). Vehicles that can still stop behind it
+            (braking at most ``MAX_DECEL``) treat it as a standing obstacle.
 
     Example:
         >>> import numpy as np
@@ -169,11 +173,13 @@ class TrafficSim:
         dt: float,
         warm_up: float,
         rng: np.random.Generator,
+        red_light: tuple[float, float, float] | None = None,
     ):
         self.road = road
         self.n_lanes = road.lanes_per_direction
         self.dt = float(dt)
         self.rng = rng
+        self.red_light = red_light
         # Mixed speeds spread vehicles out a little; 0.9 brings the density back to target.
         self.mean_spacing = 0.9 * 1000.0 / density_per_km
         # Dense traffic drives slower and closer, as it does on real roads.
@@ -345,6 +351,15 @@ class TrafficSim:
             np.minimum.at(gap, f, g)
             hit = g <= gap[f]
             v_lead[f[hit]] = a["v"][lead[hit]]
+        if self.red_light is not None and n:
+            x_stop, t_on, t_off = self.red_light
+            if t_on <= self.time < t_off:
+                # The stop line is a standing leader for +x vehicles that can still stop.
+                g = x_stop - a["xi"] - 0.5 * a["L"]
+                can_stop = (a["d"] > 0) & (g > -0.5) & (g >= a["v"] ** 2 / (2.0 * MAX_DECEL) - 0.5)
+                nearer = can_stop & (np.maximum(g, 0.01) < gap)
+                gap = np.where(nearer, np.maximum(g, 0.01), gap)
+                v_lead = np.where(nearer, 0.0, v_lead)
         a["acc"] = idm_acceleration(a["v"], a["v0"], a["T"], a["a"], a["b"], a["s0"], gap, v_lead)
 
     def _advance(self) -> None:

@@ -1,0 +1,140 @@
+"""Built-in detector precision and recall at IoU 0.5 on synthetic flights.
+
+Renders each flight (cached under --work), runs registration, the
+background and the built-in detector exactly as `dtdata build` does, maps
+the boxes back into each frame's pixels and matches them with the exact
+truth boxes. Vehicles less than 90 % inside the image are ignored (neither
+missed nor false). "moving" rows are truth rows with speed >= 0.5 m/s,
+"stopped" rows those below.
+
+    python benchmarks/detection.py                 # the full table
+    python benchmarks/detection.py --quick         # two short flights
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from dtdata import pipeline
+from dtdata.calibrate import fit_homography
+from dtdata.detect.metrics import FrameBoxes, evaluate_detections
+from dtdata.detect.motion import median_background
+from dtdata.recipe import load_recipe
+from dtdata.synth import SynthSpec, render_flight
+from dtdata.video import probe
+
+STOP_SPEED = 0.5
+
+
+def flights(quick: bool) -> list[tuple[str, SynthSpec]]:
+    """The benchmark flights: name and spec."""
+    if quick:
+        return [
+            ("50m-top", SynthSpec(altitude=50, seconds=3, resolution=(1280, 720), seed=1)),
+            ("50m-obl", SynthSpec(altitude=50, view="oblique", seconds=3, resolution=(1280, 720), seed=1)),
+        ]
+    out = []
+    for alt in (30, 50, 80):
+        for view in ("top-down", "oblique"):
+            res = (3840, 2160) if alt == 80 and view == "top-down" else (1920, 1080)
+            secs = 2.0 if res[0] == 3840 else 4.0
+            out.append((f"{alt}m-{view}", SynthSpec(altitude=alt, view=view, seconds=secs, resolution=res, seed=2)))
+    for alt, view in ((50, "top-down"), (50, "oblique")):
+        out.append(
+            (
+                f"{alt}m-{view}-stop",
+                SynthSpec(altitude=alt, view=view, seconds=40, fps=10, resolution=(1280, 720), seed=3, red_light=(0.0, 22.0)),
+            )
+        )
+    return out
+
+
+def run_flight(name: str, spec: SynthSpec, work: Path) -> dict[str, float]:
+    """Render (once), detect and score one flight."""
+    key = f"{name}-{hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:10]}"
+    folder = work / key
+    if not (folder / "recipe.yaml").is_file():
+        render_flight(spec, folder)
+    recipe = load_recipe(folder / "recipe.yaml")
+    flight = recipe.flights[0]
+    assert flight.video is not None
+    info = probe(flight.video)
+    first, stop = pipeline._frame_range(flight, info)
+    cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
+    t0 = time.perf_counter()
+    transforms, samples = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None)
+    background = median_background(samples)
+    del samples
+    t1 = time.perf_counter()
+    truth = pd.read_parquet(folder / "truth.parquet")
+    by_frame = dict(tuple(truth.groupby("frame")))
+    frames_all, frames_moving, frames_stopped = [], [], []
+    for i, dets in pipeline.iter_detections(flight, flight.video, info, transforms, background, None, first, cal):
+        H = transforms[i - first].H
+        boxes = np.array([pipeline._box_to_frame(b, H) for b in dets.boxes]).reshape(-1, 4)
+        labels = np.full(len(boxes), "vehicle", object)
+        g = by_frame.get(i)
+        if g is None:
+            g = truth.iloc[:0]
+        gt = np.stack(
+            [g.bboxLeft, g.bboxTop, g.bboxLeft + g.bboxWidth, g.bboxTop + g.bboxHeight], axis=1
+        ).reshape(-1, 4)
+        ignore = g.visibility.to_numpy() < 0.9
+        stopped = g.speed.to_numpy() < STOP_SPEED
+        gl = np.full(len(gt), "vehicle", object)
+        frames_all.append(FrameBoxes(boxes, dets.scores, labels, gt, gl, ignore))
+        # Recall of a subset: the other subset is ignored, so it cannot be missed.
+        frames_moving.append(FrameBoxes(boxes, dets.scores, labels, gt, gl, ignore | stopped))
+        frames_stopped.append(FrameBoxes(boxes, dets.scores, labels, gt, gl, ignore | ~stopped))
+    t2 = time.perf_counter()
+    a = evaluate_detections(frames_all, class_aware=False)["all"]
+    m = evaluate_detections(frames_moving, class_aware=False)["all"]
+    s = evaluate_detections(frames_stopped, class_aware=False)["all"]
+    return {
+        "flight": name,
+        "resolution": f"{spec.resolution[0]}x{spec.resolution[1]}",
+        "frames": len(transforms),
+        "gt": a.num_gt,
+        "precision": a.precision,
+        "recall": a.recall,
+        "recall_moving": m.recall,
+        "stopped_gt": s.num_gt,
+        "recall_stopped": s.recall,
+        "ap50": a.ap50,
+        "register_s": round(t1 - t0, 2),
+        "detect_s": round(t2 - t1, 2),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="two short 720p flights")
+    ap.add_argument("--only", help="run only flights whose name contains this")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/dtdata-bench-detection"))
+    args = ap.parse_args(argv)
+    rows = []
+    for name, spec in flights(args.quick):
+        if args.only and args.only not in name:
+            continue
+        r = run_flight(name, spec, args.work)
+        rows.append(r)
+        print(json.dumps(r), file=sys.stderr)
+    df = pd.DataFrame(rows)
+    cols = list(df.columns)
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    for _, r in df.iterrows():
+        print("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
