@@ -14,6 +14,7 @@ missed nor false). "moving" rows are truth rows with speed >= 0.5 m/s,
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import sys
@@ -38,8 +39,8 @@ def flights(quick: bool) -> list[tuple[str, SynthSpec]]:
     """The benchmark flights: name and spec."""
     if quick:
         return [
-            ("50m-top", SynthSpec(altitude=50, seconds=3, resolution=(1280, 720), seed=1)),
-            ("50m-obl", SynthSpec(altitude=50, view="oblique", seconds=3, resolution=(1280, 720), seed=1)),
+            ("50m-top", SynthSpec(altitude=50, seconds=8, fps=15, resolution=(1280, 720), seed=1)),
+            ("50m-obl", SynthSpec(altitude=50, view="oblique", seconds=8, fps=15, resolution=(1280, 720), seed=1)),
         ]
     out = []
     for alt in (30, 50, 80):
@@ -57,7 +58,7 @@ def flights(quick: bool) -> list[tuple[str, SynthSpec]]:
     return out
 
 
-def run_flight(name: str, spec: SynthSpec, work: Path) -> dict[str, float]:
+def run_flight(name: str, spec: SynthSpec, work: Path, overrides: dict | None = None) -> dict[str, float]:
     """Render (once), detect and score one flight."""
     key = f"{name}-{hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:10]}"
     folder = work / key
@@ -65,6 +66,9 @@ def run_flight(name: str, spec: SynthSpec, work: Path) -> dict[str, float]:
         render_flight(spec, folder)
     recipe = load_recipe(folder / "recipe.yaml")
     flight = recipe.flights[0]
+    if overrides:
+        det = dataclasses.replace(flight.settings.detector, **overrides)
+        flight = dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
     assert flight.video is not None
     info = probe(flight.video)
     first, stop = pipeline._frame_range(flight, info)
@@ -118,13 +122,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="two short 720p flights")
     ap.add_argument("--only", help="run only flights whose name contains this")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a detector setting")
     ap.add_argument("--work", type=Path, default=Path("/tmp/dtdata-bench-detection"))
     args = ap.parse_args(argv)
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     rows = []
     for name, spec in flights(args.quick):
         if args.only and args.only not in name:
             continue
-        r = run_flight(name, spec, args.work)
+        r = run_flight(name, spec, args.work, overrides)
         rows.append(r)
         print(json.dumps(r), file=sys.stderr)
     df = pd.DataFrame(rows)

@@ -170,7 +170,7 @@ def evaluate_detections(
                 tps.append(res[counted])
             per_thr[thr] = (scores, tps, num_gt)
         s, t, num_gt = per_thr[float(iou_threshold)]
-        sc, tp = np.concatenate(s) if s else np.zeros(0), np.concatenate(t) if t else np.zeros(0)
+        tp = np.concatenate(t) if t else np.zeros(0)
         ntp = int(tp.sum())
         nfp = int(len(tp) - ntp)
         aps = []

@@ -93,6 +93,7 @@ class _Held:
     oriented: np.ndarray
     label: str
     score: float
+    still: bool = False  # nearly the same box as in the frame before
     held_frames: int = 0
 
 
@@ -210,8 +211,15 @@ class MotionDetector:
                 ratio = fs / bs
                 # Colour direction unchanged: chromaticities agree within a few percent.
                 chroma = np.abs(fp / (fs[:, None] + 1e-3) - bp / bs[:, None]).max(axis=1)
-                shadow = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
-                m[ys[shadow], xs[shadow]] = 0
+                cand = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
+                if cand.any():
+                    # A shadow keeps the road's texture, darkened; paint replaces it.
+                    sf = _local_std(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY))
+                    sb = _local_std(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY))
+                    yc, xc = ys[cand], xs[cand]
+                    tex = sb[yc, xc]
+                    kept = (tex > 4.0) & (sf[yc, xc] >= 0.8 * ratio[cand] * tex)
+                    m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
             m &= valid
@@ -268,24 +276,30 @@ class MotionDetector:
         return out
 
     def _split(self, pts: np.ndarray, depth: int = 0) -> list[np.ndarray]:
-        """Split a blob that is too wide or too long for one vehicle (by its metric size)."""
+        """Split a blob that is too wide or too long for one vehicle (by its metric size).
+
+        First at thin bridges (the blob falls apart when eroded by about a
+        metre), then at the thinnest place of its profile across or along.
+        """
         (cx, cy), (rw, rh), ang = cv2.minAreaRect(pts.astype(np.float32))
         mpp = self._metres_per_px(cx, cy)
-        length_px, width_px = max(rw, rh), min(rw, rh)
+        length_m, width_m = max(rw, rh) * mpp, min(rw, rh) * mpp
         if len(pts) * mpp * mpp < self.min_area_m2:
             return []
-        if depth >= 4:
+        too_wide = width_m > self.max_vehicle_width_m
+        too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > 18.0
+        if depth >= 4 or not (too_wide or too_long):
             return [pts]
-        axis_deg = ang if rw >= rh else ang + 90.0
-        t = np.radians(axis_deg)
-        along = np.array([np.cos(t), np.sin(t)])
-        across = np.array([-np.sin(t), np.cos(t)])
-        if width_px * mpp > self.max_vehicle_width_m:
-            parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
-        elif width_px * mpp < 2.2 and length_px * mpp > self.max_car_length_m:
-            parts = _cut(pts, along, 2.5 / mpp)
-        else:
-            return [pts]
+        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
+        if len(parts) < 2:
+            axis_deg = ang if rw >= rh else ang + 90.0
+            t = np.radians(axis_deg)
+            along = np.array([np.cos(t), np.sin(t)])
+            across = np.array([-np.sin(t), np.cos(t)])
+            if too_wide:
+                parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
+            if len(parts) < 2 and too_long:
+                parts = _cut(pts, along, 2.5 / mpp)
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
@@ -349,7 +363,7 @@ class MotionDetector:
         """Remembered vehicles with no fresh blob whose patch has not changed."""
         out = []
         for h in self._held:
-            if h.held_frames >= self.hold_frames:
+            if not h.still or h.held_frames >= self.hold_frames:
                 continue
             if len(fresh) and _iou(h.box.astype(np.float64), fresh).max() > 0.1:
                 continue
@@ -374,10 +388,22 @@ class MotionDetector:
         if self.hold_frames <= 0:
             return
         mem = list(held)
+        old = np.array([h.box for h in self._held], np.float64).reshape(-1, 4)
+        h_img, w_img = grey.shape
         for k, b in enumerate(fresh.astype(int)):
             x1, y1, x2, y2 = b
-            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k]))
+            # Only a vehicle that has come to rest, whole in the picture, is held later.
+            inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
+            still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
+            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still))
         self._held = mem
+
+
+def _local_std(grey: np.ndarray, k: int = 7) -> np.ndarray:
+    """Standard deviation of grey levels in a k x k window around every pixel."""
+    g = grey.astype(np.float32)
+    mu = cv2.blur(g, (k, k))
+    return np.sqrt(np.maximum(cv2.blur(g * g, (k, k)) - mu * mu, 0.0))
 
 
 def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> np.ndarray:
@@ -389,6 +415,33 @@ def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> n
     if ang <= -90.0:
         ang += 180.0
     return np.array([cx, cy, w, h, ang], np.float64)
+
+
+def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[np.ndarray]:
+    """Parts of a blob joined only by bridges thinner than ``2 * radius_px``.
+
+    The blob is eroded; when two or more cores of at least ``min_core_px``
+    pixels remain, every pixel goes to its nearest core.
+    """
+    from scipy.spatial import cKDTree
+
+    x0, y0 = pts.min(axis=0)
+    w, h = pts.max(axis=0) - (x0, y0) + 1
+    img = np.zeros((h + 2 * radius_px + 2, w + 2 * radius_px + 2), np.uint8)
+    off = radius_px + 1
+    img[pts[:, 1] - y0 + off, pts[:, 0] - x0 + off] = 255
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(cv2.erode(img, k), connectivity=8)
+    cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= 0.3 * min_core_px]
+    if len(cores) < 2:
+        return [pts]
+    cy, cx = np.nonzero(np.isin(lab, cores))
+    owner = lab[cy, cx]
+    _, nearest = cKDTree(np.stack([cx, cy], axis=1)).query(
+        np.stack([pts[:, 0] - x0 + off, pts[:, 1] - y0 + off], axis=1)
+    )
+    who = owner[nearest]
+    return [pts[who == c] for c in cores]
 
 
 def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.ndarray]:
