@@ -45,16 +45,17 @@ def flights(quick: bool) -> list[tuple[str, SynthSpec]]:
     out = []
     for alt in (30, 50, 80):
         for view in ("top-down", "oblique"):
-            res = (3840, 2160) if alt == 80 and view == "top-down" else (1920, 1080)
-            secs = 2.0 if res[0] == 3840 else 4.0
-            out.append((f"{alt}m-{view}", SynthSpec(altitude=alt, view=view, seconds=secs, resolution=res, seed=2)))
-    for alt, view in ((50, "top-down"), (50, "oblique")):
-        out.append(
-            (
-                f"{alt}m-{view}-stop",
-                SynthSpec(altitude=alt, view=view, seconds=40, fps=10, resolution=(1280, 720), seed=3, red_light=(0.0, 22.0)),
-            )
+            if alt == 80 and view == "top-down":
+                # The hardest case: cars of about 20 px in 4K.
+                spec = SynthSpec(altitude=alt, view=view, seconds=6, fps=10, resolution=(3840, 2160), seed=2)
+            else:
+                spec = SynthSpec(altitude=alt, view=view, seconds=8, fps=15, resolution=(1920, 1080), seed=2)
+            out.append((f"{alt}m-{view}", spec))
+    for view in ("top-down", "oblique"):
+        spec = SynthSpec(
+            altitude=50, view=view, seconds=60, fps=10, resolution=(1280, 720), seed=3, red_light=(5.0, 20.0)
         )
+        out.append((f"50m-{view}-stop", spec))
     return out
 
 

@@ -41,3 +41,9 @@ class SchemaError(DtdataError):
 
 class OutputError(DtdataError):
     """An output folder cannot be written safely."""
+
+
+class MissingDependencyError(DtdataError):
+    """An optional dependency (an extra such as ``dtdata[onnx]``) is not installed."""
+
+    exit_code = 2
