@@ -38,7 +38,7 @@ import pyarrow.parquet as pq
 from dtdata import __version__, registry, schema
 from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
-from dtdata.errors import CalibrationError, InputError, SchemaError
+from dtdata.errors import CalibrationError, InputError, RecipeError, SchemaError
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
@@ -170,7 +170,7 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
 
     t0 = time.perf_counter()
     tracked = _detect_and_track(
-        flight, video, info, transforms, background, roi_mask, first, stop, progress, cal
+        flight, video, info, transforms, background, roi_mask, first, stop, progress, cal, folder.cache
     )
     timer.add("detect+track", t0)
 
@@ -292,9 +292,25 @@ def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
 
 def _make_detector(
     flight: Flight, info: VideoInfo, background: np.ndarray, roi_mask: np.ndarray | None, cal: Calibration | None
-) -> MotionDetector:
-    """The built-in detector of a flight, with its metric scale from the calibration."""
+) -> Any:
+    """The flight's detector: the built-in one (with its metric scale from the
+    calibration), an ONNX model, or imported detections."""
     d = flight.settings.detector
+    if d.name == "onnx":
+        try:
+            return registry.resolve("detector", "onnx")(
+                d.model,
+                class_map=d.class_map,
+                class_names=d.class_names,
+                score_threshold=d.score_threshold,
+                iou_threshold=d.nms_iou,
+                tile_size=d.tile_size,
+                tile_overlap=d.tile_overlap,
+            )
+        except RecipeError as exc:
+            raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
+    if d.name == "file":
+        return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
     return MotionDetector(
         background,
         d.threshold,
@@ -331,9 +347,65 @@ def iter_detections(
     """
     detector = _make_detector(flight, info, background, roi_mask, cal)
     size = (info.width, info.height)
+    if flight.settings.detector.name == "file":
+        # Imported boxes: no decoding; frame boxes are mapped into the reference frame.
+        for k, t in enumerate(transforms):
+            dets = detector.detect(None, first + k)
+            yield first + k, _dets_to_reference(dets, t)
+        return
     for i, img in iter_frames(video, first, first + len(transforms)):
         t = transforms[i - first]
         yield i, detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
+
+
+def _cached_detections(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    transforms: list[FrameTransform],
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    first: int,
+    cal: Calibration | None,
+    cache_dir: Path | None,
+) -> Iterator[tuple[int, Detections]]:
+    """:func:`iter_detections` through the HDF5 detection cache of the recording."""
+    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+        yield from iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
+        return
+    from dtdata.detect.cache import DetectionCache, cache_key, video_hash
+
+    settings = {
+        "detector": dataclasses.asdict(flight.settings.detector),
+        "stabilization": dataclasses.asdict(flight.settings.stabilization),
+        "frames": [first, first + len(transforms)],
+        "reference_frame": flight.reference_frame,
+        "roi": flight.roi,
+        "gcps": [(g.pixel, g.world) for g in flight.gcps],
+    }
+    d = flight.settings.detector
+    if d.name == "onnx" and d.model:
+        settings["model_sha256"] = video_hash(d.model) if Path(d.model).is_file() else None
+    cache = DetectionCache(cache_dir, flight.id)
+    key = cache_key(video_hash(video), settings)
+    hit = cache.load(key)
+    if hit is not None and len(hit) == len(transforms):
+        log.info("%s: detections read from %s", flight.id, cache.path)
+        for dets in hit:
+            yield dets.frame, dets
+        return
+    done: list[Detections] = []
+    for i, dets in iter_detections(flight, video, info, transforms, background, roi_mask, first, cal):
+        done.append(dets)
+        yield i, dets
+    cache.store(key, done, settings)
+
+
+def _dets_to_reference(dets: Detections, t: FrameTransform) -> Detections:
+    if dets.space == "reference" or len(dets) == 0:
+        return dataclasses.replace(dets, space="reference")
+    boxes = np.array([_box_to_frame(b, np.linalg.inv(t.H)) for b in dets.boxes])
+    return dataclasses.replace(dets, boxes=boxes, space="reference", oriented=None)
 
 
 def _detect_and_track(
@@ -347,13 +419,15 @@ def _detect_and_track(
     stop: int,
     progress: Progress,
     cal: Calibration | None = None,
+    cache_dir: Path | None = None,
 ) -> TrackedBoxes:
-    """Pass 2: detect in reference pixels, track, map boxes back to frame pixels."""
+    """Pass 2: detect in reference pixels (or read them from the cache), track,
+    map boxes back to frame pixels."""
     tr = flight.settings.tracker
     tracker = registry.resolve("tracker", tr.name)(tr.iou_threshold, tr.max_age, tr.min_hits)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
-    dets_iter = iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
+    dets_iter = _cached_detections(flight, video, info, transforms, background, roi_mask, first, cal, cache_dir)
     for n, (_, dets) in enumerate(dets_iter):
         rows.extend(tracker.update(dets))
         if (n + 1) % 25 == 0:

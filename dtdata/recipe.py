@@ -66,6 +66,17 @@ class DetectorSettings:
     shadow_low: float = 0.45
     shadow_high: float = 0.9
     hold_seconds: float = 30.0
+    model: str | None = None
+    class_map: dict[str, str | None] | None = None
+    class_names: tuple[str, ...] | None = None
+    score_threshold: float = 0.25
+    nms_iou: float = 0.45
+    tile_size: int | None = None
+    tile_overlap: float = 0.2
+    path: str | None = None
+    format: str | None = None
+    space: str = "frame"
+    cache: bool = True
 
 
 @dataclass(frozen=True)
@@ -428,12 +439,13 @@ def _flight_from(
         start_time=loc.get("start_time"),
     )
     roi = tuple((float(p[0]), float(p[1])) for p in d["roi"]) if "roi" in d else None
+    settings = _detector_paths(_settings_from(d, defaults), base_dir, where)
     return Flight(
         id=d["id"],
         index=index,
         altitude=altitude,
         view=view,
-        settings=_settings_from(d, defaults),
+        settings=settings,
         video=(base_dir / d["video"]) if has_video else None,
         synthetic=synthetic,
         truth=(base_dir / d["truth"]) if "truth" in d else None,
@@ -444,6 +456,26 @@ def _flight_from(
         gcps=gcps,
         location=location,
     )
+
+
+def _detector_paths(settings: Settings, base_dir: Path, where: str) -> Settings:
+    """Check what each detector needs and resolve its files against the recipe folder."""
+    d = settings.detector
+    changes: dict[str, Any] = {}
+    if d.name == "onnx":
+        if not d.model:
+            raise RecipeError(f"{where}.detector.model: required for the onnx detector (an .onnx file)")
+        changes["model"] = str(base_dir / d.model)
+    if d.name == "file":
+        for key in ("path", "format"):
+            if not getattr(d, key):
+                raise RecipeError(f"{where}.detector.{key}: required for the file detector (imported detections)")
+        changes["path"] = str(base_dir / d.path)
+    if d.class_names is not None and not isinstance(d.class_names, tuple):
+        changes["class_names"] = tuple(d.class_names)
+    if not changes:
+        return settings
+    return dataclasses.replace(settings, detector=dataclasses.replace(d, **changes))
 
 
 def _sha256(raw: bytes) -> str:

@@ -24,6 +24,8 @@ __all__ = ["PLUGINS", "resolve", "available"]
 PLUGINS: dict[str, dict[str, str]] = {
     "detector": {
         "motion": "dtdata.detect.motion:MotionDetector",
+        "onnx": "dtdata.detect.onnx:OnnxDetector",
+        "file": "dtdata.detect.precomputed:FileDetector",
     },
     "tracker": {
         "sort": "dtdata.track.sort:SortTracker",

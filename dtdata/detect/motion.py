@@ -43,6 +43,8 @@ __all__ = ["MotionDetector", "median_background", "classify_metric_size"]
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
+# Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
+_MAX_ASPECT = 8.0
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
 
@@ -260,7 +262,7 @@ class MotionDetector:
         j = np.stack([g[1] - g[0], g[2] - g[0]], axis=1)
         return float(np.sqrt(abs(np.linalg.det(j))))
 
-    def _blobs(self, mask: np.ndarray) -> list[np.ndarray]:
+    def _blobs(self, mask: np.ndarray, diff: np.ndarray | None = None) -> list[np.ndarray]:
         """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
@@ -273,7 +275,49 @@ class MotionDetector:
             ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
             pts = np.stack([xs + x, ys + y], axis=1)
             out.extend(self._split(pts) if self.to_ground is not None else [pts])
+        if self.to_ground is not None and diff is not None and len(out) > 1:
+            out = self._merge_fragments(out, diff)
         return out
+
+    def _merge_fragments(self, blobs: list[np.ndarray], diff: np.ndarray) -> list[np.ndarray]:
+        """Join pieces of one vehicle whose roof is close to the road's colour.
+
+        Two blobs are joined when they lie within 1 m of each other, their
+        union is no wider than one vehicle and no longer than 18 m, and the
+        pixels between them still differ from the background by 3/4 of
+        ``low_threshold`` on average (road between two queued cars does not).
+        """
+        boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
+        parent = list(range(len(blobs)))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        cx, cy = (boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2
+        for i in range(len(blobs)):
+            mpp = self._metres_per_px(cx[i], cy[i])
+            reach = 1.0 / mpp
+            gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
+            gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
+            for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
+                if j <= i or find(i) == find(int(j)):
+                    continue
+                a, b = find(i), find(int(j))
+                union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
+                (ux, uy), (rw, rh), _ = cv2.minAreaRect(union.astype(np.float32))
+                m = self._metres_per_px(ux, uy)
+                if min(rw, rh) * m > self.max_vehicle_width_m or max(rw, rh) * m > 18.0:
+                    continue
+                if _gap_evidence(union, diff) < 0.75 * self.low_threshold:
+                    continue
+                parent[b] = a
+        groups: dict[int, list[np.ndarray]] = {}
+        for k, p in enumerate(blobs):
+            groups.setdefault(find(k), []).append(p)
+        return [g[0] if len(g) == 1 else np.concatenate(g) for g in groups.values()]
 
     def _split(self, pts: np.ndarray, depth: int = 0) -> list[np.ndarray]:
         """Split a blob that is too wide or too long for one vehicle (by its metric size).
@@ -324,11 +368,13 @@ class MotionDetector:
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         boxes, obbs, scores, labels = [], [], [], []
-        for pts in self._blobs(mask):
+        for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
             x2, y2 = pts.max(axis=0) + 1
             rect = cv2.minAreaRect(pts.astype(np.float32))
             obb = _oriented(rect)
+            if obb[2] > _MAX_ASPECT * max(obb[3], 1.0):
+                continue  # a thin streak (misregistered road marking, border), not a vehicle
             contrast = float(diff[pts[:, 1], pts[:, 0]].mean()) / (3.0 * self.threshold)
             fill = len(pts) / max(obb[2] * obb[3], 1.0)
             label = "unknown"
@@ -415,6 +461,20 @@ def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> n
     if ang <= -90.0:
         ang += 180.0
     return np.array([cx, cy, w, h, ang], np.float64)
+
+
+def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
+    """Mean background difference over the pixels of the blob's convex hull that it lacks."""
+    x0, y0 = pts.min(axis=0)
+    x1, y1 = pts.max(axis=0) + 1
+    hull = cv2.convexHull((pts - (x0, y0)).astype(np.int32))
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(m, hull, 1)
+    m[pts[:, 1] - y0, pts[:, 0] - x0] = 0
+    gap = m.astype(bool)
+    if not gap.any():
+        return float("inf")
+    return float(diff[y0:y1, x0:x1][gap].mean())
 
 
 def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[np.ndarray]:

@@ -91,11 +91,11 @@ def letterbox(image: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, flo
     nw, nh = int(round(w * r)), int(round(h * r))
     resized = image if (nw, nh) == (w, h) else cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
     left, top = (tw - nw) / 2.0, (th - nh) / 2.0
-    l, t = int(round(left - 0.1)), int(round(top - 0.1))
+    pl, pt = int(round(left - 0.1)), int(round(top - 0.1))
     out = cv2.copyMakeBorder(
-        resized, t, th - nh - t, l, tw - nw - l, cv2.BORDER_CONSTANT, value=(_PAD_VALUE,) * 3
+        resized, pt, th - nh - pt, pl, tw - nw - pl, cv2.BORDER_CONSTANT, value=(_PAD_VALUE,) * 3
     )
-    return out, r, (float(l), float(t))
+    return out, r, (float(pl), float(pt))
 
 
 def decode_yolo(

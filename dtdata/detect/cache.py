@@ -1,0 +1,131 @@
+"""Detections of a recording kept in HDF5, so rebuilding does not detect again.
+
+One file per recording (``<cache>/detections/<recording id>.h5``) holds one
+group per key. The key is a hash of the video's content (SHA-256 of its
+bytes), the detector and stabilisation settings, the frame range and the
+region of interest, so any change that alters the detections misses the
+cache. Groups are written to a temporary file that replaces the old one,
+so a crash never leaves a half-written cache.
+
+Example:
+    >>> cache = DetectionCache(Path("build/.cache"), "f1")  # doctest: +SKIP
+    >>> dets = cache.load(key)  # None on a miss  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dtdata.types import Detections
+
+__all__ = ["DetectionCache", "video_hash", "cache_key"]
+
+_CHUNK = 8 << 20
+
+
+def video_hash(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, read in 8 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(_CHUNK):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def cache_key(video_sha256: str, settings: dict[str, Any]) -> str:
+    """The cache key of a video and the settings that shape its detections."""
+    blob = json.dumps({"video": video_sha256, "settings": settings}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+class DetectionCache:
+    """The HDF5 detection cache of one recording.
+
+    Args:
+        folder: The cache folder (``OUTPUT/.cache``).
+        recording_id: The flight id.
+    """
+
+    def __init__(self, folder: Path, recording_id: str) -> None:
+        self.path = Path(folder) / "detections" / f"{recording_id}.h5"
+
+    def load(self, key: str) -> list[Detections] | None:
+        """The cached detections for ``key``, or None on a miss (or an unreadable file)."""
+        import h5py
+
+        if not self.path.is_file():
+            return None
+        try:
+            with h5py.File(self.path, "r") as f:
+                if key not in f:
+                    return None
+                g = f[key]
+                frames = g["frame"][()]
+                boxes, scores = g["boxes"][()], g["scores"][()]
+                labels = np.array([s.decode() for s in g["labels"][()]], dtype=object)
+                oriented = g["oriented"][()]
+                space = str(g.attrs["space"])
+                index = g["index"][()]
+        except (OSError, KeyError):
+            return None
+        out = []
+        for k, i in enumerate(index):
+            sel = frames == i
+            o = oriented[sel]
+            out.append(
+                Detections(
+                    frame=int(i),
+                    boxes=boxes[sel],
+                    scores=scores[sel],
+                    space=space,
+                    oriented=None if np.isnan(o).all() or not len(o) else o,
+                    labels=labels[sel],
+                )
+            )
+            del k
+        return out
+
+    def store(self, key: str, dets: Sequence[Detections], settings: dict[str, Any]) -> None:
+        """Write the detections of every frame under ``key`` (other keys are kept)."""
+        import h5py
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".h5.tmp")
+        tmp.unlink(missing_ok=True)
+        if self.path.is_file():
+            try:
+                with h5py.File(self.path, "r") as src, h5py.File(tmp, "w") as dst:
+                    for name in src:
+                        if name != key:
+                            src.copy(src[name], dst, name=name)
+            except OSError:
+                tmp.unlink(missing_ok=True)
+        n = [len(d) for d in dets]
+        frames = np.repeat([d.frame for d in dets], n).astype(np.int64)
+        cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)  # noqa: E731
+        boxes = cat([d.boxes for d in dets], (0, 4))
+        scores = cat([d.scores for d in dets], (0,))
+        oriented = cat(
+            [d.oriented if d.oriented is not None else np.full((len(d), 5), np.nan) for d in dets], (0, 5)
+        )
+        labels = [
+            str(x).encode() for d in dets for x in (d.labels if d.labels is not None else ["unknown"] * len(d))
+        ]
+        with h5py.File(tmp, "a") as f:
+            g = f.create_group(key)
+            g.create_dataset("index", data=np.array([d.frame for d in dets], np.int64))
+            g.create_dataset("frame", data=frames)
+            g.create_dataset("boxes", data=boxes.reshape(-1, 4), compression="gzip")
+            g.create_dataset("scores", data=scores)
+            g.create_dataset("oriented", data=oriented.reshape(-1, 5), compression="gzip")
+            g.create_dataset("labels", data=np.array(labels, dtype="S"))
+            g.attrs["space"] = dets[0].space if dets else "reference"
+            g.attrs["settings"] = json.dumps(settings, sort_keys=True, default=str)
+        os.replace(tmp, self.path)

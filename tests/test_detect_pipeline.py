@@ -1,0 +1,116 @@
+"""Detection inside a build: the built-in detector on stop-and-go traffic,
+imported detections as the detector stage, and the HDF5 detection cache."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+import dtdata
+from dtdata import pipeline
+from dtdata.calibrate import fit_homography
+from dtdata.detect.metrics import FrameBoxes, evaluate_detections
+from dtdata.detect.motion import median_background
+from dtdata.errors import InputError
+from dtdata.evaluate import evaluate_kinematics
+from dtdata.recipe import load_recipe
+from dtdata.synth import SynthSpec, render_flight
+from dtdata.video import probe
+
+
+@pytest.fixture(scope="module")
+def stop_and_go(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """30 m top-down, 640x360, 40 s at 4 fps; the light is red from 2 s to 12 s.
+
+    The background is the median over the whole flight, so a stop must be
+    short against the flight (as stops of under 20 s are in real flights of
+    minutes)."""
+    out = tmp_path_factory.mktemp("stopgo")
+    spec = SynthSpec(
+        altitude=30, seconds=40, fps=4, resolution=(640, 360), seed=4, density="moderate", red_light=(2.0, 12.0)
+    )
+    render_flight(spec, out)
+    return out
+
+
+def _detect(folder: Path) -> list[FrameBoxes]:
+    flight = load_recipe(folder / "recipe.yaml").flights[0]
+    info = probe(flight.video)
+    cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
+    transforms, samples = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
+    bg = median_background(samples)
+    truth = pd.read_parquet(folder / "truth.parquet")
+    by_frame = dict(tuple(truth.groupby("frame")))
+    out = []
+    for i, d in pipeline.iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
+        boxes = np.array([pipeline._box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
+        g = by_frame[i]
+        gt = np.stack([g.bboxLeft, g.bboxTop, g.bboxLeft + g.bboxWidth, g.bboxTop + g.bboxHeight], 1)
+        stopped = g.speed.to_numpy() < 0.5
+        out.append((boxes, d, gt, g.visibility.to_numpy() < 0.9, stopped))
+    return out
+
+
+def test_stopped_vehicles_are_still_found(stop_and_go: Path) -> None:
+    frames = _detect(stop_and_go)
+    lab = lambda n: np.full(n, "vehicle", object)  # noqa: E731
+    stopped = [FrameBoxes(b, d.scores, lab(len(b)), gt, lab(len(gt)), ign | ~st) for b, d, gt, ign, st in frames]
+    moving = [FrameBoxes(b, d.scores, lab(len(b)), gt, lab(len(gt)), ign | st) for b, d, gt, ign, st in frames]
+    s = evaluate_detections(stopped, class_aware=False)["all"]
+    m = evaluate_detections(moving, class_aware=False)["all"]
+    assert s.num_gt > 40, "the red light should hold a queue"
+    assert s.recall >= 0.9, s
+    assert m.recall >= 0.9 and m.precision >= 0.9, m
+
+
+def test_detections_carry_oriented_boxes_and_classes(stop_and_go: Path) -> None:
+    frames = _detect(stop_and_go)
+    d = next(d for _, d, *_ in frames[20:] if len(d) >= 3)
+    assert d.oriented is not None and d.oriented.shape == (len(d), 5)
+    assert (d.oriented[:, 2] >= d.oriented[:, 3]).all()  # length >= width
+    # Vehicles drive along x: long sides nearly horizontal.
+    assert np.median(np.abs(d.oriented[:, 4])) < 10
+    assert set(d.labels) <= {"car", "van", "truck", "bus", "motorcycle"} and "car" in set(d.labels)
+
+
+def _file_recipe(folder: Path, detector: dict) -> Path:
+    data = yaml.safe_load((folder / "recipe.yaml").read_text())
+    data["dataset"]["output"] = "out-file"
+    data["flights"][0]["detector"] = detector
+    path = folder / "recipe-file.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_imported_detections_drive_the_build(stop_and_go: Path) -> None:
+    recipe = _file_recipe(stop_and_go, {"name": "file", "path": "gt.txt", "format": "mot"})
+    res = dtdata.build(recipe)
+    m = evaluate_kinematics(res.recordings[0].folder, stop_and_go / "truth.parquet")
+    assert m["foundFraction"] >= 0.9, m
+    assert m["positionErrorMedianM"] < 0.5, m
+
+
+def test_malformed_imported_file_names_the_line(stop_and_go: Path, tmp_path: Path) -> None:
+    lines = (stop_and_go / "gt.txt").read_text().splitlines()
+    lines[4] = lines[4].replace(",", ";", 2)
+    (stop_and_go / "bad.txt").write_text("\n".join(lines) + "\n")
+    recipe = _file_recipe(stop_and_go, {"name": "file", "path": "bad.txt", "format": "mot"})
+    with pytest.raises(InputError, match=r"bad\.txt: line 5: '1;5;0\.000' is not a number"):
+        dtdata.build(recipe, out=tmp_path / "o")
+    assert not (tmp_path / "o" / "synth").exists()
+
+
+def test_second_build_reads_the_detection_cache(stop_and_go: Path, tmp_path: Path) -> None:
+    recipe = stop_and_go / "recipe.yaml"
+    first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    cache = tmp_path / "o" / ".cache" / "detections" / "synth.h5"
+    assert cache.is_file()
+    # Reuse the cache folder of the first build: detection is skipped and the result is the same.
+    (tmp_path / "o" / "synth").rename(tmp_path / "old")
+    again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    assert again.num_tracks == first.num_tracks
+    assert again.timings["detect+track"] < first.timings["detect+track"]
