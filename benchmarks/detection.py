@@ -41,7 +41,7 @@ def flights(quick: bool) -> list[tuple[str, SynthSpec]]:
         return [
             (
                 "30m-stop-small",
-                SynthSpec(altitude=30, seconds=40, fps=4, resolution=(640, 360), seed=4, red_light=(2.0, 12.0)),
+                SynthSpec(altitude=30, seconds=40, fps=2, resolution=(640, 360), seed=4, red_light=(2.0, 12.0)),
             ),
             ("50m-top", SynthSpec(altitude=50, seconds=8, fps=15, resolution=(1280, 720), seed=1)),
             ("50m-obl", SynthSpec(altitude=50, view="oblique", seconds=8, fps=15, resolution=(1280, 720), seed=1)),
