@@ -31,3 +31,61 @@ def evaluate_kinematics(recording: Path, truth: Path | None, max_distance: float
     width = max(len(k) for k in result)
     for k, v in result.items():
         click.echo(f"{k:<{width}}  {v:.4f}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+
+
+_BOX_FORMATS = ["mot", "visdrone", "yolo", "cvat-video", "cvat-mot"]
+
+
+@evaluate.command("detections")
+@click.argument("predictions", type=click.Path(exists=True, path_type=Path))
+@click.option("--truth", "truth", type=click.Path(exists=True, path_type=Path), required=True, help="Ground truth: MOTChallenge gt.txt (e.g. from `dtdata synth`) or a folder of YOLO per-frame txt.")
+@click.option("--format", "pred_format", type=click.Choice(_BOX_FORMATS), default="mot", show_default=True, help="Format of PREDICTIONS.")
+@click.option("--truth-format", type=click.Choice(["mot", "yolo"]), default="mot", show_default=True, help="Format of --truth.")
+@click.option("--frame-size", default=None, metavar="WxH", help="Frame size in pixels; needed for YOLO files (normalised boxes).")
+@click.option("--names", default=None, metavar="NAME,...", help="Class names of numeric classes 0, 1, ... in YOLO files (and 1, 2, ... in MOT files).")
+@click.option("--iou", type=click.FloatRange(0, 1, min_open=True), default=0.5, show_default=True, help="IoU for precision and recall.")
+@click.option("--class-agnostic", is_flag=True, help="Match boxes regardless of class.")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the metrics as JSON.")
+@handle_errors
+def evaluate_detections(
+    predictions: Path,
+    truth: Path,
+    pred_format: str,
+    truth_format: str,
+    frame_size: str | None,
+    names: str | None,
+    iou: float,
+    class_agnostic: bool,
+    json_out: Path | None,
+) -> None:
+    """Precision, recall, AP@0.5 and AP@0.5:0.95 per class of PREDICTIONS against --truth."""
+    from dtdata.detect.metrics import evaluate_detections as run
+    from dtdata.detect.metrics import frames_from_rows
+    from dtdata.errors import UsageError
+    from dtdata.formats.detections import read_boxes
+
+    size = None
+    if frame_size is not None:
+        try:
+            w, h = (int(x) for x in frame_size.lower().split("x"))
+        except ValueError:
+            raise UsageError(f"--frame-size: expected WIDTHxHEIGHT such as 3840x2160, got {frame_size!r}") from None
+        size = (w, h)
+    yolo_names = mot_names = None
+    if names:
+        parts = [n.strip() for n in names.split(",")]
+        yolo_names = dict(enumerate(parts))
+        mot_names = {k + 1: n for k, n in enumerate(parts)}
+
+    def load(path: Path, fmt: str):  # noqa: ANN202
+        return read_boxes(path, fmt, size, yolo_names if fmt == "yolo" else mot_names)
+
+    pred, gt = load(predictions, pred_format), load(truth, truth_format)
+    result = run(frames_from_rows(pred, gt), iou_threshold=iou, class_aware=not class_agnostic)
+    if json_out is not None:
+        json_out.write_text(json.dumps({k: v.to_dict() for k, v in result.items()}, indent=2) + "\n")
+    click.echo(f"{'class':<12} {'gt':>7} {'pred':>7} {'prec':>6} {'recall':>6} {'AP50':>6} {'AP50-95':>7}")
+    for name, m in result.items():
+        click.echo(
+            f"{name:<12} {m.num_gt:>7} {m.num_pred:>7} {m.precision:>6.3f} {m.recall:>6.3f} {m.ap50:>6.3f} {m.ap50_95:>7.3f}"
+        )

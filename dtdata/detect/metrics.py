@@ -23,11 +23,12 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["iou_matrix", "match_boxes", "FrameBoxes", "evaluate_detections", "ClassMetrics"]
+__all__ = ["iou_matrix", "match_boxes", "FrameBoxes", "evaluate_detections", "ClassMetrics", "frames_from_rows"]
 
 IOU_THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2))
 
@@ -188,5 +189,25 @@ def evaluate_detections(
             recall=ntp / num_gt if num_gt else float("nan"),
             ap50=aps[0],
             ap50_95=float(np.mean(aps)) if not np.isnan(aps).all() else float("nan"),
+        )
+    return out
+
+
+def frames_from_rows(pred: Any, gt: Any) -> list[FrameBoxes]:
+    """Pair two :class:`~dtdata.formats.detections.BoxRows` frame by frame (every frame in either)."""
+    pi, gi = pred.by_frame(), gt.by_frame()
+    out = []
+    empty = np.zeros(0, int)
+    for f in sorted(set(pi) | set(gi)):
+        p, g = pi.get(f, empty), gi.get(f, empty)
+        out.append(
+            FrameBoxes(
+                pred=pred.boxes[p],
+                pred_scores=pred.scores[p],
+                pred_labels=pred.labels[p],
+                gt=gt.boxes[g],
+                gt_labels=gt.labels[g],
+                gt_ignore=np.zeros(len(g), bool),
+            )
         )
     return out
