@@ -143,8 +143,15 @@ class _Timer:
 def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress: Progress) -> RecordingResult:
     timer = _Timer()
     t0 = time.perf_counter()
-    flight, video, truth = _resolve_video(flight, folder, progress)
-    info = probe(video)
+    imported = None
+    if flight.tracks is not None:
+        imported = _read_tracks(flight)
+    if flight.video is None and flight.synthetic is None and imported is not None:
+        video, truth = flight.tracks.path, flight.truth
+        info = _tracks_info(flight, imported)
+    else:
+        flight, video, truth = _resolve_video(flight, folder, progress)
+        info = probe(video)
     timer.add("synthesize+probe", t0)
     first, stop = _frame_range(flight, info)
     if flight.reference_frame >= (info.num_frames or stop):
@@ -159,19 +166,24 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     roi_mask = _roi_mask(flight, info)
 
     t0 = time.perf_counter()
-    transforms, samples = _register(flight, video, info, first, stop, progress)
+    if flight.video is None and flight.synthetic is None:
+        transforms = [identity_transform(i) for i in range(first, stop)]
+    else:
+        transforms, samples = _register(flight, video, info, first, stop, progress)
     timer.add("register", t0)
     if not transforms:
         raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
     t0 = time.perf_counter()
-    background = median_background(samples)
-    del samples
-    timer.add("background", t0)
-
-    t0 = time.perf_counter()
-    tracked = _detect_and_track(
-        flight, video, info, transforms, background, roi_mask, first, stop, progress, cal, folder.cache
-    )
+    if imported is not None:
+        tracked = _imported_tracks(imported, transforms, first, flight.tracks.space)
+    else:
+        background = median_background(samples)
+        del samples
+        timer.add("background", t0)
+        t0 = time.perf_counter()
+        tracked = _detect_and_track(
+            flight, video, info, transforms, background, roi_mask, first, stop, progress, cal, folder.cache
+        )
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
@@ -194,6 +206,44 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
+
+
+def _read_tracks(flight: Flight) -> Any:
+    """The flight's imported tracks (every row must carry a track id)."""
+    from dtdata.formats.detections import read_boxes
+
+    t = flight.tracks
+    assert t is not None
+    rows = read_boxes(t.path, t.format, flight.frame_size)
+    if len(rows) and (rows.track_id < 0).any():
+        raise InputError(
+            f"{t.path}: {int((rows.track_id < 0).sum())} rows have no track id; "
+            f"{flight.field_path}.tracks expects tracks (use detector: {{name: file}} for detections)"
+        )
+    return rows
+
+
+def _tracks_info(flight: Flight, rows: Any) -> VideoInfo:
+    """A stand-in for the video of a flight of imported tracks: size and rate from the recipe."""
+    assert flight.frame_size is not None and flight.fps is not None and flight.tracks is not None
+    n = int(rows.frame.max()) + 1 if len(rows) else 0
+    w, h = flight.frame_size
+    return VideoInfo(path=flight.tracks.path, width=w, height=h, fps=flight.fps, num_frames=n, codec="none")
+
+
+def _imported_tracks(rows: Any, transforms: list[FrameTransform], first: int, space: str) -> TrackedBoxes:
+    """Imported track rows inside the frame range, in reference and frame pixels."""
+    stop = first + len(transforms)
+    sel = (rows.frame >= first) & (rows.frame < stop)
+    frames, ids, boxes = rows.frame[sel], rows.track_id[sel], rows.boxes[sel]
+    other = np.empty_like(boxes)
+    for k, (f, b) in enumerate(zip(frames, boxes, strict=True)):
+        H = transforms[f - first].H
+        # frame -> reference uses H, reference -> frame its inverse (as _box_to_frame does).
+        other[k] = _box_to_frame(b, np.linalg.inv(H)) if space == "frame" else _box_to_frame(b, H)
+    boxes_ref, boxes_frame = (other, boxes) if space == "frame" else (boxes, other)
+    order = np.lexsort((frames, ids))
+    return TrackedBoxes(frames[order], ids[order], boxes_ref[order], boxes_frame[order], rows.scores[sel][order])
 
 
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:

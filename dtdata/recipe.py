@@ -41,6 +41,7 @@ __all__ = [
     "GCP",
     "Location",
     "Flight",
+    "TrackImport",
     "Recipe",
     "load_recipe",
     "parse_recipe",
@@ -145,6 +146,15 @@ class Location:
 
 
 @dataclass(frozen=True)
+class TrackImport:
+    """Tracks made by another tool, read instead of detecting and tracking."""
+
+    path: Path
+    format: str
+    space: str = "reference"
+
+
+@dataclass(frozen=True)
 class Flight:
     """One flight of the recipe, with paths resolved against the recipe file."""
 
@@ -162,6 +172,9 @@ class Flight:
     roi: tuple[tuple[float, float], ...] | None = None
     gcps: tuple[GCP, ...] = ()
     location: Location = field(default_factory=Location)
+    tracks: TrackImport | None = None
+    frame_size: tuple[int, int] | None = None
+    fps: float | None = None
 
     @property
     def field_path(self) -> str:
@@ -389,7 +402,22 @@ def _flight_from(
 ) -> Flight:
     where = f"{source}: flights[{index}]"
     has_video, has_synth = "video" in d, "synthetic" in d
-    if has_video == has_synth:
+    tracks = None
+    if "tracks" in d:
+        t = d["tracks"]
+        tracks = TrackImport(
+            path=base_dir / t["path"], format=t["format"], space=t.get("space", "frame" if has_video else "reference")
+        )
+        if has_synth:
+            raise RecipeError(f"{where}.tracks: imported tracks go with a 'video' or with no video, not with 'synthetic'")
+        if not has_video:
+            if tracks.space != "reference":
+                raise RecipeError(f"{where}.tracks.space: without a video the tracks must be in 'reference' pixels")
+            for key in ("frame_size", "fps"):
+                if key not in d:
+                    raise RecipeError(f"{where}.{key}: required for a flight of imported tracks without a video")
+    tracks_only = tracks is not None and not has_video
+    if has_video == has_synth and not tracks_only:
         raise RecipeError(
             f"{where}: expected exactly one of 'video' (a file) or 'synthetic' (a block), "
             f"got {'both' if has_video else 'neither'}"
@@ -455,6 +483,9 @@ def _flight_from(
         roi=roi,
         gcps=gcps,
         location=location,
+        tracks=tracks,
+        frame_size=(int(d["frame_size"][0]), int(d["frame_size"][1])) if "frame_size" in d else None,
+        fps=float(d["fps"]) if "fps" in d else None,
     )
 
 

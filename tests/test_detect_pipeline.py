@@ -131,3 +131,33 @@ def test_second_build_reads_the_detection_cache(still_flight: Path, tmp_path: Pa
     again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
     assert again.num_tracks == first.num_tracks
     assert again.timings["detect+track"] < first.timings["detect+track"]
+
+
+def _tracks_only_recipe(folder: Path, drop: str | None = None) -> Path:
+    data = yaml.safe_load((folder / "recipe.yaml").read_text())
+    f = data["flights"][0]
+    f.pop("video")
+    f.pop("stabilization", None)
+    f.update({"tracks": {"path": "gt.txt", "format": "mot"}, "frame_size": [640, 360], "fps": 10})
+    if drop:
+        f.pop(drop)
+    data["dataset"]["output"] = "out-tracks"
+    path = folder / "recipe-tracks.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_flight_of_imported_tracks_without_video(still_flight: Path) -> None:
+    res = dtdata.build(_tracks_only_recipe(still_flight))
+    rec = res.recordings[0]
+    tracks, meta, recmeta = dtdata.load(rec.folder)
+    assert recmeta.loc[0, "frameRate"] == 10 and recmeta.loc[0, "frameWidth"] == 640
+    m = evaluate_kinematics(rec.folder, still_flight / "truth.parquet")
+    assert m["foundFraction"] >= 0.9 and m["positionErrorMedianM"] < 0.5, m
+
+
+def test_tracks_without_video_need_frame_size_and_fps(still_flight: Path) -> None:
+    from dtdata.errors import RecipeError
+
+    with pytest.raises(RecipeError, match=r"flights\[0\]\.fps: required for a flight of imported tracks"):
+        load_recipe(_tracks_only_recipe(still_flight, drop="fps"))
