@@ -45,6 +45,8 @@ __all__ = ["MotionDetector", "median_background", "classify_metric_size"]
 _STRIP_ROWS = 64
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
+# The background is updated on every n-th frame (with n times the rate).
+_UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
 
@@ -152,6 +154,8 @@ class MotionDetector:
         low_threshold: float | None = 12.0,
     ) -> None:
         self.background = background.astype(np.float32)
+        self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
+        self._since_update = 0
         self.threshold = float(threshold)
         self.low_threshold = self.threshold if low_threshold is None else min(float(low_threshold), self.threshold)
         self.min_area_px = float(min_area_px)
@@ -199,16 +203,18 @@ class MotionDetector:
     ) -> tuple[np.ndarray, np.ndarray]:
         self.gain = self._gain(frame_ref, valid)
         g = self.gain
-        bg = cv2.multiply(self.background, (float(g[0]), float(g[1]), float(g[2]), 0.0))
-        f = frame_ref.astype(np.float32)
-        c0, c1, c2 = cv2.split(cv2.absdiff(f, bg))
-        diff = cv2.max(cv2.max(c0, c1), c2)
+        if np.all(np.abs(g - 1.0) < 0.01):
+            bg = self._bg_u8
+        else:
+            bg = cv2.multiply(self._bg_u8, (float(g[0]), float(g[1]), float(g[2]), 0.0))
+        c0, c1, c2 = cv2.split(cv2.absdiff(frame_ref, bg))
+        diff = cv2.max(cv2.max(c0, c1), c2)  # uint8, grey levels
         m = (diff > self.low_threshold).view(np.uint8)
         if self.shadow_ratio is not None:
             ys, xs = np.nonzero(m)
             if len(ys):
                 lo, hi = self.shadow_ratio
-                fp, bp = f[ys, xs], bg[ys, xs]
+                fp, bp = frame_ref[ys, xs].astype(np.float32), bg[ys, xs].astype(np.float32)
                 fs, bs = fp.sum(axis=1), bp.sum(axis=1) + 1e-3
                 ratio = fs / bs
                 # Colour direction unchanged: chromaticities agree within a few percent.
@@ -216,11 +222,14 @@ class MotionDetector:
                 cand = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
                 if cand.any():
                     # A shadow keeps the road's texture, darkened; paint replaces it.
-                    sf = _local_std(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY))
-                    sb = _local_std(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY))
+                    # Texture is measured at half resolution, which is plenty for it.
                     yc, xc = ys[cand], xs[cand]
-                    tex = sb[yc, xc]
-                    kept = (tex > 4.0) & (sf[yc, xc] >= 0.8 * ratio[cand] * tex)
+                    sf = _local_std(cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)), 5)
+                    sb = _local_std(cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)), 5)
+                    yh = np.minimum(yc // 2, sf.shape[0] - 1)
+                    xh = np.minimum(xc // 2, sf.shape[1] - 1)
+                    tex = sb[yh, xh]
+                    kept = (tex > 4.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
@@ -242,6 +251,10 @@ class MotionDetector:
     def _update_background(self, frame_ref: np.ndarray, fg: np.ndarray, valid: np.ndarray | None) -> None:
         if self.alpha <= 0:
             return
+        self._since_update += 1
+        if self._since_update < _UPDATE_EVERY:
+            return
+        self._since_update = 0
         road = cv2.bitwise_not(cv2.dilate(fg, np.ones((7, 7), np.uint8)))
         for h in self._held:
             x1, y1, x2, y2 = h.box
@@ -250,8 +263,11 @@ class MotionDetector:
             road &= valid
         # Follow the light in the background's own brightness (undo the gain).
         g = np.maximum(self.gain, 1e-3)
-        target = cv2.multiply(frame_ref.astype(np.float32), tuple(float(1.0 / x) for x in g) + (0.0,))
-        cv2.accumulateWeighted(target, self.background, self.alpha, mask=road)
+        target = frame_ref.astype(np.float32)
+        if not np.all(np.abs(g - 1.0) < 0.01):
+            target = cv2.multiply(target, tuple(float(1.0 / x) for x in g) + (0.0,))
+        cv2.accumulateWeighted(target, self.background, min(1.0, self.alpha * _UPDATE_EVERY), mask=road)
+        self._bg_u8 = cv2.convertScaleAbs(self.background)
 
     # -- blobs ---------------------------------------------------------------------
 
