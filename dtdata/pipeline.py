@@ -24,7 +24,7 @@ import logging
 import platform
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import __version__, schema, stage_cache
+from dtdata import __version__, registry, schema, stage_cache
 from dtdata.calib_report import calibrate_flight, write_report_png
 from dtdata.calibrate import (
     CLASS_HEIGHT_M,
@@ -44,7 +44,7 @@ from dtdata.calibrate import (
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background
-from dtdata.errors import InputError, SchemaError
+from dtdata.errors import InputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
@@ -58,7 +58,7 @@ from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
-from dtdata.types import FrameTransform, TrackedBoxes
+from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
@@ -260,8 +260,15 @@ def _build_flight(
 ) -> RecordingResult:
     timer = _Timer()
     t0 = time.perf_counter()
-    flight, video, truth = _resolve_video(flight, folder, progress)
-    info = probe(video)
+    imported = None
+    if flight.tracks is not None:
+        imported = _read_tracks(flight)
+    if flight.video is None and flight.synthetic is None and imported is not None:
+        video, truth = flight.tracks.path, flight.truth
+        info = _tracks_info(flight, imported)
+    else:
+        flight, video, truth = _resolve_video(flight, folder, progress)
+        info = probe(video)
     timer.add("synthesize+probe", t0)
     first, stop = _frame_range(flight, info)
     if flight.reference_frame >= (info.num_frames or stop):
@@ -283,7 +290,9 @@ def _build_flight(
         log.info("%s: registration, detection and tracking reused from the cache", flight.id)
     else:
         reused = ()
-        transforms, tracked = _track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer)
+        transforms, tracked = _track_flight(
+            flight, video, info, first, stop, roi_mask, cal, progress, timer, imported, folder
+        )
         stage_cache.store(folder.cache, flight.id, "tracking", stage_key, (transforms, tracked))
 
     t0 = time.perf_counter()
@@ -331,22 +340,29 @@ def _track_flight(
     cal: Calibration,
     progress: Progress,
     timer: _Timer,
+    imported: Any,
+    folder: BuildFolder,
 ) -> tuple[list[FrameTransform], TrackedBoxes]:
-    """Registration, background, detection and tracking of one flight."""
+    """Registration, background, detection and tracking of one flight (or its imported tracks)."""
     t0 = time.perf_counter()
-    transforms, samples = _register(flight, video, info, first, stop, progress)
+    if flight.video is None and flight.synthetic is None:
+        transforms = [identity_transform(i) for i in range(first, stop)]
+    else:
+        transforms, samples = _register(flight, video, info, first, stop, progress)
     timer.add("register", t0)
     if not transforms:
         raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
     t0 = time.perf_counter()
-    background = median_background(samples)
-    del samples
-    timer.add("background", t0)
-
-    t0 = time.perf_counter()
-    tracked = _detect_and_track(
-        flight, video, info, transforms, background, roi_mask, first, stop, progress, to_ground=cal.to_ground
-    )
+    if imported is not None:
+        tracked = _imported_tracks(imported, transforms, first, flight.tracks.space)
+    else:
+        background = median_background(samples)
+        del samples
+        timer.add("background", t0)
+        t0 = time.perf_counter()
+        tracked = _detect_and_track(
+            flight, video, info, transforms, background, roi_mask, first, stop, progress, cal, folder.cache
+        )
     timer.add("detect+track", t0)
     return transforms, tracked
 
@@ -364,6 +380,8 @@ def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
         # Trackers may gate in metres: the calibration counts too.
         "gcps": [dataclasses.asdict(g) for g in flight.gcps],
         "settings": {k: v for k, v in settings.items() if k not in ("smoothing", "anchor")},
+        "tracks": None if flight.tracks is None else dataclasses.asdict(flight.tracks),
+        "frame": [flight.frame_size, flight.fps],
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -373,6 +391,8 @@ def _write_calibration(
 ) -> None:
     """calibration.json and calibration.png (reference frame, GCPs, residual arrows)."""
     write_json_atomic(folder / "calibration.json", report)
+    if flight.video is None and flight.synthetic is None:
+        return  # imported tracks without a video: no picture to draw on
     ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
     if ref is not None:
         write_report_png(folder / "calibration.png", ref[1], report, cal, flight.roi)
@@ -384,6 +404,44 @@ def _add_geo(tracks: pd.DataFrame, flight: Flight) -> pd.DataFrame:
         return tracks
     lat, lon = flight.geo.to_geo(tracks[["xCenter", "yCenter"]].to_numpy())
     return tracks.assign(latitude=lat, longitude=lon)
+
+
+def _read_tracks(flight: Flight) -> Any:
+    """The flight's imported tracks (every row must carry a track id)."""
+    from dtdata.formats.detections import read_boxes
+
+    t = flight.tracks
+    assert t is not None
+    rows = read_boxes(t.path, t.format, flight.frame_size)
+    if len(rows) and (rows.track_id < 0).any():
+        raise InputError(
+            f"{t.path}: {int((rows.track_id < 0).sum())} rows have no track id; "
+            f"{flight.field_path}.tracks expects tracks (use detector: {{name: file}} for detections)"
+        )
+    return rows
+
+
+def _tracks_info(flight: Flight, rows: Any) -> VideoInfo:
+    """A stand-in for the video of a flight of imported tracks: size and rate from the recipe."""
+    assert flight.frame_size is not None and flight.fps is not None and flight.tracks is not None
+    n = int(rows.frame.max()) + 1 if len(rows) else 0
+    w, h = flight.frame_size
+    return VideoInfo(path=flight.tracks.path, width=w, height=h, fps=flight.fps, num_frames=n, codec="none")
+
+
+def _imported_tracks(rows: Any, transforms: list[FrameTransform], first: int, space: str) -> TrackedBoxes:
+    """Imported track rows inside the frame range, in reference and frame pixels."""
+    stop = first + len(transforms)
+    sel = (rows.frame >= first) & (rows.frame < stop)
+    frames, ids, boxes = rows.frame[sel], rows.track_id[sel], rows.boxes[sel]
+    other = np.empty_like(boxes)
+    for k, (f, b) in enumerate(zip(frames, boxes, strict=True)):
+        H = transforms[f - first].H
+        # frame -> reference uses H, reference -> frame its inverse (as _box_to_frame does).
+        other[k] = _box_to_frame(b, np.linalg.inv(H)) if space == "frame" else _box_to_frame(b, H)
+    boxes_ref, boxes_frame = (other, boxes) if space == "frame" else (boxes, other)
+    order = np.lexsort((frames, ids))
+    return TrackedBoxes(frames[order], ids[order], boxes_ref[order], boxes_frame[order], rows.scores[sel][order])
 
 
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
@@ -505,6 +563,143 @@ def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     return cv2.erode(m, np.ones((5, 5), np.uint8))
 
 
+def _make_detector(
+    flight: Flight, info: VideoInfo, background: np.ndarray, roi_mask: np.ndarray | None, cal: Calibration | None
+) -> Any:
+    """The flight's detector: the built-in one (with its metric scale from the
+    calibration), an ONNX model, or imported detections."""
+    d = flight.settings.detector
+    if d.name == "onnx":
+        try:
+            return registry.resolve("detector", "onnx")(
+                d.model,
+                class_map=d.class_map,
+                class_names=d.class_names,
+                score_threshold=d.score_threshold,
+                iou_threshold=d.nms_iou,
+                tile_size=d.tile_size,
+                tile_overlap=d.tile_overlap,
+            )
+        except RecipeError as exc:
+            raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
+    if d.name == "file":
+        return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
+    return MotionDetector(
+        background,
+        d.threshold,
+        d.min_area_px,
+        d.max_area_fraction,
+        d.morph_kernel_px,
+        roi_mask,
+        to_ground=None if cal is None else cal.to_ground,
+        min_area_m2=d.min_area_m2,
+        max_vehicle_width_m=d.max_vehicle_width_m,
+        max_car_length_m=d.max_car_length_m,
+        update_seconds=d.update_seconds,
+        fps=info.fps,
+        shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
+        hold_frames=int(round(d.hold_seconds * info.fps)),
+        low_threshold=d.low_threshold,
+    )
+
+
+def iter_detections(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    transforms: list[FrameTransform],
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    first: int,
+    cal: Calibration | None = None,
+) -> Iterator[tuple[int, Detections]]:
+    """Detections of every frame in reference pixels, as ``(frame index, Detections)``.
+
+    Frames are decoded one at a time, warped into the reference frame with
+    their transform and given to the flight's detector.
+    """
+    detector = _make_detector(flight, info, background, roi_mask, cal)
+    size = (info.width, info.height)
+    if flight.settings.detector.name == "file":
+        # Imported boxes: no decoding; frame boxes are mapped into the reference frame.
+        for k, t in enumerate(transforms):
+            dets = detector.detect(None, first + k)
+            yield first + k, _dets_to_reference(dets, t)
+        return
+    for i, img in iter_frames(video, first, first + len(transforms)):
+        t = transforms[i - first]
+        yield i, detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
+
+
+def _detections_with_images(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    transforms: list[FrameTransform],
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    first: int,
+    cal: Calibration | None,
+) -> Iterator[tuple[Detections, np.ndarray]]:
+    """Detections of every frame with the frame itself, warped into the reference frame."""
+    detector = _make_detector(flight, info, background, roi_mask, cal)
+    size = (info.width, info.height)
+    for i, img in iter_frames(video, first, first + len(transforms)):
+        t = transforms[i - first]
+        ref = _warp(img, t, size)
+        yield detector.detect(ref, i, _valid_mask(t, size)), ref
+
+
+def _cached_detections(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    transforms: list[FrameTransform],
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    first: int,
+    cal: Calibration | None,
+    cache_dir: Path | None,
+) -> Iterator[tuple[int, Detections]]:
+    """:func:`iter_detections` through the HDF5 detection cache of the recording."""
+    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+        yield from iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
+        return
+    from dtdata.detect.cache import DetectionCache, cache_key, video_hash
+
+    settings = {
+        "detector": dataclasses.asdict(flight.settings.detector),
+        "stabilization": dataclasses.asdict(flight.settings.stabilization),
+        "frames": [first, first + len(transforms)],
+        "reference_frame": flight.reference_frame,
+        "roi": flight.roi,
+        "gcps": [(g.pixel, g.world) for g in flight.gcps],
+    }
+    d = flight.settings.detector
+    if d.name == "onnx" and d.model:
+        settings["model_sha256"] = video_hash(d.model) if Path(d.model).is_file() else None
+    cache = DetectionCache(cache_dir, flight.id)
+    key = cache_key(video_hash(video), settings)
+    hit = cache.load(key)
+    if hit is not None and len(hit) == len(transforms):
+        log.info("%s: detections read from %s", flight.id, cache.path)
+        for dets in hit:
+            yield dets.frame, dets
+        return
+    done: list[Detections] = []
+    for i, dets in iter_detections(flight, video, info, transforms, background, roi_mask, first, cal):
+        done.append(dets)
+        yield i, dets
+    cache.store(key, done, settings)
+
+
+def _dets_to_reference(dets: Detections, t: FrameTransform) -> Detections:
+    if dets.space == "reference" or len(dets) == 0:
+        return dataclasses.replace(dets, space="reference")
+    boxes = np.array([_box_to_frame(b, np.linalg.inv(t.H)) for b in dets.boxes])
+    return dataclasses.replace(dets, boxes=boxes, space="reference", oriented=None)
+
+
 def _detect_and_track(
     flight: Flight,
     video: Path,
@@ -515,22 +710,28 @@ def _detect_and_track(
     first: int,
     stop: int,
     progress: Progress,
-    to_ground: Callable[[np.ndarray], np.ndarray] | None = None,
+    cal: Calibration | None = None,
+    cache_dir: Path | None = None,
 ) -> TrackedBoxes:
-    """Pass 2: detect in reference pixels, track, map boxes back to frame pixels."""
-    d = flight.settings.detector
-    detector = MotionDetector(
-        background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px, roi_mask
-    )
-    tracker = _make_tracker(flight, to_ground)
-    size = (info.width, info.height)
+    """Pass 2: detect in reference pixels (or read them from the cache), track,
+    map boxes back to frame pixels.
+
+    An appearance tracker (``deepsort``) also gets each frame warped into the
+    reference frame; then detections are computed alongside, not read from
+    the detection cache.
+    """
+    tracker = _make_tracker(flight, cal.to_ground if cal is not None else None)
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
-    for n, (i, img) in enumerate(iter_frames(video, first, first + total)):
-        t = transforms[i - first]
-        ref_img = _warp(img, t, size)
-        dets = detector.detect(ref_img, i, _valid_mask(t, size))
-        rows.extend(tracker.update(dets, image=ref_img))
+    if flight.settings.tracker.name == "deepsort" and flight.settings.detector.name != "file":
+        pairs = _detections_with_images(flight, video, info, transforms, background, roi_mask, first, cal)
+    else:
+        pairs = (
+            (dets, None)
+            for _, dets in _cached_detections(flight, video, info, transforms, background, roi_mask, first, cal, cache_dir)
+        )
+    for n, (dets, image) in enumerate(pairs):
+        rows.extend(tracker.update(dets, image=image))
         if (n + 1) % 25 == 0:
             progress(flight.id, "detect+track", n + 1, total)
     progress(flight.id, "detect+track", total, total)

@@ -45,6 +45,7 @@ __all__ = [
     "LaneSpec",
     "Location",
     "Flight",
+    "TrackImport",
     "Recipe",
     "load_recipe",
     "parse_recipe",
@@ -61,6 +62,26 @@ class DetectorSettings:
     min_area_px: float = 60.0
     max_area_fraction: float = 0.05
     morph_kernel_px: int = 3
+    low_threshold: float = 12.0
+    min_area_m2: float = 1.0
+    max_vehicle_width_m: float = 3.0
+    max_car_length_m: float = 6.5
+    update_seconds: float = 60.0
+    shadow_suppression: bool = True
+    shadow_low: float = 0.45
+    shadow_high: float = 0.9
+    hold_seconds: float = 30.0
+    model: str | None = None
+    class_map: dict[str, str | None] | None = None
+    class_names: tuple[str, ...] | None = None
+    score_threshold: float = 0.25
+    nms_iou: float = 0.45
+    tile_size: int | None = None
+    tile_overlap: float = 0.2
+    path: str | None = None
+    format: str | None = None
+    space: str = "frame"
+    cache: bool = True
 
 
 @dataclass(frozen=True)
@@ -73,7 +94,7 @@ class TrackerSettings:
     min_hits: int = 3
     min_track_frames: int = 10
     gate_m: float | None = None
-    high_score: float = 0.5
+    high_score: float = 0.3
     low_score: float = 0.1
     second_iou_threshold: float = 0.3
     delta_t: int = 3
@@ -177,6 +198,15 @@ class Location:
 
 
 @dataclass(frozen=True)
+class TrackImport:
+    """Tracks made by another tool, read instead of detecting and tracking."""
+
+    path: Path
+    format: str
+    space: str = "reference"
+
+
+@dataclass(frozen=True)
 class Flight:
     """One flight of the recipe, with paths resolved against the recipe file."""
 
@@ -199,6 +229,9 @@ class Flight:
     gcp_distances: tuple[tuple[str, str, float, float], ...] = ()
     lens: Lens | None = None
     pitch: float | None = None
+    tracks: TrackImport | None = None
+    frame_size: tuple[int, int] | None = None
+    fps: float | None = None
 
     @property
     def field_path(self) -> str:
@@ -426,7 +459,22 @@ def _flight_from(
 ) -> Flight:
     where = f"{source}: flights[{index}]"
     has_video, has_synth = "video" in d, "synthetic" in d
-    if has_video == has_synth:
+    tracks = None
+    if "tracks" in d:
+        t = d["tracks"]
+        tracks = TrackImport(
+            path=base_dir / t["path"], format=t["format"], space=t.get("space", "frame" if has_video else "reference")
+        )
+        if has_synth:
+            raise RecipeError(f"{where}.tracks: imported tracks go with a 'video' or with no video, not with 'synthetic'")
+        if not has_video:
+            if tracks.space != "reference":
+                raise RecipeError(f"{where}.tracks.space: without a video the tracks must be in 'reference' pixels")
+            for key in ("frame_size", "fps"):
+                if key not in d:
+                    raise RecipeError(f"{where}.{key}: required for a flight of imported tracks without a video")
+    tracks_only = tracks is not None and not has_video
+    if has_video == has_synth and not tracks_only:
         raise RecipeError(
             f"{where}: expected exactly one of 'video' (a file) or 'synthetic' (a block), "
             f"got {'both' if has_video else 'neither'}"
@@ -477,12 +525,13 @@ def _flight_from(
             lens = Lens.from_values(c["fx"], c["fy"], c["cx"], c["cy"], c.get("distortion") or [0.0] * 4)
         except ValueError as exc:
             raise RecipeError(f"{where}.camera.distortion: {exc}") from None
+    settings = _detector_paths(_settings_from(d, defaults), base_dir, where)
     return Flight(
         id=d["id"],
         index=index,
         altitude=altitude,
         view=view,
-        settings=_tracker_checked(_settings_from(d, defaults), base_dir, where),
+        settings=_tracker_checked(settings, base_dir, where),
         video=(base_dir / d["video"]) if has_video else None,
         synthetic=synthetic,
         truth=(base_dir / d["truth"]) if "truth" in d else None,
@@ -497,6 +546,9 @@ def _flight_from(
         gcp_distances=distances,
         lens=lens,
         pitch=None if d.get("pitch") is None else float(d["pitch"]),
+        tracks=tracks,
+        frame_size=(int(d["frame_size"][0]), int(d["frame_size"][1])) if "frame_size" in d else None,
+        fps=float(d["fps"]) if "fps" in d else None,
     )
 
 
@@ -619,6 +671,8 @@ def _swap_residuals(pixels: np.ndarray, lat: list[float], lon: list[float]) -> s
     except CalibrationError:
         return ""
     return f" (residual RMS {given:.2f} m as given, {swapped:.2f} m with lat and lon swapped)"
+
+
 def _tracker_checked(settings: Settings, base_dir: Path, where: str) -> Settings:
     """Check the tracker name against the registry; resolve ``reid_model`` against the recipe folder."""
     from dtdata.registry import available
@@ -631,6 +685,28 @@ def _tracker_checked(settings: Settings, base_dir: Path, where: str) -> Settings
         tr = dataclasses.replace(tr, reid_model=str(base_dir / tr.reid_model))
         settings = dataclasses.replace(settings, tracker=tr)
     return settings
+
+
+
+
+def _detector_paths(settings: Settings, base_dir: Path, where: str) -> Settings:
+    """Check what each detector needs and resolve its files against the recipe folder."""
+    d = settings.detector
+    changes: dict[str, Any] = {}
+    if d.name == "onnx":
+        if not d.model:
+            raise RecipeError(f"{where}.detector.model: required for the onnx detector (an .onnx file)")
+        changes["model"] = str(base_dir / d.model)
+    if d.name == "file":
+        for key in ("path", "format"):
+            if not getattr(d, key):
+                raise RecipeError(f"{where}.detector.{key}: required for the file detector (imported detections)")
+        changes["path"] = str(base_dir / d.path)
+    if d.class_names is not None and not isinstance(d.class_names, tuple):
+        changes["class_names"] = tuple(d.class_names)
+    if not changes:
+        return settings
+    return dataclasses.replace(settings, detector=dataclasses.replace(d, **changes))
 
 
 def _sha256(raw: bytes) -> str:

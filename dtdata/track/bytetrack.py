@@ -52,7 +52,7 @@ class ByteTracker(Tracker):
         iou_threshold: float = 0.1,
         max_age: int = 10,
         min_hits: int = 3,
-        high_score: float = 0.5,
+        high_score: float = 0.3,
         low_score: float = 0.1,
         second_iou_threshold: float = 0.3,
         gate_m: float | None = None,

@@ -1,0 +1,167 @@
+"""Detection inside a build: the built-in detector on stop-and-go traffic,
+imported detections as the detector stage, and the HDF5 detection cache."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+import dtdata
+from dtdata import pipeline
+from dtdata.calibrate import fit_homography
+from dtdata.detect.metrics import FrameBoxes, evaluate_detections
+from dtdata.detect.motion import median_background
+from dtdata.errors import InputError
+from dtdata.evaluate import evaluate_kinematics
+from dtdata.recipe import load_recipe
+from dtdata.synth import SynthSpec, render_flight
+from dtdata.video import probe
+
+
+@pytest.fixture(scope="module")
+def stop_and_go(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """30 m top-down, 640x360, 40 s at 2 fps; the light is red from 2 s to 12 s.
+
+    The background is the median over the whole flight, so a stop must be
+    short against the flight (as stops of under 20 s are in real flights of
+    minutes)."""
+    out = tmp_path_factory.mktemp("stopgo")
+    spec = SynthSpec(
+        altitude=30, seconds=40, fps=2, resolution=(640, 360), seed=4, density="moderate", red_light=(2.0, 12.0)
+    )
+    render_flight(spec, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def detections(stop_and_go: Path) -> list:
+    return _detect(stop_and_go)
+
+
+@pytest.fixture(scope="module")
+def still_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short flight from a still camera, built without registration (fast)."""
+    out = tmp_path_factory.mktemp("still")
+    render_flight(SynthSpec(altitude=30, seconds=4, fps=10, resolution=(640, 360), jitter=0, seed=5), out)
+    data = yaml.safe_load((out / "recipe.yaml").read_text())
+    data["flights"][0]["stabilization"] = {"enabled": False}
+    (out / "recipe.yaml").write_text(yaml.safe_dump(data))
+    return out
+
+
+def _detect(folder: Path) -> list[FrameBoxes]:
+    flight = load_recipe(folder / "recipe.yaml").flights[0]
+    info = probe(flight.video)
+    cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
+    transforms, samples = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
+    bg = median_background(samples)
+    truth = pd.read_parquet(folder / "truth.parquet")
+    by_frame = dict(tuple(truth.groupby("frame")))
+    out = []
+    for i, d in pipeline.iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
+        boxes = np.array([pipeline._box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
+        g = by_frame[i]
+        gt = np.stack([g.bboxLeft, g.bboxTop, g.bboxLeft + g.bboxWidth, g.bboxTop + g.bboxHeight], 1)
+        stopped = g.speed.to_numpy() < 0.5
+        out.append((boxes, d, gt, g.visibility.to_numpy() < 0.9, stopped))
+    return out
+
+
+def test_stopped_vehicles_are_still_found(detections: list) -> None:
+    frames = detections
+    lab = lambda n: np.full(n, "vehicle", object)  # noqa: E731
+    stopped = [FrameBoxes(b, d.scores, lab(len(b)), gt, lab(len(gt)), ign | ~st) for b, d, gt, ign, st in frames]
+    moving = [FrameBoxes(b, d.scores, lab(len(b)), gt, lab(len(gt)), ign | st) for b, d, gt, ign, st in frames]
+    s = evaluate_detections(stopped, class_aware=False)["all"]
+    m = evaluate_detections(moving, class_aware=False)["all"]
+    assert s.num_gt > 30, "the red light should hold a queue"
+    assert s.recall >= 0.9, s
+    # Measured 0.89 / 0.95 here; a road-grey van in the queue is the main miss.
+    assert m.recall >= 0.85 and m.precision >= 0.9, m
+
+
+def test_detections_carry_oriented_boxes_and_classes(detections: list) -> None:
+    frames = detections
+    d = next(d for _, d, *_ in frames[20:] if len(d) >= 3)
+    assert d.oriented is not None and d.oriented.shape == (len(d), 5)
+    assert (d.oriented[:, 2] >= d.oriented[:, 3]).all()  # length >= width
+    # Vehicles drive along x: long sides nearly horizontal.
+    assert np.median(np.abs(d.oriented[:, 4])) < 10
+    assert set(d.labels) <= {"car", "van", "truck", "bus", "motorcycle"} and "car" in set(d.labels)
+
+
+def _file_recipe(folder: Path, detector: dict) -> Path:
+    data = yaml.safe_load((folder / "recipe.yaml").read_text())
+    data["dataset"]["output"] = "out-file"
+    data["flights"][0]["detector"] = detector
+    path = folder / "recipe-file.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_imported_detections_drive_the_build(still_flight: Path) -> None:
+    recipe = _file_recipe(still_flight, {"name": "file", "path": "gt.txt", "format": "mot"})
+    res = dtdata.build(recipe)
+    m = evaluate_kinematics(res.recordings[0].folder, still_flight / "truth.parquet")
+    assert m["foundFraction"] >= 0.9, m
+    assert m["positionErrorMedianM"] < 0.5, m
+
+
+def test_malformed_imported_file_names_the_line(still_flight: Path, tmp_path: Path) -> None:
+    lines = (still_flight / "gt.txt").read_text().splitlines()
+    lines[4] = lines[4].replace(",", ";", 2)
+    (still_flight / "bad.txt").write_text("\n".join(lines) + "\n")
+    recipe = _file_recipe(still_flight, {"name": "file", "path": "bad.txt", "format": "mot"})
+    with pytest.raises(InputError, match=r"bad\.txt: line 5: '[0-9.;]+' is not a number"):
+        dtdata.build(recipe, out=tmp_path / "o")
+    assert not (tmp_path / "o" / "synth").exists()
+
+
+def test_second_build_reads_the_detection_cache(still_flight: Path, tmp_path: Path) -> None:
+    recipe = still_flight / "recipe.yaml"
+    first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    cache = tmp_path / "o" / ".cache" / "detections" / "synth.h5"
+    assert cache.is_file()
+    # Reuse the cache folder of the first build: detection is skipped and the result is the same.
+    (tmp_path / "o" / "synth").rename(tmp_path / "old")
+    # Without the tracking stage's own cache (as after a change of tracker settings).
+    shutil.rmtree(tmp_path / "o" / ".cache" / "stages")
+    again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    assert again.reused == ()
+    assert again.num_tracks == first.num_tracks
+    assert again.timings["detect+track"] < first.timings["detect+track"]
+
+
+def _tracks_only_recipe(folder: Path, drop: str | None = None) -> Path:
+    data = yaml.safe_load((folder / "recipe.yaml").read_text())
+    f = data["flights"][0]
+    f.pop("video")
+    f.pop("stabilization", None)
+    f.update({"tracks": {"path": "gt.txt", "format": "mot"}, "frame_size": [640, 360], "fps": 10})
+    if drop:
+        f.pop(drop)
+    data["dataset"]["output"] = "out-tracks"
+    path = folder / "recipe-tracks.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_flight_of_imported_tracks_without_video(still_flight: Path) -> None:
+    res = dtdata.build(_tracks_only_recipe(still_flight))
+    rec = res.recordings[0]
+    tracks, meta, recmeta = dtdata.load(rec.folder)
+    assert recmeta.loc[0, "frameRate"] == 10 and recmeta.loc[0, "frameWidth"] == 640
+    m = evaluate_kinematics(rec.folder, still_flight / "truth.parquet")
+    assert m["foundFraction"] >= 0.9 and m["positionErrorMedianM"] < 0.5, m
+
+
+def test_tracks_without_video_need_frame_size_and_fps(still_flight: Path) -> None:
+    from dtdata.errors import RecipeError
+
+    with pytest.raises(RecipeError, match=r"flights\[0\]\.fps: required for a flight of imported tracks"):
+        load_recipe(_tracks_only_recipe(still_flight, drop="fps"))
