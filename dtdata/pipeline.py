@@ -40,6 +40,7 @@ from dtdata.calib_report import calibrate_flight, write_report_png
 from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, parallax_scale
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import InputError, SchemaError
+from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
@@ -210,7 +211,8 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     timer.add("detect+track", t0)
 
     t0 = time.perf_counter()
-    inputs = _kinematics(flight, tracked, cal, info, first, transforms)
+    camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
+    inputs = _kinematics(flight, tracked, cal, info, first, transforms, camera)
     timer.add("kinematics", t0)
 
     t0 = time.perf_counter()
@@ -433,6 +435,7 @@ def _kinematics(
     info: VideoInfo,
     first: int,
     transforms: list[FrameTransform],
+    camera: CameraGeometry | None = None,
 ) -> list[TrackInput]:
     """Per track: ground anchor -> smoothed kinematics, size estimate, final id.
 
@@ -445,7 +448,6 @@ def _kinematics(
     cut = _cut_by_border(tracked.boxes_frame, info)
     whole = ~cut
     degraded_frames = np.array([not t.ok for t in transforms])
-    H_inv = np.linalg.inv(cal.H)
     nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
     out: list[TrackInput] = []
     ids = np.unique(tracked.track_id)
@@ -457,16 +459,7 @@ def _kinematics(
         if sel.sum() < tr.min_track_frames:
             continue
         frames = tracked.frame[sel] - first
-        boxes_ref = tracked.boxes_ref[sel]
-        anchors = box_anchor(boxes_ref, flight.settings.anchor, flight.view)
-        if flight.view == "top-down":
-            # Roofs sit farther from the nadir than footprints: undo the parallax
-            # with the height typical of the vehicle's class.
-            length, width = _size_on_ground(boxes_ref, cal, None)
-            k = parallax_scale(CLASS_HEIGHT_M[classify_size(length, width)], flight.altitude)
-            anchors = nadir + (anchors - nadir) * k
-            boxes_ref = np.concatenate([nadir + (boxes_ref[:, :2] - nadir) * k, nadir + (boxes_ref[:, 2:] - nadir) * k], 1)
-        ground = cal.to_ground(anchors)
+        ground, boxes_ref, fitted = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
         kin = smooth_track(frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
         n = len(kin.frames)
         pos = frames - kin.frames[0]
@@ -479,12 +472,66 @@ def _kinematics(
         inside = (span_frames >= kin.frames[0]) & (span_frames <= kin.frames[-1])
         at_border = np.zeros(n, bool)
         at_border[span_frames[inside] - kin.frames[0]] = True
-        anchor_ref = cv2.perspectiveTransform(np.stack([kin.x, kin.y], 1).reshape(-1, 1, 2), H_inv).reshape(-1, 2)
-        length, width = _size_on_ground(boxes_ref, cal, kin.heading[pos])
+        anchor_ref = cal.to_image(np.stack([kin.x, kin.y], 1))
+        if fitted is not None:
+            length, width = fitted
+        else:
+            length, width = _size_on_ground(boxes_ref, cal, kin.heading[pos])
         degraded = degraded_frames[kin.frames]
         out.append(TrackInput(next_id, kin, boxes, anchor_ref, length, width, at_border, degraded))
         next_id += 1
     return out
+
+
+def _resolved_anchor(flight: Flight) -> str:
+    """The anchor rule of a flight: ``auto`` is ``footprint`` (the most accurate in either view)."""
+    anchor = flight.settings.anchor
+    return "footprint" if anchor == "auto" else anchor
+
+
+def _ground_points(
+    flight: Flight,
+    boxes_ref: np.ndarray,
+    frames: np.ndarray,
+    cal: Calibration,
+    camera: CameraGeometry | None,
+    nadir: np.ndarray,
+    fps: float,
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
+    """Ground positions of one track's boxes by the flight's anchor rule.
+
+    Returns the ground points (N, 2), the boxes to measure the size from
+    (parallax-corrected for a top-down ``center``), and the fitted (length,
+    width) for ``footprint`` (None otherwise).
+    """
+    anchor = _resolved_anchor(flight)
+    if anchor == "footprint" and camera is not None:
+        sm = flight.settings.smoothing
+        corners = np.stack([boxes_ref[:, [0, 1]], boxes_ref[:, [2, 1]], boxes_ref[:, [2, 3]], boxes_ref[:, [0, 3]]], 1)
+        u = cal.undistort(corners.reshape(-1, 2)).reshape(-1, 4, 2)
+        boxes_u = np.c_[u[..., 0].min(1), u[..., 1].min(1), u[..., 0].max(1), u[..., 1].max(1)]
+        start = cal.to_ground(box_anchor(boxes_ref, "center", flight.view))
+        # Heading from a first smoothing of the box centres (a rough track is enough).
+        kin0 = smooth_track(frames, start, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
+        heading = kin0.heading[frames - kin0.frames[0]]
+        prior = np.tile(VEHICLE_DIMS_M["unknown"], (len(frames), 1))
+        # First measure the size with a loose prior, then fit with the class's.
+        xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
+        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+        prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
+        xy, dims = footprint_centres(camera, boxes_u, heading, prior, xy)
+        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+        return xy, boxes_ref, (length, width)
+    plain = "center" if anchor == "footprint" else anchor
+    anchors = box_anchor(boxes_ref, plain, flight.view)
+    if flight.view == "top-down" and plain == "center":
+        # Roofs sit farther from the nadir than footprints: undo the parallax
+        # with the height typical of the vehicle's class.
+        length, width = _size_on_ground(boxes_ref, cal, None)
+        k = parallax_scale(CLASS_HEIGHT_M[classify_size(length, width)], flight.altitude)
+        anchors = nadir + (anchors - nadir) * k
+        boxes_ref = np.concatenate([nadir + (boxes_ref[:, :2] - nadir) * k, nadir + (boxes_ref[:, 2:] - nadir) * k], 1)
+    return cal.to_ground(anchors), boxes_ref, None
 
 
 def _size_on_ground(

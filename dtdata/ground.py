@@ -1,0 +1,307 @@
+"""Where a vehicle touches the road: camera geometry and the footprint centre.
+
+A box around a vehicle is not a box around its footprint. Seen obliquely,
+the box's lower edge is the near side of the vehicle and its upper part is
+the roof, which the ground homography maps far beyond the vehicle; seen
+straight down, the roof sits farther from the nadir than the footprint.
+This module recovers the reference camera from the GCP homography and
+places each vehicle's footprint centre so that a box of the vehicle's size
+(class-typical length, width and height, refined from the observed box),
+turned to its heading and seen by that camera, has the observed image box.
+
+Camera geometry: the GCP homography ``G`` (ground to undistorted pixels)
+equals ``K [r1 r2 t]`` up to scale. With the principal point at the image
+centre (or the recipe's ``camera``) only the focal length is unknown: it
+comes from the recipe's ``camera``, else from the recipe's ``pitch``, else
+(oblique views) from ``r1 . r2 = 0`` and ``|r1| = |r2|``, else (top-down
+views, where those constraints vanish) from the recipe's ``altitude``.
+
+Example:
+    >>> import numpy as np
+    >>> from dtdata.calibrate import fit_homography
+    >>> from dtdata.synth.camera import Camera
+    >>> cam = Camera.from_pose((1280, 720), (0.0, -30.0, 40.0), pitch=55.0)
+    >>> px = np.array([[100, 300], [1200, 300], [1200, 700], [100, 700], [640, 500.0]])
+    >>> cal = fit_homography(px, cam.image_to_ground(px))
+    >>> geo = camera_from_calibration(cal, (1280, 720), view="oblique", altitude=40.0)
+    >>> round(geo.height_m, 2), round(geo.pitch_deg, 2)
+    (40.0, 55.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from dtdata.calibrate import Calibration
+
+__all__ = [
+    "VEHICLE_DIMS_M",
+    "CameraGeometry",
+    "camera_from_calibration",
+    "cuboid_boxes",
+    "footprint_centres",
+]
+
+#: Typical (length, width, height) in metres by class: the priors of the footprint fit.
+VEHICLE_DIMS_M = {
+    "car": (4.5, 1.8, 1.5),
+    "van": (5.3, 2.0, 2.2),
+    "truck": (12.0, 2.5, 3.5),
+    "bus": (12.2, 2.55, 3.2),
+    "motorcycle": (2.1, 0.8, 1.4),
+    "unknown": (4.5, 1.8, 1.5),
+}
+# Prior standard deviations of (length as a share, width m, height m) and
+# of an observed box edge in pixels.
+_PRIOR_SD = (0.2, 0.15, 0.2)
+_EDGE_SD_PX = 1.0
+# Misfit added to a fit that leaves a box edge out: one edge off by 4 px.
+_DROP_PENALTY = 16.0
+
+
+@dataclass(frozen=True, eq=False)
+class CameraGeometry:
+    """The reference camera recovered from the ground calibration.
+
+    Attributes:
+        K: 3x3 intrinsics (undistorted pixels).
+        R: 3x3 world-to-camera rotation (may be a reflection when the GCPs
+            are mirrored; projection is still right).
+        t: World-to-camera translation, ``X_cam = R X + t``.
+    """
+
+    K: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+
+    @property
+    def center(self) -> np.ndarray:
+        """Camera centre in ground metres (z is the height above the road)."""
+        return -self.R.T @ self.t
+
+    @property
+    def height_m(self) -> float:
+        """Height of the camera above the road plane, m."""
+        return float(self.center[2])
+
+    @property
+    def pitch_deg(self) -> float:
+        """Angle of the optical axis below the horizon, degrees (90 = straight down)."""
+        axis = self.R[2]  # optical axis in world coordinates
+        return float(math.degrees(math.asin(np.clip(-axis[2], -1.0, 1.0))))
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Undistorted pixels (..., 2) of ground-frame points (..., 3)."""
+        p = np.asarray(points, float)
+        cam = p @ self.R.T + self.t
+        img = cam @ self.K.T
+        return img[..., :2] / img[..., 2:3]
+
+
+def _pose(G: np.ndarray, K: np.ndarray) -> CameraGeometry:
+    M = np.linalg.inv(K) @ G
+    lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
+    if M[2, 2] * lam < 0:  # the ground origin must lie in front of the camera
+        lam = -lam
+    r1, r2, t = M[:, 0] * lam, M[:, 1] * lam, M[:, 2] * lam
+    r3 = np.cross(r1, r2)
+    U, _, Vt = np.linalg.svd(np.c_[r1, r2, r3])
+    R = U @ Vt
+    geo = CameraGeometry(K, R, t)
+    if geo.center[2] < 0:
+        # A mirrored ground frame: keep the projection, put the camera above the road.
+        R = R @ np.diag([1.0, 1.0, -1.0])
+        geo = CameraGeometry(K, R, t)
+    return geo
+
+
+def _intrinsics(f: float, cx: float, cy: float) -> np.ndarray:
+    return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+
+
+def _focal_from_orthogonality(G: np.ndarray, cx: float, cy: float) -> float | None:
+    shift = np.array([[1.0, 0.0, -cx], [0.0, 1.0, -cy], [0.0, 0.0, 1.0]])
+    g = shift @ G
+    g = g / np.linalg.norm(g[:, :2])
+    a = -(g[0, 0] * g[0, 1] + g[1, 0] * g[1, 1])
+    b = g[2, 0] * g[2, 1]
+    c = (g[0, 1] ** 2 + g[1, 1] ** 2) - (g[0, 0] ** 2 + g[1, 0] ** 2)
+    d = g[2, 0] ** 2 - g[2, 1] ** 2
+    # Least squares of f^2 * b = a and f^2 * d = c.
+    den = b * b + d * d
+    if den < 1e-18:
+        return None
+    f2 = (a * b + c * d) / den
+    return math.sqrt(f2) if f2 > 0 else None
+
+
+def camera_from_calibration(
+    cal: Calibration,
+    size: tuple[int, int],
+    view: str,
+    altitude: float | None = None,
+    pitch: float | None = None,
+) -> CameraGeometry:
+    """Recover the reference camera from the ground homography.
+
+    Args:
+        cal: The ground calibration (its lens, when given, supplies K).
+        size: Reference frame ``(width, height)``.
+        view: ``top-down`` or ``oblique``.
+        altitude: Camera height above the road in metres (recipe ``altitude``).
+        pitch: Degrees below the horizon (recipe ``pitch``), if known.
+
+    Returns:
+        The camera geometry.
+    """
+    G = np.linalg.inv(cal.H)
+    G = G / G[2, 2]
+    w, h = size
+    if cal.lens is not None:
+        return _pose(G, cal.lens.K)
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+
+    def geo(f: float) -> CameraGeometry:
+        return _pose(G, _intrinsics(f, cx, cy))
+
+    lo, hi = 0.1 * w, 50.0 * w
+    if pitch is not None:
+        target = min(pitch, 89.9)
+        try:
+            return geo(brentq(lambda f: geo(f).pitch_deg - target, lo, hi, xtol=1e-6))
+        except ValueError:
+            pass
+    if view != "top-down":
+        f = _focal_from_orthogonality(G, cx, cy)
+        if f is not None and lo < f < hi:
+            return geo(f)
+    if altitude is not None and altitude > 0:
+        try:
+            return geo(brentq(lambda f: geo(f).height_m - altitude, lo, hi, xtol=1e-6))
+        except ValueError:
+            pass
+    # Last resort: an 83-degree diagonal field of view (a common drone camera).
+    return geo(0.5 * math.hypot(w, h) / math.tan(math.radians(83.0) / 2.0))
+
+
+def cuboid_boxes(
+    cam: CameraGeometry, xy: np.ndarray, heading_deg: np.ndarray, dims: np.ndarray
+) -> np.ndarray:
+    """Image boxes ``x1, y1, x2, y2`` (N, 4) of vehicle cuboids seen by ``cam``.
+
+    Args:
+        cam: The camera.
+        xy: (N, 2) footprint centres, m.
+        heading_deg: (N,) headings, degrees counter-clockwise from ground x.
+        dims: (N, 3) length, width, height in m.
+    """
+    psi = np.radians(np.asarray(heading_deg, float))
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    sx = np.array([1, 1, -1, -1, 1, 1, -1, -1], float) / 2
+    sy = np.array([1, -1, -1, 1, 1, -1, -1, 1], float) / 2
+    sz = np.array([0, 0, 0, 0, 1, 1, 1, 1], float)
+    L, W, H = dims[:, 0:1], dims[:, 1:2], dims[:, 2:3]
+    lx, ly = L * sx, W * sy
+    X = xy[:, 0:1] + c * lx - s * ly
+    Y = xy[:, 1:2] + s * lx + c * ly
+    Z = H * sz
+    px = cam.project(np.stack([X, Y, Z], axis=-1))
+    return np.c_[px[..., 0].min(1), px[..., 1].min(1), px[..., 0].max(1), px[..., 1].max(1)]
+
+
+def footprint_centres(
+    cam: CameraGeometry,
+    boxes: np.ndarray,
+    heading_deg: np.ndarray,
+    prior_dims: np.ndarray,
+    start_xy: np.ndarray,
+    iterations: int = 8,
+    prior_sd: tuple[float, float, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Footprint centres whose vehicle cuboids best explain the observed boxes.
+
+    A damped Gauss-Newton fit per box of (x, y, length, width, height) to
+    the four box edges, with the class-typical size as a prior. A detector
+    sometimes misses one side of a vehicle (a side the colour of the road)
+    or adds a shadow to it, so the fit is also made without the top and
+    without the bottom edge; a variant without an edge wins when leaving that
+    edge out lowers the misfit by more than a fixed penalty (one edge off by
+    4 px). The left and right edges are always kept: without one of them the
+    position along a long vehicle rests on the length prior alone.
+
+    Args:
+        cam: The reference camera.
+        boxes: (N, 4) observed boxes in undistorted reference pixels.
+        heading_deg: (N,) vehicle headings in degrees.
+        prior_dims: (N, 3) typical length, width, height (m).
+        start_xy: (N, 2) starting ground positions (e.g. the box centre mapped).
+        iterations: Gauss-Newton steps.
+        prior_sd: Standard deviations of the size prior: length as a share
+            of it, width and height in metres. Default (0.2, 0.15, 0.2), for
+            a known class; wider to measure the size of an unknown one.
+
+    Returns:
+        (N, 2) footprint centres in metres and (N, 3) fitted sizes.
+    """
+    n = len(boxes)
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros((0, 3))
+    best_cost = np.full(n, np.inf)
+    best = np.zeros((n, 5))
+    for drop in (None, 1, 3):
+        theta, cost = _fit(cam, boxes, heading_deg, prior_dims, start_xy, iterations, drop, prior_sd or _PRIOR_SD)
+        if drop is not None:
+            cost = cost + _DROP_PENALTY
+        better = cost < best_cost
+        best[better], best_cost[better] = theta[better], cost[better]
+    return best[:, :2], best[:, 2:]
+
+
+def _fit(
+    cam: CameraGeometry,
+    boxes: np.ndarray,
+    heading_deg: np.ndarray,
+    prior_dims: np.ndarray,
+    start_xy: np.ndarray,
+    iterations: int,
+    drop: int | None,
+    prior_sd: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """One fit (optionally without box edge ``drop``): parameters (N, 5) and misfit (N,)."""
+    n = len(boxes)
+    obs = np.asarray(boxes, float)
+    prior = np.asarray(prior_dims, float)
+    heading_deg = np.asarray(heading_deg, float)
+    sd = np.c_[prior[:, 0] * prior_sd[0], np.full(n, prior_sd[1]), np.full(n, prior_sd[2])]
+    theta = np.c_[np.asarray(start_xy, float), prior]
+    keep = np.ones(7, bool)
+    if drop is not None:
+        keep[drop] = False
+
+    def residuals(th: np.ndarray) -> np.ndarray:
+        dims = np.maximum(th[:, 2:], 0.05)
+        pred = cuboid_boxes(cam, th[:, :2], heading_deg, dims)
+        return np.c_[(pred - obs) / _EDGE_SD_PX, (th[:, 2:] - prior) / sd][:, keep]
+
+    steps = np.full(5, 0.01)
+    mu = 1e-3
+    for _ in range(iterations):
+        r = residuals(theta)
+        J = np.empty((n, r.shape[1], 5))
+        for k in range(5):
+            d = np.zeros(5)
+            d[k] = steps[k]
+            J[:, :, k] = (residuals(theta + d) - r) / steps[k]
+        JtJ = np.einsum("nik,nil->nkl", J, J) + mu * np.eye(5)
+        Jtr = np.einsum("nik,ni->nk", J, r)
+        delta = np.linalg.solve(JtJ, -Jtr[..., None])[..., 0]
+        # Keep steps sane (a bad start must not throw a vehicle across the road).
+        delta[:, :2] = np.clip(delta[:, :2], -3.0, 3.0)
+        theta = theta + delta
+        theta[:, 2:] = np.maximum(theta[:, 2:], 0.05)
+    r = residuals(theta)
+    return theta, np.sum(r**2, axis=1)
