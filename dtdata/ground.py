@@ -59,8 +59,8 @@ VEHICLE_DIMS_M = {
 # of an observed box edge in pixels.
 _PRIOR_SD = (0.2, 0.15, 0.2)
 _EDGE_SD_PX = 1.0
-# Misfit added to a fit that leaves a box edge out: one edge off by 4 px.
-_DROP_PENALTY = 16.0
+# Misfit added to a fit that leaves a box edge out: one edge off by 2 px.
+_DROP_PENALTY = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,7 +230,7 @@ def footprint_centres(
     or adds a shadow to it, so the fit is also made without the top and
     without the bottom edge; a variant without an edge wins when leaving that
     edge out lowers the misfit by more than a fixed penalty (one edge off by
-    4 px). The left and right edges are always kept: without one of them the
+    2 px). The left and right edges are always kept: without one of them the
     position along a long vehicle rests on the length prior alone.
 
     Args:

@@ -1,0 +1,103 @@
+"""Ground point of a vehicle: camera recovered from the GCPs, footprint centre from its box."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dtdata.calibrate import box_anchor, fit_homography
+from dtdata.ground import VEHICLE_DIMS_M, camera_from_calibration, cuboid_boxes, footprint_centres
+from dtdata.synth import SynthResult, SynthSpec, render_flight
+from dtdata.synth.camera import Camera
+
+SIZE = (1920, 1080)
+
+
+def _cal(cam: Camera):
+    px = np.array([[100, 300], [1800, 300], [1800, 1000], [100, 1000], [900, 650], [500, 400.0]])
+    return fit_homography(px, cam.image_to_ground(px))
+
+
+@pytest.mark.parametrize("altitude, pitch", [(30.0, 45.0), (50.0, 60.0), (80.0, 50.0)])
+def test_oblique_camera_is_recovered_from_the_homography_alone(altitude: float, pitch: float) -> None:
+    back = altitude / np.tan(np.radians(pitch))
+    cam = Camera.from_pose(SIZE, (0.0, -back, altitude), pitch=pitch)
+    geo = camera_from_calibration(_cal(cam), SIZE, "oblique")
+    assert geo.height_m == pytest.approx(altitude, rel=1e-3)
+    assert geo.pitch_deg == pytest.approx(pitch, abs=0.05)
+    np.testing.assert_allclose(geo.K[0, 0], cam.K[0, 0], rtol=1e-3)
+
+
+def test_top_down_camera_takes_its_scale_from_the_altitude() -> None:
+    cam = Camera.from_pose(SIZE, (3.0, 1.0, 50.0), pitch=90.0)
+    geo = camera_from_calibration(_cal(cam), SIZE, "top-down", altitude=50.0)
+    assert geo.height_m == pytest.approx(50.0, rel=1e-6)
+    np.testing.assert_allclose(geo.center[:2], [3.0, 1.0], atol=1e-3)
+    np.testing.assert_allclose(geo.K[0, 0], cam.K[0, 0], rtol=1e-4)
+    # With a pitch given, the focal length follows from it.
+    cam2 = Camera.from_pose(SIZE, (0.0, -30.0, 40.0), pitch=53.0)
+    geo2 = camera_from_calibration(_cal(cam2), SIZE, "oblique", pitch=53.0)
+    assert geo2.height_m == pytest.approx(40.0, rel=1e-3)
+
+
+def _vehicles(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    xy = np.c_[rng.uniform(-25, 25, n), rng.uniform(-9, 9, n)]
+    heading = rng.choice([0.0, 180.0], n) + rng.normal(0, 3, n)
+    dims = np.array(VEHICLE_DIMS_M["car"]) * rng.uniform(0.92, 1.08, (n, 3))
+    return xy, heading, dims
+
+
+def test_footprint_removes_the_oblique_bias_of_bottom_center() -> None:
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    xy, heading, dims = _vehicles(200, np.random.default_rng(0))
+    boxes = cuboid_boxes(geo, xy, heading, dims)
+    bottom = cal.to_ground(box_anchor(boxes, "bottom-center", "oblique"))
+    prior = np.tile(VEHICLE_DIMS_M["car"], (len(xy), 1))
+    start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+    fit, sizes = footprint_centres(geo, boxes, heading, prior, start)
+    bias_bottom = np.linalg.norm((bottom - xy).mean(0))
+    bias_fit = np.linalg.norm((fit - xy).mean(0))
+    assert bias_bottom > 0.6  # about half a car width
+    assert bias_fit < 0.5 * bias_bottom and bias_fit < 0.05
+    assert np.sqrt(np.mean(np.sum((fit - xy) ** 2, 1))) < 0.15
+    assert np.median(np.abs(sizes[:, 0] - dims[:, 0])) < 0.3
+
+
+def test_a_missed_vehicle_side_does_not_drag_the_footprint() -> None:
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    xy, heading, dims = _vehicles(50, np.random.default_rng(1))
+    boxes = cuboid_boxes(geo, xy, heading, dims)
+    boxes[:, 3] -= 15.0  # the detector lost the lower 15 px (a side the colour of the road)
+    prior = np.tile(VEHICLE_DIMS_M["car"], (len(xy), 1))
+    fit, _ = footprint_centres(geo, boxes, heading, prior, cal.to_ground(box_anchor(boxes, "center", "x")))
+    assert np.median(np.linalg.norm(fit - xy, axis=1)) < 0.2
+
+
+@pytest.fixture(scope="module")
+def oblique_flight(tmp_path_factory: pytest.TempPathFactory) -> SynthResult:
+    spec = SynthSpec(view="oblique", seconds=0.5, resolution=(960, 540), seed=4, density="dense", jitter=0.0)
+    return render_flight(spec, tmp_path_factory.mktemp("obl"))
+
+
+def test_footprint_matches_the_truth_of_a_rendered_flight(oblique_flight: SynthResult) -> None:
+    """Boxes of the rendered vehicles (truth boxes): footprint vs bottom-center against the true centres."""
+    t = pd.read_parquet(oblique_flight.truth)
+    t = t[t.visibility >= 0.999]
+    b = t[["bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"]].to_numpy()
+    boxes = np.c_[b[:, :2], b[:, :2] + b[:, 2:]]
+    cal = fit_homography([p for p, _ in oblique_flight.gcps], [w for _, w in oblique_flight.gcps])
+    geo = camera_from_calibration(cal, (960, 540), "oblique", altitude=50.0)
+    truth = t[["xCenter", "yCenter"]].to_numpy()
+    bottom = cal.to_ground(box_anchor(boxes, "bottom-center", "oblique"))
+    prior = np.array([VEHICLE_DIMS_M[c] for c in t["class"]])
+    fit, _ = footprint_centres(geo, boxes, t.heading.to_numpy(), prior, cal.to_ground(box_anchor(boxes, "center", "x")))
+    bias_bottom = np.linalg.norm((bottom - truth).mean(0))
+    bias_fit = np.linalg.norm((fit - truth).mean(0))
+    assert len(t) > 20
+    assert bias_fit < 0.5 * bias_bottom
+    assert np.sqrt(np.mean(np.sum((fit - truth) ** 2, 1))) < 0.2
