@@ -47,6 +47,7 @@ from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.types import FrameTransform, TrackedBoxes
+from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
@@ -218,7 +219,10 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     t0 = time.perf_counter()
     num_frames = len(transforms)
     tracks = _add_geo(tracks_table(inputs, info.fps), flight)
+    tracks = _add_position_std(tracks, cal, transforms)
     meta = tracks_meta_table(inputs, info.fps)
+    if len(meta):
+        meta["meanPositionStd"] = meta["trackId"].map(tracks.groupby("trackId")["positionStd"].mean())
     rec = _recording_meta(recipe, flight, info, cal, meta, tracks, transforms, first)
     with folder.stage(flight.id) as staging:
         for name, df in (("tracks", tracks), ("tracksMeta", meta), ("recordingMeta", rec)):
@@ -252,6 +256,21 @@ def _add_geo(tracks: pd.DataFrame, flight: Flight) -> pd.DataFrame:
         return tracks
     lat, lon = flight.geo.to_geo(tracks[["xCenter", "yCenter"]].to_numpy())
     return tracks.assign(latitude=lat, longitude=lon)
+
+
+def _add_position_std(tracks: pd.DataFrame, cal: Calibration, transforms: list[FrameTransform]) -> pd.DataFrame:
+    """positionStd of every row: calibration and registration uncertainty (see dtdata.uncertainty)."""
+    if not len(tracks):
+        return tracks
+    px = tracks[["uRef", "vRef"]].to_numpy()
+    cal_std = calibration_std(cal, homography_covariance(cal), px)
+    frames = tracks["frame"].to_numpy()
+    err = np.array([t.error_px for t in transforms])[frames]
+    inl = np.array([t.inliers for t in transforms])[frames]
+    g0, gx, gy = (cal.to_ground(px + d) for d in ((0, 0), (1, 0), (0, 1)))
+    m_per_px = (np.linalg.norm(gx - g0, axis=1) + np.linalg.norm(gy - g0, axis=1)) / 2
+    reg_std = registration_std_px(err, inl) * m_per_px
+    return tracks.assign(positionStd=np.sqrt(cal_std**2 + reg_std**2))
 
 
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
@@ -600,7 +619,7 @@ def _recording_meta(
             "latOrigin": None if flight.geo is None else flight.geo.lat0,
             "lonOrigin": None if flight.geo is None else flight.geo.lon0,
             "numLanes": None,
-            "medianPositionStd": None,
+            "medianPositionStd": _median_or_none(tracks["positionStd"].tolist()) if len(tracks) else None,
             "numDegradedFrames": int(sum(not t.ok for t in transforms)),
             "videoStart": first / info.fps,
             "dtdataVersion": __version__,

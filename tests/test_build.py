@@ -149,3 +149,13 @@ def test_frames_table_keeps_each_frames_registration(built: Path) -> None:
     assert frames.errorPx.median() < 0.3 and (frames.inliers >= 12).all()
     assert frames.loc[0, ["h11", "h22", "h33"]].tolist() == [1.0, 1.0, 1.0]
     assert dtdata.validate(built / "f1").ok
+
+
+def test_rows_carry_their_position_uncertainty(built: Path) -> None:
+    tracks, meta, rec = dtdata.load(built / "f1")
+    assert tracks.positionStd.notna().all() and (tracks.positionStd < 0.2).all()
+    assert meta.meanPositionStd.notna().all()
+    assert rec.loc[0, "medianPositionStd"] == pytest.approx(tracks.positionStd.median())
+    report = json.loads((built / "f1" / "calibration.json").read_text())
+    assert report["numGcps"] >= 6 and report["rmseM"] < 0.01 and len(report["gcps"]) == report["numGcps"]
+    assert (built / "f1" / "calibration.png").is_file()
