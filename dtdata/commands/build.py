@@ -22,7 +22,8 @@ def build(ctx: click.Context, recipe: Path, out: Path | None) -> None:
     """Build the dataset that RECIPE describes.
 
     Writes one folder per flight, OUT/<flight id>/, with tracks.parquet,
-    tracksMeta.parquet, recordingMeta.parquet and manifest.json. Each
+    tracksMeta.parquet, recordingMeta.parquet, frames.parquet,
+    calibration.json, calibration.png and manifest.json. Each
     recording is written to a temporary folder and moved into place only
     when complete.
     """
