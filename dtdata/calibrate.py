@@ -208,7 +208,9 @@ def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:
     Args:
         boxes_xyxy: (N, 4) boxes ``x1, y1, x2, y2`` in reference pixels.
         anchor: ``center``, ``bottom-center`` or ``auto`` (centre for a
-            top-down view, bottom centre for an oblique one).
+            top-down view, bottom centre for an oblique one). The recipe's
+            height-aware ``footprint`` anchor (its ``auto``) is
+            :func:`dtdata.ground.footprint_centres`, which starts from these.
         view: ``top-down`` or ``oblique``.
 
     Returns:
