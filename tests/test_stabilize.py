@@ -33,11 +33,16 @@ def _register_all(res: SynthResult, limits: RegistrationLimits | None = None) ->
     return [reg.register(img, i) for i, img in frames], reg
 
 
-def test_registration_error_is_far_below_a_pixel(drifting: SynthResult) -> None:
+@pytest.fixture(scope="module")
+def registered(drifting: SynthResult) -> tuple[list, Registrar]:
+    return _register_all(drifting)
+
+
+def test_registration_error_is_far_below_a_pixel(registered: tuple[list, Registrar]) -> None:
     truth = true_frame_homographies(DRIFT)
     moved = max(registration_error_px(np.eye(3), H, DRIFT.resolution) for H in truth)
     assert moved > 20  # the camera really moves
-    transforms, _ = _register_all(drifting)
+    transforms, _ = registered
     errors = [registration_error_px(t.H, truth[t.frame], DRIFT.resolution) for t in transforms]
     assert all(t.ok for t in transforms)
     assert np.median(errors) < 0.2 and max(errors) < 0.5, errors
@@ -55,7 +60,7 @@ def test_far_moves_use_a_keyframe_tied_to_the_reference(drifting: SynthResult) -
     assert np.median(late) < 0.3
 
 
-def test_features_avoid_vehicles_that_move(drifting: SynthResult) -> None:
+def test_features_avoid_vehicles_that_move(drifting: SynthResult, registered: tuple[list, Registrar]) -> None:
     truth = pd.read_parquet(drifting.truth)
     boxes = truth[(truth.frame == 0)][["bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"]].to_numpy()
     assert len(boxes) > 0
@@ -69,7 +74,7 @@ def test_features_avoid_vehicles_that_move(drifting: SynthResult) -> None:
 
     _, ref = next(iter_frames(drifting.video, 0, 1))
     before = on_vehicles(Registrar(ref))
-    _, reg = _register_all(drifting)
+    _, reg = registered
     assert before >= 20
     assert on_vehicles(reg) <= 0.2 * before  # the rest sit at box edges cut by the frame border
     # Boxes known up front (e.g. detections of the reference frame) are left out from the start.
