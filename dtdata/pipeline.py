@@ -235,6 +235,9 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
         timer.add("write", t0)
         manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
+        manifest["calibration"].update(
+            {k: cal_report[k] for k in ("looRmseM", "looMaxM", "roiSpan", "conditionNumber", "warnings")}
+        )
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings)
@@ -342,7 +345,7 @@ def _register(
         limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
         registrar = Registrar(
             ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
-            reference_index=flight.reference_frame,
+            reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
         )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []

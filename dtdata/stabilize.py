@@ -109,6 +109,7 @@ class Registrar:
             pixels (vehicles) where no features are taken.
         limits: Quality limits for a trusted frame.
         reference_index: Frame index of the reference in the video.
+        label: Prefix of log messages, e.g. the flight (``flights[0] (f1)``).
     """
 
     def __init__(
@@ -121,6 +122,7 @@ class Registrar:
         exclude_boxes: np.ndarray | None = None,
         limits: RegistrationLimits | None = None,
         reference_index: int = 0,
+        label: str = "",
     ) -> None:
         h, w = reference.shape[:2]
         self.size = (w, h)
@@ -128,6 +130,7 @@ class Registrar:
         self.ransac_px = ransac_px
         self.max_features = max_features
         self.limits = limits or RegistrationLimits()
+        self._label = f"{label}: " if label else ""
         grey = self._grey(reference)
         self._small_size = grey.shape[::-1]
         self._mask = self._small_mask(mask, exclude_boxes)
@@ -306,12 +309,13 @@ class Registrar:
             return
         self._keyframes.append(_Anchor(frame, grey, pts, h_ref, np.eye(3), self._coverage(pts)))
         self._keyframes = self._keyframes[-4:]
-        log.info("registrar: frame %d became a keyframe (%d features)", frame, len(pts))
+        log.info("%sframe %d became a keyframe (%d features)", self._label, frame, len(pts))
 
     def _failed(self, index: int, inliers: int, err: float, cov: float) -> FrameTransform:
         log.warning(
-            "frame %d: registration degraded (%d inliers, error %.2f px, coverage %.2f); "
+            "%sframe %d: registration degraded (%d inliers, error %.2f px, coverage %.2f); "
             "flagged, keeping the last good transform",
+            self._label,
             index,
             inliers,
             err,
