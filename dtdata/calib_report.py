@@ -289,6 +289,13 @@ def report_text(rep: dict[str, Any]) -> str:
             f"  {name:<10} ({g['pixel'][0]:8.1f}, {g['pixel'][1]:7.1f})   "
             f"({g['world'][0]:9.3f}, {g['world'][1]:9.3f})   {g['residualM']:10.3f}   {lo:>10}"
         )
+    cam = rep.get("camera")
+    if cam:
+        from_gcps = "" if cam["heightFromGcpsM"] is None else f" (GCPs alone: {cam['heightFromGcpsM']:.1f} m)"
+        lines.append(
+            f"  camera: {cam['heightM']:.1f} m above the road{from_gcps}, pitch {cam['pitchDeg']:.1f} deg, "
+            f"focal length {cam['focalPx']:.0f} px"
+        )
     if rep.get("geo"):
         lines.append(
             f"  latitude/longitude GCPs; local origin {rep['geo']['latOrigin']:.7f}, "
@@ -353,6 +360,33 @@ def write_report_png(
     tmp.replace(path)
 
 
+#: The report warns when the GCPs put the camera this much (share) off the recipe's altitude.
+ALTITUDE_TOLERANCE = 0.2
+
+
+def _camera_check(
+    flight: Flight, cal: Calibration, size: tuple[int, int], warnings: list[str], where: str
+) -> dict[str, Any]:
+    """The recovered camera, and a warning when the GCPs contradict the altitude."""
+    from dtdata.ground import camera_from_calibration, camera_height_from_gcps
+
+    cam = camera_from_calibration(cal, size, flight.view, flight.altitude, flight.pitch)
+    implied = camera_height_from_gcps(cal, size) if flight.view == "oblique" else None
+    if implied is not None and flight.altitude and flight.lens is None and flight.pitch is None:
+        if abs(implied - flight.altitude) > ALTITUDE_TOLERANCE * flight.altitude:
+            warnings.append(
+                f"{where}: the GCPs put the camera {implied:.1f} m above the road but altitude is "
+                f"{flight.altitude:g} m; check the altitude (height above the road, not above "
+                "take-off) or the GCPs"
+            )
+    return {
+        "heightM": round(cam.height_m, 3),
+        "pitchDeg": round(cam.pitch_deg, 3),
+        "focalPx": round(float(cam.K[0, 0]), 2),
+        "heightFromGcpsM": None if implied is None else round(implied, 3),
+    }
+
+
 def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration, dict[str, Any]]:
     """Fit a flight's ground calibration and make its report.
 
@@ -383,6 +417,7 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
         {"between": [a, b], "m": m, "residualM": round(r, 4)} for a, b, m, r in flight.gcp_distances
     ] or None
     rep = calibration_report(flight.id, flight.field_path, cal, flight.roi, size, ids, geo, distances)
+    rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
     for w in rep["warnings"]:
         log.warning("%s", w)
     return cal, rep

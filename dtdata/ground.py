@@ -13,8 +13,9 @@ Camera geometry: the GCP homography ``G`` (ground to undistorted pixels)
 equals ``K [r1 r2 t]`` up to scale. With the principal point at the image
 centre (or the recipe's ``camera``) only the focal length is unknown: it
 comes from the recipe's ``camera``, else from the recipe's ``pitch``, else
-(oblique views) from ``r1 . r2 = 0`` and ``|r1| = |r2|``, else (top-down
-views, where those constraints vanish) from the recipe's ``altitude``.
+from the recipe's ``altitude``, else (oblique views) from ``r1 . r2 = 0``
+and ``|r1| = |r2|``. :func:`camera_height_from_gcps` gives that last,
+altitude-free estimate so the report can check the altitude against it.
 
 Example:
     >>> import numpy as np
@@ -42,6 +43,7 @@ __all__ = [
     "VEHICLE_DIMS_M",
     "CameraGeometry",
     "camera_from_calibration",
+    "camera_height_from_gcps",
     "cuboid_boxes",
     "footprint_centres",
 ]
@@ -175,17 +177,39 @@ def camera_from_calibration(
             return geo(brentq(lambda f: geo(f).pitch_deg - target, lo, hi, xtol=1e-6))
         except ValueError:
             pass
-    if view != "top-down":
-        f = _focal_from_orthogonality(G, cx, cy)
-        if f is not None and lo < f < hi:
-            return geo(f)
     if altitude is not None and altitude > 0:
+        # The altitude is steadier than the orthogonality constraints, which
+        # GCP noise shakes by 10 % at 50 degrees and far more near 90.
         try:
             return geo(brentq(lambda f: geo(f).height_m - altitude, lo, hi, xtol=1e-6))
         except ValueError:
             pass
+    if view != "top-down":
+        f = _focal_from_orthogonality(G, cx, cy)
+        if f is not None and lo < f < hi:
+            return geo(f)
     # Last resort: an 83-degree diagonal field of view (a common drone camera).
     return geo(0.5 * math.hypot(w, h) / math.tan(math.radians(83.0) / 2.0))
+
+
+def camera_height_from_gcps(cal: Calibration, size: tuple[int, int]) -> float | None:
+    """Camera height (m) implied by the GCP homography alone (oblique views; None when undetermined).
+
+    Uses the rotation's orthogonality with the principal point at the image
+    centre (or the lens model's); near a straight-down view the constraints
+    vanish and None is returned.
+    """
+    G = np.linalg.inv(cal.H)
+    G = G / G[2, 2]
+    w, h = size
+    if cal.lens is not None:
+        return _pose(G, cal.lens.K).height_m
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    f = _focal_from_orthogonality(G, cx, cy)
+    if f is None or not 0.1 * w < f < 50.0 * w:
+        return None
+    geo = _pose(G, _intrinsics(f, cx, cy))
+    return geo.height_m if geo.pitch_deg < 75.0 else None
 
 
 def cuboid_boxes(

@@ -84,10 +84,8 @@ def test_too_few_gcps_inside_the_roi() -> None:
 
 
 def _video_recipe(tmp_path: Path, gcps: list, **extra) -> Path:
-    return write_recipe(
-        tmp_path,
-        {"dataset": {"name": "t"}, "flights": [{"id": "f1", "video": "v.mp4", "altitude": 50, "view": "oblique", "gcps": gcps, **extra}]},
-    )
+    flight = {"id": "f1", "video": "v.mp4", "altitude": 50, "view": "oblique", "gcps": gcps}
+    return write_recipe(tmp_path, {"dataset": {"name": "t"}, "flights": [{**flight, **extra}]})
 
 
 def test_off_image_gcp_is_refused_with_flight_and_gcp(tmp_path: Path) -> None:
@@ -201,3 +199,17 @@ def test_cli_prints_the_report_and_writes_the_reference_frame(tmp_path: Path) ->
     assert (np.abs(img[20:, 150].astype(int) - 88) < 10).all(axis=1).mean() > 0.95  # the frame itself
     res = CliRunner().invoke(main, ["calibrate", str(recipe), "--flight", "nope"])
     assert res.exit_code == 2 and "no flight 'nope'; expected one of: f1" in res.output
+
+
+def test_an_altitude_the_gcps_contradict_is_reported(tmp_path: Path) -> None:
+    px, world = _scene_points(8, np.random.default_rng(6))
+    gcps = [{"pixel": p.tolist(), "world": w.tolist()} for p, w in zip(px, world, strict=True)]
+    good = load_recipe(_video_recipe(tmp_path, gcps)).flights[0]  # altitude 50, as CAM
+    _, rep = calibrate_flight(good, SIZE)
+    assert rep["camera"]["heightM"] == pytest.approx(50.0, abs=0.01)
+    assert rep["camera"]["heightFromGcpsM"] == pytest.approx(50.0, abs=0.1)
+    assert rep["camera"]["pitchDeg"] == pytest.approx(50.0, abs=0.05)
+    assert not any("altitude" in w for w in rep["warnings"])
+    bad = load_recipe(_video_recipe(tmp_path, gcps, altitude=80)).flights[0]
+    _, rep = calibrate_flight(bad, SIZE)
+    assert any("the GCPs put the camera 50.0 m above the road but altitude is 80 m" in w for w in rep["warnings"])
