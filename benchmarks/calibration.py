@@ -14,6 +14,8 @@ Prints Markdown tables for docs/benchmarks.md ("Calibration and stabilisation"):
   i.e. without detector failures), median, and the bias;
 * gcp: 8 GCPs with 0.3 m of noise: reported leave-one-out RMS against the
   RMS error at 200 held-back check points measured with the same noise;
+* lens: a flight re-rendered through a barrel-distorting lens, built
+  without and with the lens model in the recipe;
 * drift: stabilisation of ../shared/data/drift/od_small.mp4 (DRIFT dataset,
   AIxMobility Lab, CC BY 4.0) with its per-frame quality.
 
@@ -193,6 +195,66 @@ def gcp_noise(spec: SynthSpec, trials: int = 200, noise_m: float = 0.3) -> dict:
     }
 
 
+def lens_run(root: Path, seconds: float, resolution: tuple[int, int]) -> None:
+    """A flight seen through a barrel-distorting lens, built with and without the lens model."""
+    from dtdata.lens import Lens
+    from dtdata.synth.encode import VideoWriter
+    from dtdata.video import iter_frames as frames_of
+
+    spec = SynthSpec(altitude=50, view="oblique", seconds=seconds, resolution=resolution, seed=7, jitter=1.0)
+    src = root / "lens-ideal"
+    if not (src / "recipe.yaml").is_file():
+        render_flight(spec, src)
+    K = json.loads(__import__("pyarrow.parquet", fromlist=["x"]).read_schema(src / "truth.parquet").metadata[b"dtdata.synth.camera"])["K"]
+    K = np.array(K)
+    dist = [-0.12, 0.03, 0.0, 0.0, 0.0]
+    lens = Lens.from_values(K[0, 0], K[1, 1], K[0, 2], K[1, 2], dist)
+    w, h = resolution
+    gu, gv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    ideal = lens.undistort(np.c_[gu.ravel(), gv.ravel()])
+    map_x = ideal[:, 0].reshape(h, w).astype(np.float32)
+    map_y = ideal[:, 1].reshape(h, w).astype(np.float32)
+    out = root / "lens-distorted"
+    out.mkdir(exist_ok=True)
+    video = out / "video.mp4"
+    if not video.is_file():
+        with VideoWriter(video, resolution, spec.fps, 18) as wr:
+            for _, img in frames_of(src / "video.mp4", 0, spec.num_frames):
+                wr.write(cv2.remap(img, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    rec = yaml.safe_load((src / "recipe.yaml").read_text())
+    flight = rec["flights"][0]
+    for g in flight["gcps"]:
+        g["pixel"] = [round(float(x), 3) for x in lens.distort([g["pixel"]])[0]]
+    camera = {"fx": float(K[0, 0]), "fy": float(K[1, 1]), "cx": float(K[0, 2]), "cy": float(K[1, 2]), "distortion": dist}
+    print(f"\n### Lens distortion (k1 = {dist[0]}, k2 = {dist[1]}; 50 m oblique, {resolution[0]}x{resolution[1]}, {seconds:g} s)\n")
+    print("| video | recipe | GCP residual RMS m | leave-one-out RMS m | position median m | position RMSE m | speed error median km/h |")
+    print("|---|---|---|---|---|---|---|")
+    from dtdata.evaluate import evaluate_kinematics
+
+    for name, vid, cam, gcps in (
+        ("ideal", src / "video.mp4", None, yaml.safe_load((src / "recipe.yaml").read_text())["flights"][0]["gcps"]),
+        ("distorted", video, None, flight["gcps"]),
+        ("distorted", video, camera, flight["gcps"]),
+    ):
+        r = {"dataset": {"name": "lens", "output": str(root / f"build-lens-{name}-{cam is not None}")}, "flights": [
+            {"id": "l", "video": str(vid), "truth": str(src / "truth.parquet"), "altitude": 50, "view": "oblique", "gcps": gcps, **({"camera": cam} if cam else {})}]}
+        path = root / f"lens-{name}-{cam is not None}.yaml"
+        path.write_text(yaml.safe_dump(r))
+        folder = dtdata.build(path).recordings[0].folder
+        rep = json.loads((folder / "calibration.json").read_text())
+        tr, _, _ = dtdata.load(folder)
+        gt = pd.read_parquet(src / "truth.parquet")
+        full = gt[gt.visibility >= 0.99]
+        pred = tr[tr.bboxLeft.notna()]
+        m = match_rows(pred, full, 2.0)
+        d = np.linalg.norm(pred.loc[m.pred_index, ["xCenter", "yCenter"]].to_numpy() - full.loc[m.truth_index, ["xCenter", "yCenter"]].to_numpy(), axis=1)
+        ev = evaluate_kinematics(folder)
+        print(
+            f"| {name} | {'camera block' if cam else 'no lens model'} | {rep['rmseM']:.3f} | {rep['looRmseM']:.3f} | "
+            f"{np.median(d):.3f} | {np.sqrt(np.mean(d**2)):.3f} | {ev['speedErrorMedianKmh']:.2f} |"
+        )
+
+
 def drift(frames: int) -> None:
     if not DRIFT.is_file():
         print(f"\n{DRIFT} not found; skipping the real-footage run")
@@ -225,7 +287,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--resolution", default="1920x1080")
-    ap.add_argument("--sections", nargs="*", default=["registration", "anchors", "tracked", "gcp", "drift"])
+    ap.add_argument("--sections", nargs="*", default=["registration", "anchors", "tracked", "gcp", "lens", "drift"])
     ap.add_argument("--drift-frames", type=int, default=167)
     ap.add_argument("--work", type=Path, default=None, help="Folder for renders and builds (default: a temp folder).")
     args = ap.parse_args()
@@ -274,6 +336,8 @@ def main() -> None:
             spec = SynthSpec(altitude=a, view=v, resolution=res, seconds=1.0)
             r = gcp_noise(spec)
             print(f"| {a} m | {v} | {r['reported']:.3f} | {r['true']:.3f} | {r['ratio']:.2f} | {r['within2']:.0%} | {r['plane']:.3f} |")
+    if "lens" in args.sections:
+        lens_run(root, args.seconds, res)
     if "drift" in args.sections:
         drift(args.drift_frames)
     print(json.dumps({"work": str(root)}))
