@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "calibrate_flight",
+    "ransac_inliers",
     "MAX_CONDITION",
     "MIN_ROI_SPAN",
     "calibration_report",
@@ -303,6 +304,9 @@ def report_text(rep: dict[str, Any]) -> str:
         )
     for d in rep.get("distances") or []:
         lines.append(f"  distance {d['between'][0]}-{d['between'][1]}: {d['m']:.3f} m, residual {d['residualM']:+.3f} m")
+    for r in rep.get("rejected") or []:
+        name = str(r["id"]) if r["id"] is not None else f"[{r['index']}]"
+        lines.append(f"  left out by RANSAC: {name}, {r['residualM']:.3f} m off the fit")
     for w in rep["warnings"]:
         lines.append(f"  warning: {w}")
     return "\n".join(lines)
@@ -364,6 +368,17 @@ def write_report_png(
 ALTITUDE_TOLERANCE = 0.2
 
 
+def ransac_inliers(
+    pixels: np.ndarray, world: np.ndarray, lens: Lens | None, threshold_m: float
+) -> np.ndarray:
+    """GCPs that agree with the RANSAC homography within ``threshold_m`` (boolean mask)."""
+    px = np.asarray(pixels, float) if lens is None else lens.undistort(pixels)
+    _, mask = cv2.findHomography(px, np.asarray(world, float), cv2.RANSAC, threshold_m, maxIters=5000, confidence=0.999)
+    if mask is None:
+        return np.ones(len(px), bool)
+    return mask.ravel().astype(bool)
+
+
 def _camera_check(
     flight: Flight, cal: Calibration, size: tuple[int, int], warnings: list[str], where: str
 ) -> dict[str, Any]:
@@ -406,8 +421,26 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
     world = np.array([g.world for g in flight.gcps], float).reshape(-1, 2)
     ids = [g.id for g in flight.gcps]
     check_gcps_in_frame(pixels, size, where, ids)
+    rejected: list[dict[str, Any]] = []
     try:
-        cal = fit_homography(pixels, world, flight.lens)
+        if flight.gcp_fit == "ransac" and len(pixels) >= 6:
+            keep = ransac_inliers(pixels, world, flight.lens, flight.gcp_ransac_m)
+            if keep.sum() < 4:
+                raise CalibrationError(
+                    f"gcps: only {int(keep.sum())} GCPs agree within {flight.gcp_ransac_m:g} m; "
+                    "expected at least 4 (check the GCPs or raise calibration.ransac_threshold_m)"
+                )
+            cal = fit_homography(pixels[keep], world[keep], flight.lens)
+            off = cal.to_ground(pixels) - world
+            for i in np.flatnonzero(~keep):
+                rejected.append(
+                    {"index": int(i), "id": ids[i], "pixel": pixels[i].tolist(), "world": world[i].tolist(),
+                     "residualM": round(float(np.linalg.norm(off[i])), 4)}  # fmt: skip
+                )
+            pixels, world = pixels[keep], world[keep]
+            ids = [g for g, k in zip(ids, keep, strict=True) if k]
+        else:
+            cal = fit_homography(pixels, world, flight.lens)
     except CalibrationError as exc:
         raise CalibrationError(f"{where}.{exc}") from None
     geo = None
@@ -418,6 +451,12 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
     ] or None
     rep = calibration_report(flight.id, flight.field_path, cal, flight.roi, size, ids, geo, distances)
     rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
+    rep["rejected"] = rejected
+    for r in rejected:
+        name = f"gcps[{r['index']}]" + ("" if r["id"] is None else f" (id {r['id']})")
+        rep["warnings"].append(
+            f"{where}: RANSAC left out {name}: {r['residualM']:.2f} m off the fit of the others"
+        )
     for w in rep["warnings"]:
         log.warning("%s", w)
     return cal, rep

@@ -160,6 +160,8 @@ class Flight:
     gcp_distances: tuple[tuple[str, str, float, float], ...] = ()
     lens: Lens | None = None
     pitch: float | None = None
+    gcp_fit: str = "least-squares"
+    gcp_ransac_m: float = 1.0
 
     @property
     def field_path(self) -> str:
@@ -456,6 +458,8 @@ def _flight_from(
         gcp_distances=distances,
         lens=lens,
         pitch=None if d.get("pitch") is None else float(d["pitch"]),
+        gcp_fit=d.get("calibration", {}).get("fit", "least-squares"),
+        gcp_ransac_m=float(d.get("calibration", {}).get("ransac_threshold_m", 1.0)),
     )
 
 

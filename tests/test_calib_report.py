@@ -213,3 +213,17 @@ def test_an_altitude_the_gcps_contradict_is_reported(tmp_path: Path) -> None:
     bad = load_recipe(_video_recipe(tmp_path, gcps, altitude=80)).flights[0]
     _, rep = calibrate_flight(bad, SIZE)
     assert any("the GCPs put the camera 50.0 m above the road but altitude is 80 m" in w for w in rep["warnings"])
+
+
+def test_ransac_leaves_a_blunder_out_and_names_it(tmp_path: Path) -> None:
+    px, world = _scene_points(9, np.random.default_rng(7))
+    world[2] += (4.0, -2.0)
+    gcps = [{"id": f"p{i}", "pixel": p.tolist(), "world": w.tolist()} for i, (p, w) in enumerate(zip(px, world, strict=True))]
+    plain = load_recipe(_video_recipe(tmp_path, gcps)).flights[0]
+    _, rep = calibrate_flight(plain, SIZE)
+    assert rep["numGcps"] == 9 and rep["rmseM"] > 1.0
+    robust = load_recipe(_video_recipe(tmp_path, gcps, calibration={"fit": "ransac", "ransac_threshold_m": 0.5})).flights[0]
+    cal, rep = calibrate_flight(robust, SIZE)
+    assert rep["numGcps"] == 8 and rep["rmseM"] < 1e-6
+    assert [r["id"] for r in rep["rejected"]] == ["p2"] and rep["rejected"][0]["residualM"] > 4.0
+    assert any("RANSAC left out gcps[2] (id p2)" in w for w in rep["warnings"])
