@@ -348,15 +348,22 @@ def write_report_png(
             cv2.arrowedLine(img, c, tuple(int(round(x)) for x in tip), (0, 255, 0), thick, tipLength=0.25)
         name = str(g["id"]) if g["id"] is not None else str(g["index"])
         lo = "" if g["looErrorM"] is None else f" loo {g['looErrorM']:.2f} m"
-        cv2.putText(img, f"{name}: {metres:.2f} m{lo}", (c[0] + int(8 * k), c[1] - int(8 * k)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
+        text = f"{name}: {metres:.2f} m{lo}"
+        (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, thick)
+        # Keep the label inside the picture (below the title bar).
+        tx = int(min(max(c[0] + 8 * k, 0), w - tw - 2))
+        ty = int(min(max(c[1] - 8 * k, 30 * k + th + 2), h - 4))
+        cv2.putText(img, text, (tx, ty), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, (255, 255, 255), thick, cv2.LINE_AA)
     loo = "n/a" if rep["looRmseM"] is None else f"{rep['looRmseM']:.2f} m"
     title = (
         f"{rep['flight']}: {rep['numGcps']} GCPs, RMS {rep['rmseM']:.2f} m, leave-one-out {loo}, "
         f"ROI spanned {rep['roiSpan']:.0%}; arrows: 1 m = {int(100 * k)} px"
     )
+    scale = 0.55 * k
+    while scale > 0.3 and cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] > w - 16 * k:
+        scale *= 0.9
     cv2.rectangle(img, (0, 0), (w, int(30 * k)), (0, 0, 0), -1)
-    cv2.putText(img, title, (int(8 * k), int(21 * k)), cv2.FONT_HERSHEY_SIMPLEX, 0.55 * k, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
+    cv2.putText(img, title, (int(8 * k), int(21 * k)), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
     path = Path(path)
     tmp = path.with_name(f".{path.name}.partial.png")
     if not cv2.imwrite(str(tmp), img):
