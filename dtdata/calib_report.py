@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "calibrate_flight",
+    "ransac_inliers",
     "MAX_CONDITION",
     "MIN_ROI_SPAN",
     "calibration_report",
@@ -289,6 +290,13 @@ def report_text(rep: dict[str, Any]) -> str:
             f"  {name:<10} ({g['pixel'][0]:8.1f}, {g['pixel'][1]:7.1f})   "
             f"({g['world'][0]:9.3f}, {g['world'][1]:9.3f})   {g['residualM']:10.3f}   {lo:>10}"
         )
+    cam = rep.get("camera")
+    if cam:
+        from_gcps = "" if cam["heightFromGcpsM"] is None else f" (GCPs alone: {cam['heightFromGcpsM']:.1f} m)"
+        lines.append(
+            f"  camera: {cam['heightM']:.1f} m above the road{from_gcps}, pitch {cam['pitchDeg']:.1f} deg, "
+            f"focal length {cam['focalPx']:.0f} px"
+        )
     if rep.get("geo"):
         lines.append(
             f"  latitude/longitude GCPs; local origin {rep['geo']['latOrigin']:.7f}, "
@@ -296,6 +304,9 @@ def report_text(rep: dict[str, Any]) -> str:
         )
     for d in rep.get("distances") or []:
         lines.append(f"  distance {d['between'][0]}-{d['between'][1]}: {d['m']:.3f} m, residual {d['residualM']:+.3f} m")
+    for r in rep.get("rejected") or []:
+        name = str(r["id"]) if r["id"] is not None else f"[{r['index']}]"
+        lines.append(f"  left out by RANSAC: {name}, {r['residualM']:.3f} m off the fit")
     for w in rep["warnings"]:
         lines.append(f"  warning: {w}")
     return "\n".join(lines)
@@ -337,20 +348,65 @@ def write_report_png(
             cv2.arrowedLine(img, c, tuple(int(round(x)) for x in tip), (0, 255, 0), thick, tipLength=0.25)
         name = str(g["id"]) if g["id"] is not None else str(g["index"])
         lo = "" if g["looErrorM"] is None else f" loo {g['looErrorM']:.2f} m"
-        cv2.putText(img, f"{name}: {metres:.2f} m{lo}", (c[0] + int(8 * k), c[1] - int(8 * k)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
+        text = f"{name}: {metres:.2f} m{lo}"
+        (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, thick)
+        # Keep the label inside the picture (below the title bar).
+        tx = int(min(max(c[0] + 8 * k, 0), w - tw - 2))
+        ty = int(min(max(c[1] - 8 * k, 30 * k + th + 2), h - 4))
+        cv2.putText(img, text, (tx, ty), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * k, (255, 255, 255), thick, cv2.LINE_AA)
     loo = "n/a" if rep["looRmseM"] is None else f"{rep['looRmseM']:.2f} m"
     title = (
         f"{rep['flight']}: {rep['numGcps']} GCPs, RMS {rep['rmseM']:.2f} m, leave-one-out {loo}, "
         f"ROI spanned {rep['roiSpan']:.0%}; arrows: 1 m = {int(100 * k)} px"
     )
+    scale = 0.55 * k
+    while scale > 0.3 and cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] > w - 16 * k:
+        scale *= 0.9
     cv2.rectangle(img, (0, 0), (w, int(30 * k)), (0, 0, 0), -1)
-    cv2.putText(img, title, (int(8 * k), int(21 * k)), cv2.FONT_HERSHEY_SIMPLEX, 0.55 * k, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
+    cv2.putText(img, title, (int(8 * k), int(21 * k)), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thick, cv2.LINE_AA)  # fmt: skip
     path = Path(path)
     tmp = path.with_name(f".{path.name}.partial.png")
     if not cv2.imwrite(str(tmp), img):
         raise CalibrationError(f"{path}: cannot write the calibration picture")
     tmp.replace(path)
+
+
+#: The report warns when the GCPs put the camera this much (share) off the recipe's altitude.
+ALTITUDE_TOLERANCE = 0.2
+
+
+def ransac_inliers(
+    pixels: np.ndarray, world: np.ndarray, lens: Lens | None, threshold_m: float
+) -> np.ndarray:
+    """GCPs that agree with the RANSAC homography within ``threshold_m`` (boolean mask)."""
+    px = np.asarray(pixels, float) if lens is None else lens.undistort(pixels)
+    _, mask = cv2.findHomography(px, np.asarray(world, float), cv2.RANSAC, threshold_m, maxIters=5000, confidence=0.999)
+    if mask is None:
+        return np.ones(len(px), bool)
+    return mask.ravel().astype(bool)
+
+
+def _camera_check(
+    flight: Flight, cal: Calibration, size: tuple[int, int], warnings: list[str], where: str
+) -> dict[str, Any]:
+    """The recovered camera, and a warning when the GCPs contradict the altitude."""
+    from dtdata.ground import camera_from_calibration, camera_height_from_gcps
+
+    cam = camera_from_calibration(cal, size, flight.view, flight.altitude, flight.pitch)
+    implied = camera_height_from_gcps(cal, size) if flight.view == "oblique" else None
+    if implied is not None and flight.altitude and flight.lens is None and flight.pitch is None:
+        if abs(implied - flight.altitude) > ALTITUDE_TOLERANCE * flight.altitude:
+            warnings.append(
+                f"{where}: the GCPs put the camera {implied:.1f} m above the road but altitude is "
+                f"{flight.altitude:g} m; check the altitude (height above the road, not above "
+                "take-off) or the GCPs"
+            )
+    return {
+        "heightM": round(cam.height_m, 3),
+        "pitchDeg": round(cam.pitch_deg, 3),
+        "focalPx": round(float(cam.K[0, 0]), 2),
+        "heightFromGcpsM": None if implied is None else round(implied, 3),
+    }
 
 
 def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration, dict[str, Any]]:
@@ -372,8 +428,26 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
     world = np.array([g.world for g in flight.gcps], float).reshape(-1, 2)
     ids = [g.id for g in flight.gcps]
     check_gcps_in_frame(pixels, size, where, ids)
+    rejected: list[dict[str, Any]] = []
     try:
-        cal = fit_homography(pixels, world, flight.lens)
+        if flight.gcp_fit == "ransac" and len(pixels) >= 6:
+            keep = ransac_inliers(pixels, world, flight.lens, flight.gcp_ransac_m)
+            if keep.sum() < 4:
+                raise CalibrationError(
+                    f"gcps: only {int(keep.sum())} GCPs agree within {flight.gcp_ransac_m:g} m; "
+                    "expected at least 4 (check the GCPs or raise calibration.ransac_threshold_m)"
+                )
+            cal = fit_homography(pixels[keep], world[keep], flight.lens)
+            off = cal.to_ground(pixels) - world
+            for i in np.flatnonzero(~keep):
+                rejected.append(
+                    {"index": int(i), "id": ids[i], "pixel": pixels[i].tolist(), "world": world[i].tolist(),
+                     "residualM": round(float(np.linalg.norm(off[i])), 4)}  # fmt: skip
+                )
+            pixels, world = pixels[keep], world[keep]
+            ids = [g for g, k in zip(ids, keep, strict=True) if k]
+        else:
+            cal = fit_homography(pixels, world, flight.lens)
     except CalibrationError as exc:
         raise CalibrationError(f"{where}.{exc}") from None
     geo = None
@@ -383,6 +457,13 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
         {"between": [a, b], "m": m, "residualM": round(r, 4)} for a, b, m, r in flight.gcp_distances
     ] or None
     rep = calibration_report(flight.id, flight.field_path, cal, flight.roi, size, ids, geo, distances)
+    rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
+    rep["rejected"] = rejected
+    for r in rejected:
+        name = f"gcps[{r['index']}]" + ("" if r["id"] is None else f" (id {r['id']})")
+        rep["warnings"].append(
+            f"{where}: RANSAC left out {name}: {r['residualM']:.2f} m off the fit of the others"
+        )
     for w in rep["warnings"]:
         log.warning("%s", w)
     return cal, rep

@@ -46,6 +46,7 @@ from dtdata.calibrate import (
 from dtdata.detect.motion import MotionDetector, median_background
 from dtdata.errors import InputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
+from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
     HYSTERESIS_SECONDS,
@@ -59,6 +60,7 @@ from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
+from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.validation import validate_recording
 from dtdata.video import VideoInfo, iter_frames, probe
 
@@ -296,13 +298,17 @@ def _build_flight(
         stage_cache.store(folder.cache, flight.id, "tracking", stage_key, (transforms, tracked))
 
     t0 = time.perf_counter()
-    inputs = _kinematics(flight, tracked, cal, info, first, transforms)
+    camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
+    inputs = _kinematics(flight, tracked, cal, info, first, transforms, camera)
     timer.add("kinematics", t0)
 
     t0 = time.perf_counter()
     num_frames = len(transforms)
     tracks = _add_geo(tracks_table(inputs, info.fps), flight)
+    tracks = _add_position_std(tracks, cal, transforms)
     meta = tracks_meta_table(inputs, info.fps)
+    if len(meta):
+        meta["meanPositionStd"] = meta["trackId"].map(tracks.groupby("trackId")["positionStd"].mean())
     timer.add("tables", t0)
     t0 = time.perf_counter()
     tracks, meta, lane_map = _interactions(flight, cal, inputs, tracks, meta, info.fps)
@@ -325,6 +331,9 @@ def _build_flight(
         manifest["flightKey"] = key
         manifest["stageKeys"] = {"tracking": stage_key}
         manifest["reusedStages"] = list(reused)
+        manifest["calibration"].update(
+            {k: cal_report[k] for k in ("looRmseM", "looMaxM", "roiSpan", "conditionNumber", "warnings")}
+        )
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings, reused=reused)
@@ -444,6 +453,21 @@ def _imported_tracks(rows: Any, transforms: list[FrameTransform], first: int, sp
     return TrackedBoxes(frames[order], ids[order], boxes_ref[order], boxes_frame[order], rows.scores[sel][order])
 
 
+def _add_position_std(tracks: pd.DataFrame, cal: Calibration, transforms: list[FrameTransform]) -> pd.DataFrame:
+    """positionStd of every row: calibration and registration uncertainty (see dtdata.uncertainty)."""
+    if not len(tracks):
+        return tracks
+    px = tracks[["uRef", "vRef"]].to_numpy()
+    cal_std = calibration_std(cal, homography_covariance(cal), px)
+    frames = tracks["frame"].to_numpy()
+    err = np.array([t.error_px for t in transforms])[frames]
+    inl = np.array([t.inliers for t in transforms])[frames]
+    g0, gx, gy = (cal.to_ground(px + d) for d in ((0, 0), (1, 0), (0, 1)))
+    m_per_px = (np.linalg.norm(gx - g0, axis=1) + np.linalg.norm(gy - g0, axis=1)) / 2
+    reg_std = registration_std_px(err, inl) * m_per_px
+    return tracks.assign(positionStd=np.sqrt(cal_std**2 + reg_std**2))
+
+
 def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
     """The flight's video; a synthetic flight is rendered (once) into the cache."""
     if flight.synthetic is None:
@@ -513,7 +537,7 @@ def _register(
         limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
         registrar = Registrar(
             ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
-            reference_index=flight.reference_frame,
+            reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
         )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
@@ -778,6 +802,7 @@ def _kinematics(
     info: VideoInfo,
     first: int,
     transforms: list[FrameTransform],
+    camera: CameraGeometry | None = None,
 ) -> list[TrackInput]:
     """Per track: ground anchor -> smoothed kinematics, size estimate, final id.
 
@@ -790,7 +815,6 @@ def _kinematics(
     cut = _cut_by_border(tracked.boxes_frame, info)
     whole = ~cut
     degraded_frames = np.array([not t.ok for t in transforms])
-    H_inv = np.linalg.inv(cal.H)
     nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
     out: list[TrackInput] = []
     ids = np.unique(tracked.track_id)
@@ -802,16 +826,7 @@ def _kinematics(
         if sel.sum() < tr.min_track_frames:
             continue
         frames = tracked.frame[sel] - first
-        boxes_ref = tracked.boxes_ref[sel]
-        anchors = box_anchor(boxes_ref, flight.settings.anchor, flight.view)
-        if flight.view == "top-down":
-            # Roofs sit farther from the nadir than footprints: undo the parallax
-            # with the height typical of the vehicle's class.
-            length, width = _size_on_ground(boxes_ref, cal, None)
-            height = CLASS_HEIGHT_M[classify_size(length, width)]
-            boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
-            anchors = box_anchor(boxes_ref, "center", flight.view)
-        ground = cal.to_ground(anchors)
+        ground, boxes_ref, fitted = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
         kin = smooth_track(frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
         n = len(kin.frames)
         pos = frames - kin.frames[0]
@@ -824,9 +839,12 @@ def _kinematics(
         inside = (span_frames >= kin.frames[0]) & (span_frames <= kin.frames[-1])
         at_border = np.zeros(n, bool)
         at_border[span_frames[inside] - kin.frames[0]] = True
-        anchor_ref = cv2.perspectiveTransform(np.stack([kin.x, kin.y], 1).reshape(-1, 1, 2), H_inv).reshape(-1, 2)
+        anchor_ref = cal.to_image(np.stack([kin.x, kin.y], 1))
         along, across = _box_sizes(boxes_ref, cal, kin.heading[pos])
-        length, width = float(max(np.median(along), np.median(across))), float(min(np.median(along), np.median(across)))
+        if fitted is not None:
+            length, width = fitted
+        else:
+            length, width = float(max(np.median(along), np.median(across))), float(min(np.median(along), np.median(across)))
         degraded = degraded_frames[kin.frames]
         switch, unstable = _track_suspicions(
             ground, np.stack([kin.x[pos], kin.y[pos]], 1), along, across, classify_size(length, width)
@@ -839,6 +857,57 @@ def _kinematics(
         )
         next_id += 1
     return out
+
+
+def _resolved_anchor(flight: Flight) -> str:
+    """The anchor rule of a flight: ``auto`` is ``footprint`` (the most accurate in either view)."""
+    anchor = flight.settings.anchor
+    return "footprint" if anchor == "auto" else anchor
+
+
+def _ground_points(
+    flight: Flight,
+    boxes_ref: np.ndarray,
+    frames: np.ndarray,
+    cal: Calibration,
+    camera: CameraGeometry | None,
+    nadir: np.ndarray,
+    fps: float,
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
+    """Ground positions of one track's boxes by the flight's anchor rule.
+
+    Returns the ground points (N, 2), the boxes to measure the size from
+    (footprints of the cuboid parallax for a top-down ``center``), and the fitted (length,
+    width) for ``footprint`` (None otherwise).
+    """
+    anchor = _resolved_anchor(flight)
+    if anchor == "footprint" and camera is not None:
+        sm = flight.settings.smoothing
+        corners = np.stack([boxes_ref[:, [0, 1]], boxes_ref[:, [2, 1]], boxes_ref[:, [2, 3]], boxes_ref[:, [0, 3]]], 1)
+        u = cal.undistort(corners.reshape(-1, 2)).reshape(-1, 4, 2)
+        boxes_u = np.c_[u[..., 0].min(1), u[..., 1].min(1), u[..., 0].max(1), u[..., 1].max(1)]
+        start = cal.to_ground(box_anchor(boxes_ref, "center", flight.view))
+        # Heading from a first smoothing of the box centres (a rough track is enough).
+        kin0 = smooth_track(frames, start, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
+        heading = kin0.heading[frames - kin0.frames[0]]
+        prior = np.tile(VEHICLE_DIMS_M["unknown"], (len(frames), 1))
+        # First measure the size with a loose prior, then fit with the class's.
+        xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
+        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+        prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
+        xy, dims = footprint_centres(camera, boxes_u, heading, prior, xy)
+        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+        return xy, boxes_ref, (length, width)
+    plain = "center" if anchor == "footprint" else anchor
+    anchors = box_anchor(boxes_ref, plain, flight.view)
+    if flight.view == "top-down" and plain == "center":
+        # Roofs sit farther from the nadir than footprints: undo the parallax
+        # with the height typical of the vehicle's class.
+        length, width = _size_on_ground(boxes_ref, cal, None)
+        height = CLASS_HEIGHT_M[classify_size(length, width)]
+        boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
+        anchors = box_anchor(boxes_ref, "center", flight.view)
+    return cal.to_ground(anchors), boxes_ref, None
 
 
 def _size_on_ground(
@@ -977,7 +1046,7 @@ def _recording_meta(
             "latOrigin": None if flight.geo is None else flight.geo.lat0,
             "lonOrigin": None if flight.geo is None else flight.geo.lon0,
             "numLanes": None,
-            "medianPositionStd": None,
+            "medianPositionStd": _median_or_none(tracks["positionStd"].tolist()) if len(tracks) else None,
             "numDegradedFrames": int(sum(not t.ok for t in transforms)),
             "videoStart": first / info.fps,
             "dtdataVersion": __version__,

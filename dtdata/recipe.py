@@ -232,6 +232,8 @@ class Flight:
     tracks: TrackImport | None = None
     frame_size: tuple[int, int] | None = None
     fps: float | None = None
+    gcp_fit: str = "least-squares"
+    gcp_ransac_m: float = 1.0
 
     @property
     def field_path(self) -> str:
@@ -549,6 +551,8 @@ def _flight_from(
         tracks=tracks,
         frame_size=(int(d["frame_size"][0]), int(d["frame_size"][1])) if "frame_size" in d else None,
         fps=float(d["fps"]) if "fps" in d else None,
+        gcp_fit=d.get("calibration", {}).get("fit", "least-squares"),
+        gcp_ransac_m=float(d.get("calibration", {}).get("ransac_threshold_m", 1.0)),
     )
 
 
