@@ -141,7 +141,9 @@ def evaluate_kinematics(
     hit_counts = matched_truth.groupby("trackId").size().reindex(counted.index, fill_value=0)
     found = int((hit_counts >= 0.5 * counted).sum())
     # Error statistics over tracks long enough to judge.
-    long_ids = pred_in.groupby("trackId").size()
+    # A track's length is its span of whole boxes (rows cut by the border are not measurements).
+    measured = pred_in[~pred_in["atBorder"].astype(bool)] if "atBorder" in pred_in else pred_in
+    long_ids = measured.groupby("trackId").size()
     long_ids = set(long_ids.index[long_ids >= min_track_seconds * float(rec["frameRate"])])
     keep = matched_pred["trackId"].isin(long_ids).to_numpy()
     m_long = m[keep]

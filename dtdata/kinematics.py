@@ -82,6 +82,7 @@ def smooth_track(
     position_noise_m: float = 0.15,
     jerk_std: float = 0.1,
     window: int = 5,
+    outlier_m: float = 0.0,
 ) -> Kinematics:
     """Smooth one track's ground positions into positions, velocities, accelerations.
 
@@ -94,6 +95,13 @@ def smooth_track(
         jerk_std: Standard deviation of the white-noise jerk in m/s³ (rts):
             larger follows manoeuvres faster, smaller smooths more.
         window: Moving-average window in frames (moving-average).
+        outlier_m: When positive, measurements farther than this from the
+            smoothed path (and than 5 robust standard deviations of the
+            track's residuals) are left out and the track smoothed again,
+            up to twice; those rows count as interpolated. A box cut by an
+            unseen border, two vehicles merged into one blob, or a fragment
+            would otherwise bend the whole track: with a smooth motion model
+            one such position shifts the speed for a second or more.
 
     Returns:
         Kinematics on every frame from ``frames[0]`` to ``frames[-1]``.
@@ -104,15 +112,30 @@ def smooth_track(
         raise ValueError("smooth_track: expected as many positions as frames, at least one")
     if np.any(np.diff(frames) <= 0):
         raise ValueError("smooth_track: frames must be strictly increasing")
-    full = np.arange(frames[0], frames[-1] + 1)
-    have = np.zeros(len(full), dtype=bool)
-    have[frames - frames[0]] = True
-    if method == "rts":
-        states = _rts(full, frames, xy, 1.0 / fps, position_noise_m, jerk_std)
-    elif method == "moving-average":
-        states = _moving_average(full, frames, xy, 1.0 / fps, window)
-    else:
+    if method not in ("rts", "moving-average"):
         raise ValueError(f"smoothing method: expected 'rts' or 'moving-average', got {method!r}")
+    full = np.arange(frames[0], frames[-1] + 1)
+    keep = np.ones(len(frames), dtype=bool)
+    for _ in range(3):
+        f, p = frames[keep], xy[keep]
+        if method == "rts":
+            states = _rts(full, f, p, 1.0 / fps, position_noise_m, jerk_std)
+        else:
+            states = _moving_average(full, f, p, 1.0 / fps, window)
+        if outlier_m <= 0 or len(frames) < 10:
+            break
+        x, _, _, y, _, _ = states
+        idx = frames - frames[0]
+        resid = np.hypot(xy[:, 0] - x[idx], xy[:, 1] - y[idx])
+        mad = float(np.median(np.abs(resid[keep] - np.median(resid[keep]))))
+        limit = max(outlier_m, 5 * 1.4826 * mad)
+        new_keep = resid <= limit
+        # Never drop the track's majority, and stop when nothing changes.
+        if new_keep.sum() < 0.5 * len(frames) or np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    have = np.zeros(len(full), dtype=bool)
+    have[frames[keep] - frames[0]] = True
     x, vx, ax, y, vy, ay = states
     return Kinematics(full, x, y, vx, vy, ax, ay, ~have)
 

@@ -75,6 +75,8 @@ Progress = Callable[[str, str, int, int], None]
 # A measured position this far (m) from the smoothed path suggests an identity switch.
 _ID_SWITCH_RESIDUAL_M = 2.0
 _BORDER_MARGIN_PX = 8
+# Consecutive whole boxes that mark a vehicle as fully in view (see _settled).
+_SETTLED_RUN = 5
 
 _CLASS_COUNTS = {
     "car": "numCars",
@@ -822,12 +824,14 @@ def _kinematics(
     by_first = sorted(ids, key=lambda i: (tracked.frame[tracked.track_id == i].min(), i))
     next_id = 1
     for tid in by_first:
-        sel = (tracked.track_id == tid) & whole
+        sel = _settled(tracked.track_id == tid, whole)
         if sel.sum() < tr.min_track_frames:
             continue
         frames = tracked.frame[sel] - first
         ground, boxes_ref, fitted = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
-        kin = smooth_track(frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
+        kin = smooth_track(
+            frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m
+        )
         n = len(kin.frames)
         pos = frames - kin.frames[0]
         boxes = np.full((n, 4), np.nan)
@@ -908,6 +912,30 @@ def _ground_points(
         boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
         anchors = box_anchor(boxes_ref, "center", flight.view)
     return cal.to_ground(anchors), boxes_ref, None
+
+
+def _settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:
+    """The whole boxes of one track from its entry to its exit, as a row mask.
+
+    A vehicle entering the view is cut by the border for several frames; a
+    detector's box can then miss the border by a few pixels in one frame and
+    look whole although half the vehicle is outside. The track's measured
+    span therefore starts at the first whole box followed by ``run - 1``
+    more whole boxes, and ends at the last one preceded by as many; whole
+    boxes between cut ones at either end are left out.
+    """
+    idx = np.flatnonzero(mine)
+    ok = whole[idx]
+    if len(idx) == 0 or not ok.any():
+        return mine & whole
+    streak = np.convolve(ok.astype(int), np.ones(run, int), mode="valid") == run
+    if not streak.any():
+        return mine & whole
+    start = int(np.argmax(streak))
+    end = len(ok) - int(np.argmax(streak[::-1])) - 1 + run - 1
+    sel = np.zeros_like(mine)
+    sel[idx[start : end + 1][ok[start : end + 1]]] = True
+    return sel
 
 
 def _size_on_ground(

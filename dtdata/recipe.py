@@ -119,6 +119,7 @@ class SmoothingSettings:
     position_noise_m: float = 0.15
     jerk_std: float = 0.1
     window: int = 5
+    outlier_m: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -149,7 +149,10 @@ def test_tables_use_nulls_not_sentinels(built: Path) -> None:
     t = pq.read_table(built / "f1" / "tracks.parquet")
     interp = t.column("interpolated").to_numpy()
     left = t.column("bboxLeft")
-    assert left.null_count == int(interp.sum())
+    # Rows without a box are interpolated; interpolated rows may keep a box
+    # (a detection set aside as an outlier), never the other way round.
+    no_box = left.is_null().to_numpy(zero_copy_only=False)
+    assert not (no_box & ~interp).any()
     df = pd.read_parquet(built / "f1" / "tracksMeta.parquet")
     assert (df["numDetections"] <= df["numFrames"]).all()
 
