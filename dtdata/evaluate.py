@@ -188,6 +188,7 @@ def evaluate_kinematics(
         "speedRmseKmh": float(np.sqrt(np.mean(speed_err**2))) if len(speed_err) else float("nan"),
         "accelerationRmse": float(np.sqrt(np.mean(acc_err**2))) if len(acc_err) else float("nan"),
         "headingErrorMedianDeg": q(head_err, 50),
+        "matchedRows": int(len(matched_pred)),
         "laneIdAccuracy": lane_acc,
         "precedingIdAccuracy": prec_acc,
     }

@@ -645,35 +645,25 @@ def iter_detections(
     their transform and given to the flight's detector.
     """
     detector = _make_detector(flight, info, background, roi_mask, cal)
-    size = (info.width, info.height)
     if flight.settings.detector.name == "file":
         # Imported boxes: no decoding; frame boxes are mapped into the reference frame.
         for k, t in enumerate(transforms):
             dets = detector.detect(None, first + k)
             yield first + k, _dets_to_reference(dets, t)
         return
-    for i, img in iter_frames(video, first, first + len(transforms)):
-        t = transforms[i - first]
-        yield i, detector.detect(_warp(img, t, size), i, _valid_mask(t, size))
+    for i, dets, _ in _detect_frames(detector, video, info, transforms, first):
+        yield i, dets
 
 
-def _detections_with_images(
-    flight: Flight,
-    video: Path,
-    info: VideoInfo,
-    transforms: list[FrameTransform],
-    background: np.ndarray,
-    roi_mask: np.ndarray | None,
-    first: int,
-    cal: Calibration | None,
-) -> Iterator[tuple[Detections, np.ndarray]]:
-    """Detections of every frame with the frame itself, warped into the reference frame."""
-    detector = _make_detector(flight, info, background, roi_mask, cal)
+def _detect_frames(
+    detector: Any, video: Path, info: VideoInfo, transforms: list[FrameTransform], first: int
+) -> Iterator[tuple[int, Detections, np.ndarray]]:
+    """Decode each frame, warp it into the reference frame, detect: ``(index, detections, warped frame)``."""
     size = (info.width, info.height)
     for i, img in iter_frames(video, first, first + len(transforms)):
         t = transforms[i - first]
         ref = _warp(img, t, size)
-        yield detector.detect(ref, i, _valid_mask(t, size)), ref
+        yield i, detector.detect(ref, i, _valid_mask(t, size)), ref
 
 
 def _cached_detections(
@@ -750,7 +740,8 @@ def _detect_and_track(
     rows: list[tuple[int, int, np.ndarray, float]] = []
     total = len(transforms)
     if flight.settings.tracker.name == "deepsort" and flight.settings.detector.name != "file":
-        pairs = _detections_with_images(flight, video, info, transforms, background, roi_mask, first, cal)
+        detector = _make_detector(flight, info, background, roi_mask, cal)
+        pairs = ((dets, ref) for _, dets, ref in _detect_frames(detector, video, info, transforms, first))
     else:
         pairs = (
             (dets, None)

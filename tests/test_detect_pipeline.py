@@ -165,3 +165,20 @@ def test_tracks_without_video_need_frame_size_and_fps(still_flight: Path) -> Non
 
     with pytest.raises(RecipeError, match=r"flights\[0\]\.fps: required for a flight of imported tracks"):
         load_recipe(_tracks_only_recipe(still_flight, drop="fps"))
+
+
+def test_imported_ground_truth_tracks_keep_every_identity(still_flight: Path) -> None:
+    # The flight's own MOTChallenge ground truth, imported as its tracks and
+    # built: every identity survives calibration, kinematics and the tables
+    # (no switch, every row on its true vehicle). Rows of a vehicle before it
+    # is settled in view and after it starts to leave (boxes within 8 px of
+    # the border) are not measurements and are left out, so recall is < 1.
+    from dtdata.track.evaluation import evaluate_tracks
+    from dtdata.track.readers import read_tracks
+
+    rec = dtdata.build(_tracks_only_recipe(still_flight)).recordings[0]
+    gt = read_tracks(still_flight / "gt.txt", "gt")
+    pred = read_tracks(rec.folder, "pred")
+    m = evaluate_tracks(gt, pred, space="image", min_visibility=0.99)
+    assert m["num_switches"] == 0 and m["idp"] == pytest.approx(1.0) and m["precision"] == pytest.approx(1.0), m
+    assert m["recall"] > 0.85, m
