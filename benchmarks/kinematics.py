@@ -71,7 +71,7 @@ def main() -> None:
                     }
                 )
             )
-            res = dtdata.build(recipe, jobs=1)
+            res = dtdata.build(recipe, jobs=1, force=True)
             m = evaluate_kinematics(res.recordings[0].folder, min_track_seconds=2.0)
             print(
                 f"| {fid} | {method} | {m['matchedRows']} | {m['speedRmseKmh']:.2f} | {m['accelerationRmse']:.2f} | "

@@ -74,7 +74,11 @@ Progress = Callable[[str, str, int, int], None]
 # Boxes within this many pixels of the frame edge count as cut by it.
 # A measured position this far (m) from the smoothed path suggests an identity switch.
 _ID_SWITCH_RESIDUAL_M = 2.0
+# A box this close to the frame border (px, at least; or 1.2 % of the frame's
+# longer side) is taken as cut: detectors lose a few pixels at the border
+# (warping, masks), so a leaving vehicle's box stops short of the edge.
 _BORDER_MARGIN_PX = 8
+_BORDER_MARGIN_FRACTION = 0.012
 # Consecutive whole boxes that mark a vehicle as fully in view (see _settled).
 _SETTLED_RUN = 5
 
@@ -784,7 +788,7 @@ def _box_to_frame(box: np.ndarray, H: np.ndarray) -> np.ndarray:
 def _cut_by_border(boxes_frame: np.ndarray, info: VideoInfo) -> np.ndarray:
     """True for boxes that touch the frame border: the vehicle is only partly in view."""
     b = boxes_frame
-    m = _BORDER_MARGIN_PX
+    m = max(_BORDER_MARGIN_PX, _BORDER_MARGIN_FRACTION * max(info.width, info.height))
     return (b[:, 0] <= m) | (b[:, 1] <= m) | (b[:, 2] >= info.width - m) | (b[:, 3] >= info.height - m)
 
 

@@ -171,7 +171,7 @@ def test_imported_ground_truth_tracks_keep_every_identity(still_flight: Path) ->
     # The flight's own MOTChallenge ground truth, imported as its tracks and
     # built: every identity survives calibration, kinematics and the tables
     # (no switch, every row on its true vehicle). Rows of a vehicle before it
-    # is settled in view and after it starts to leave (boxes within 8 px of
+    # is settled in view and after it starts to leave (boxes near
     # the border) are not measurements and are left out, so recall is < 1.
     from dtdata.track.evaluation import evaluate_tracks
     from dtdata.track.readers import read_tracks
