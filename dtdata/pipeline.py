@@ -377,6 +377,7 @@ def _make_detector(
         shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
         hold_frames=int(round(d.hold_seconds * info.fps)),
         low_threshold=d.low_threshold,
+        colour_cut=flight.view == "top-down",
     )
 
 

@@ -131,6 +131,9 @@ class MotionDetector:
             foreground where it is connected to a pixel above ``threshold``
             (hysteresis), so vehicles of nearly the road's colour stay whole;
             ``None`` uses ``threshold`` alone.
+        colour_cut: Split a too-long blob with no thin place at the sharpest
+            change of colour (vehicles touching nose to tail). Right for
+            top-down views; off for oblique ones, where roof and sides differ.
     """
 
     def __init__(
@@ -152,6 +155,7 @@ class MotionDetector:
         hold_frames: int = 900,
         hold_ncc: float = 0.8,
         low_threshold: float | None = 12.0,
+        colour_cut: bool = True,
     ) -> None:
         self.background = background.astype(np.float32)
         self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
@@ -176,6 +180,8 @@ class MotionDetector:
         self.hold_frames = int(hold_frames)
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
+        self._frame: np.ndarray | None = None
+        self.colour_cut = colour_cut
         self.gain = np.ones(3, np.float32)
 
     # -- foreground ---------------------------------------------------------------
@@ -229,7 +235,7 @@ class MotionDetector:
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)
                     tex = sb[yh, xh]
-                    kept = (tex > 4.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
@@ -282,6 +288,7 @@ class MotionDetector:
         """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
+        comp: list[int] = []
         for k in range(1, n):
             area = stats[k, cv2.CC_STAT_AREA]
             if area < self.min_area_px or area > self.max_area_px:
@@ -290,18 +297,21 @@ class MotionDetector:
             w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
             ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
             pts = np.stack([xs + x, ys + y], axis=1)
-            out.extend(self._split(pts) if self.to_ground is not None else [pts])
+            parts = self._split(pts) if self.to_ground is not None else [pts]
+            out.extend(parts)
+            comp.extend([k] * len(parts))
         if self.to_ground is not None and diff is not None and len(out) > 1:
-            out = self._merge_fragments(out, diff)
+            out = self._merge_fragments(out, comp, diff)
         return out
 
-    def _merge_fragments(self, blobs: list[np.ndarray], diff: np.ndarray) -> list[np.ndarray]:
+    def _merge_fragments(self, blobs: list[np.ndarray], comp: list[int], diff: np.ndarray) -> list[np.ndarray]:
         """Join pieces of one vehicle whose roof is close to the road's colour.
 
         Two blobs are joined when they lie within 1 m of each other, their
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does not).
+        Parts that were split from one blob are not joined again.
         """
         boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
         parent = list(range(len(blobs)))
@@ -319,7 +329,7 @@ class MotionDetector:
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
-                if j <= i or find(i) == find(int(j)):
+                if j <= i or comp[i] == comp[j] or find(i) == find(int(j)):
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
@@ -341,7 +351,7 @@ class MotionDetector:
         First at thin bridges (the blob falls apart when eroded by about a
         metre), then at the thinnest place of its profile across or along.
         """
-        (cx, cy), (rw, rh), ang = cv2.minAreaRect(pts.astype(np.float32))
+        (cx, cy), (rw, rh), _ = cv2.minAreaRect(pts.astype(np.float32))
         mpp = self._metres_per_px(cx, cy)
         length_m, width_m = max(rw, rh) * mpp, min(rw, rh) * mpp
         if len(pts) * mpp * mpp < self.min_area_m2:
@@ -352,14 +362,15 @@ class MotionDetector:
             return [pts]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) < 2:
-            axis_deg = ang if rw >= rh else ang + 90.0
-            t = np.radians(axis_deg)
-            along = np.array([np.cos(t), np.sin(t)])
-            across = np.array([-np.sin(t), np.cos(t)])
+            # The blob's long axis: the principal direction of its pixels.
+            evals, evecs = np.linalg.eigh(np.cov(pts.T.astype(np.float64)))
+            along = evecs[:, int(np.argmax(evals))]
+            across = np.array([-along[1], along[0]])
             if too_wide:
+                # No colour cut across: a vehicle's side and roof differ in colour in oblique views.
                 parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
             if len(parts) < 2 and too_long:
-                parts = _cut(pts, along, 2.5 / mpp)
+                parts = _cut(pts, along, 2.5 / mpp, self._frame if self.colour_cut else None)
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
@@ -383,6 +394,7 @@ class MotionDetector:
         """
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
+        self._frame = frame_ref
         boxes, obbs, scores, labels = [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
@@ -520,11 +532,15 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     return [pts[who == c] for c in cores]
 
 
-def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.ndarray]:
+def _cut(
+    pts: np.ndarray, direction: np.ndarray, min_part_px: float, frame: np.ndarray | None = None
+) -> list[np.ndarray]:
     """Cut a blob across ``direction`` at the thinnest place of its profile.
 
-    The cut is only made where the profile dips below 60 % of the thinner of
-    the two parts' peaks and both parts are at least ``min_part_px`` long.
+    The cut is made where the profile dips below 60 % of the thinner of the
+    two parts' peaks and both parts are at least ``min_part_px`` long; where
+    there is no such dip (vehicles touching in the picture), at the sharpest
+    change of mean colour along ``direction`` if it exceeds 25 grey levels.
     """
     s = pts @ direction
     lo = s.min()
@@ -538,7 +554,18 @@ def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.
         return [pts]
     i = a + int(np.argmin(prof[a:b]))
     peak = min(prof[:i].max(), prof[i + 1 :].max())
-    if prof[i] > 0.6 * peak:
+    if prof[i] <= 0.6 * peak:
+        return [pts[bins < i], pts[bins >= i]]
+    if frame is None:
+        return [pts]
+    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
+    counts = np.maximum(np.bincount(bins, minlength=len(prof)), 1)[:, None]
+    mean = np.stack([np.bincount(bins, colours[:, c], minlength=len(prof)) for c in range(3)], 1) / counts
+    # Compare the colour two bins before and after each place (edges are blurred).
+    jump = np.zeros(len(prof))
+    jump[2:-2] = np.abs(mean[4:] - mean[:-4]).max(axis=1)
+    i = a + int(np.argmax(jump[a:b]))
+    if jump[i] < 25.0:
         return [pts]
     return [pts[bins < i], pts[bins >= i]]
 
@@ -555,7 +582,11 @@ def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 
 def _ncc(a: np.ndarray, b: np.ndarray) -> float:
-    a = a.astype(np.float32) - a.mean()
-    b = b.astype(np.float32) - b.mean()
+    """Normalised cross-correlation; for two flat patches, 1 when their levels agree."""
+    a = a.astype(np.float32)
+    b = b.astype(np.float32)
+    if a.std() < 2.0 and b.std() < 2.0:
+        return 1.0 if abs(float(a.mean()) - float(b.mean())) < 10.0 else 0.0
+    a, b = a - a.mean(), b - b.mean()
     d = float(np.sqrt((a * a).sum() * (b * b).sum()))
     return float((a * b).sum() / d) if d > 1e-6 else 0.0

@@ -1,0 +1,118 @@
+"""The built-in detector on small made-up frames: light, shadows, merged blobs,
+stopped vehicles, ROI, oriented boxes and classes."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from dtdata.detect.motion import MotionDetector, classify_metric_size
+
+H, W = 240, 320
+MPP = 0.1  # metres per pixel of the made-up ground mapping
+
+
+def road(seed: int = 0) -> np.ndarray:
+    """Textured grey asphalt."""
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.normal(0, 30, (H, W)).astype(np.float32), (0, 0), 1.2)
+    grey = np.clip(110 + tex, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+
+
+def to_ground(px: np.ndarray) -> np.ndarray:
+    return np.asarray(px, np.float64) * MPP
+
+
+def car(img: np.ndarray, x: int, y: int, length: int = 45, width: int = 18, colour=(40, 40, 200)) -> np.ndarray:
+    out = img.copy()
+    out[y : y + width, x : x + length] = colour
+    return out
+
+
+def test_finds_a_car_after_the_light_changes() -> None:
+    bg = road()
+    det = MotionDetector(bg, to_ground=to_ground, update_seconds=0)
+    frame = car(np.clip(bg.astype(np.float32) * 1.3, 0, 255).astype(np.uint8), 100, 100)
+    d = det.detect(frame, 0)
+    assert len(d) == 1
+    np.testing.assert_allclose(d.boxes[0], [100, 100, 145, 118], atol=1)
+    assert det.gain == pytest.approx(np.full(3, 1.3), abs=0.03)
+
+
+def test_shadows_are_not_vehicles() -> None:
+    bg = road(1)
+    frame = bg.copy()
+    frame[20:60, 200:260] = (bg[20:60, 200:260] * 0.6).astype(np.uint8)  # a shadow keeps the texture
+    frame = car(frame, 40, 150, colour=(70, 70, 70))  # a dark-grey car: flat, no texture
+    with_shadow = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(with_shadow) == 1 and with_shadow.boxes[0][0] == pytest.approx(40, abs=1)
+    without = MotionDetector(bg, to_ground=to_ground, update_seconds=0, shadow_ratio=None).detect(frame, 0)
+    assert len(without) == 2
+
+
+def test_side_by_side_vehicles_are_split_by_their_metric_size() -> None:
+    bg = road(2)
+    # 0.6 m apart, joined by a small bright patch between them (a mirror, a marking).
+    frame = car(car(bg, 100, 100, colour=(40, 40, 200)), 100, 124, colour=(200, 60, 40))
+    frame[118:124, 120:124] = (40, 40, 200)
+    merged = MotionDetector(bg, update_seconds=0).detect(frame, 0)
+    assert len(merged) == 1
+    split = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(split) == 2
+    assert sorted(round(b[1]) for b in split.boxes) == pytest.approx([100, 124], abs=3)
+    assert list(split.labels) == ["car", "car"]
+
+
+def test_a_queue_nose_to_tail_is_split_along() -> None:
+    bg = road(3)
+    frame = car(car(bg, 60, 100, colour=(40, 40, 200)), 105, 100, colour=(200, 60, 40))  # 9 m long, 1.8 m wide
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(d) == 2 and sorted(round(b[0]) for b in d.boxes) == pytest.approx([60, 105], abs=2)
+
+
+def test_a_stopped_car_absorbed_by_the_background_is_held_until_it_leaves() -> None:
+    bg = road(4)
+    det = MotionDetector(bg, to_ground=to_ground, update_seconds=0)
+    parked = car(bg, 120, 80)
+    for i in range(3):  # it has come to rest: the same box in consecutive frames
+        assert len(det.detect(parked, i)) == 1
+    # The background now holds the car (as a median over a long stop would).
+    det._bg_u8 = parked.copy()
+    held = det.detect(parked, 3)
+    assert len(held) == 1 and held.boxes[0][0] == pytest.approx(120, abs=1)
+    # It drives off (and the background is road again): the held car is dropped.
+    det._bg_u8 = bg.copy()
+    assert len(det.detect(bg, 4)) == 0
+
+
+def test_roi_mask_limits_the_search() -> None:
+    bg = road(5)
+    roi = np.zeros((H, W), np.uint8)
+    roi[:, : W // 2] = 255
+    frame = car(car(bg, 20, 100), 220, 100)
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0, roi_mask=roi).detect(frame, 0)
+    assert len(d) == 1 and d.boxes[0][0] == pytest.approx(20, abs=1)
+
+
+def test_oriented_box_follows_the_vehicle() -> None:
+    bg = road(6)
+    frame = bg.copy()
+    pts = cv2.boxPoints(((160, 120), (50, 20), 30.0)).astype(np.int32)
+    cv2.fillConvexPoly(frame, pts, (30, 200, 200))
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(d) == 1
+    cx, cy, length, width, angle = d.oriented[0]
+    assert (cx, cy) == pytest.approx((160, 120), abs=1.5)
+    assert length == pytest.approx(50, abs=3) and width == pytest.approx(20, abs=3)
+    assert angle == pytest.approx(30, abs=3)
+
+
+def test_classes_from_metric_size() -> None:
+    assert classify_metric_size(2.1, 0.8) == "motorcycle"
+    assert classify_metric_size(4.5, 1.8) == "car"
+    assert classify_metric_size(5.8, 2.0) == "van"
+    assert classify_metric_size(12.0, 2.5) == "bus"
+    assert classify_metric_size(15.0, 2.5) == "truck"
+    assert classify_metric_size(float("nan"), 2.0) == "unknown"
