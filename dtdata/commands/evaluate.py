@@ -58,7 +58,11 @@ def evaluate_detections(
     class_agnostic: bool,
     json_out: Path | None,
 ) -> None:
-    """Precision, recall, AP@0.5 and AP@0.5:0.95 per class of PREDICTIONS against --truth."""
+    """Precision, recall and AP of PREDICTIONS against --truth, per class.
+
+    Prints precision and recall at --iou, AP@0.5 and AP@0.5:0.95 (COCO,
+    101 recall points) for every class and over all.
+    """
     from dtdata.detect.metrics import evaluate_detections as run
     from dtdata.detect.metrics import frames_from_rows
     from dtdata.errors import UsageError
