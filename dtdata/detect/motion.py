@@ -311,7 +311,8 @@ class MotionDetector:
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does not).
-        Parts that were split from one blob are not joined again.
+        With ``colour_cut``, parts that were split from one blob are not
+        joined again.
         """
         boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
         parent = list(range(len(blobs)))
@@ -329,7 +330,7 @@ class MotionDetector:
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
-                if j <= i or comp[i] == comp[j] or find(i) == find(int(j)):
+                if j <= i or find(i) == find(int(j)) or (self.colour_cut and comp[i] == comp[j]):
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
