@@ -37,7 +37,7 @@ import pyarrow.parquet as pq
 
 from dtdata import __version__, registry, schema
 from dtdata.calibrate import CLASS_HEIGHT_M, Calibration, box_anchor, fit_homography, parallax_scale
-from dtdata.detect.motion import MotionDetector, median_background
+from dtdata.detect.motion import MotionDetector, median_background, modal_background
 from dtdata.errors import CalibrationError, InputError, RecipeError, SchemaError
 from dtdata.kinematics import smooth_track
 from dtdata.output import BuildFolder, write_json_atomic
@@ -177,7 +177,9 @@ def _build_flight(recipe: Recipe, flight: Flight, folder: BuildFolder, progress:
     if imported is not None:
         tracked = _imported_tracks(imported, transforms, first, flight.tracks.space)
     else:
-        background = median_background(samples)
+        background = (
+            median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
+        )
         del samples
         timer.add("background", t0)
         t0 = time.perf_counter()

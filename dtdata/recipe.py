@@ -59,6 +59,7 @@ class DetectorSettings:
     max_area_fraction: float = 0.05
     morph_kernel_px: int = 3
     low_threshold: float = 12.0
+    background: str = "mode"
     min_area_m2: float = 1.0
     max_vehicle_width_m: float = 3.0
     max_car_length_m: float = 6.5

@@ -39,12 +39,14 @@ import numpy as np
 
 from dtdata.types import Detections
 
-__all__ = ["MotionDetector", "median_background", "classify_metric_size"]
+__all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
+# Extra margin dropped inside the covered part of a warped frame.
+_EDGE_KERNEL = np.ones((15, 15), np.uint8)
 # The background is updated on every n-th frame (with n times the rate).
 _UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
@@ -61,6 +63,39 @@ def median_background(frames: Sequence[np.ndarray]) -> np.ndarray:
     out = np.empty(stack.shape[1:], dtype=np.uint8)
     for r in range(0, stack.shape[1], _STRIP_ROWS):
         out[r : r + _STRIP_ROWS] = np.median(stack[:, r : r + _STRIP_ROWS], axis=0).astype(np.uint8)
+    return out
+
+
+def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.ndarray:
+    """Per-pixel most frequent colour of frames (uint8 BGR), strip by strip.
+
+    The grey level of each sample is binned (``bin_width`` levels); the bin
+    with the most samples, counted with its two neighbours, wins, and the
+    background is the mean colour of the samples in those three bins. Unlike
+    the median this holds the road even where vehicles cover a pixel for
+    more than half the samples, as long as they are different vehicles
+    (queues that move up); only one vehicle standing still longer than the
+    road shows there wins.
+    """
+    if not frames:
+        raise ValueError("modal_background: expected at least one frame")
+    h, w = frames[0].shape[:2]
+    nb = 256 // bin_width
+    out = np.empty((h, w, 3), np.uint8)
+    for r in range(0, h, _STRIP_ROWS):
+        strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
+        grey = strip @ np.array([0.114, 0.587, 0.299], np.float32)
+        b = np.minimum((grey / bin_width).astype(np.int32), nb - 1)  # (N, rows, w)
+        counts = np.zeros((nb + 2, *b.shape[1:]), np.int32)
+        for k in range(len(frames)):
+            onehot = b[k] + 1
+            counts.reshape(nb + 2, -1)[onehot.ravel(), np.arange(onehot.size)] += 1
+        window = counts[:-2] + counts[1:-1] + counts[2:]  # (nb, rows, w), centred on bin i
+        best = window.argmax(axis=0)  # (rows, w)
+        near = np.abs(b - best[None]) <= 1  # (N, rows, w)
+        num = (strip * near[..., None]).sum(axis=0)
+        den = np.maximum(near.sum(axis=0), 1)[..., None]
+        out[r : r + _STRIP_ROWS] = np.clip(num / den + 0.5, 0, 255).astype(np.uint8)
     return out
 
 
@@ -131,9 +166,10 @@ class MotionDetector:
             foreground where it is connected to a pixel above ``threshold``
             (hysteresis), so vehicles of nearly the road's colour stay whole;
             ``None`` uses ``threshold`` alone.
-        colour_cut: Split a too-long blob with no thin place at the sharpest
-            change of colour (vehicles touching nose to tail). Right for
-            top-down views; off for oblique ones, where roof and sides differ.
+        colour_cut: Split a too-long or too-wide blob with no thin place at
+            the sharpest change of colour (vehicles touching nose to tail or
+            side by side). Right for top-down views; off for oblique ones,
+            where a vehicle's roof and sides differ in colour.
     """
 
     def __init__(
@@ -367,11 +403,14 @@ class MotionDetector:
             evals, evecs = np.linalg.eigh(np.cov(pts.T.astype(np.float64)))
             along = evecs[:, int(np.argmax(evals))]
             across = np.array([-along[1], along[0]])
+            colour = self._frame if self.colour_cut else None
             if too_wide:
-                # No colour cut across: a vehicle's side and roof differ in colour in oblique views.
-                parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
+                # A colour cut across only for clearly two vehicles wide: a truck's
+                # side, seen off-nadir, widens it and differs from its roof.
+                wide = width_m > self.max_vehicle_width_m + 1.0
+                parts = _cut(pts, across, 1.5 / mpp, colour if wide else None)
             if len(parts) < 2 and too_long:
-                parts = _cut(pts, along, 2.5 / mpp, self._frame if self.colour_cut else None)
+                parts = _cut(pts, along, 2.5 / mpp, colour)
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
@@ -393,6 +432,9 @@ class MotionDetector:
             metric size; ``unknown`` without ``to_ground``) and scores in
             [0, 1] from contrast and fill.
         """
+        if valid is not None:
+            # Near the edge of what a warped frame covers the background is unreliable.
+            valid = cv2.erode(valid, _EDGE_KERNEL)
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref
