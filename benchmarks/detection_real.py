@@ -3,7 +3,7 @@
 Reads ../shared/data/drift/od_small.mp4 (DRIFT dataset, AIxMobility Lab,
 CC BY 4.0): 167 frames, 3840x2160, a hovering drone over a signalised
 intersection. Frames are registered to frame 0 and the background is the
-median of 41 frames across the clip, as in `dtdata build`. The clip has
+mode of 41 frames across the clip, as in `dtdata build`. The clip has
 no GCPs, so no metric scale: blobs are filtered in pixels only.
 
     python benchmarks/detection_real.py --frames 0,40,80,120,160
@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 
 from dtdata import pipeline
-from dtdata.detect.motion import MotionDetector, median_background
+from dtdata.detect.motion import MotionDetector, modal_background
 from dtdata.recipe import DetectorSettings, Flight, Settings
 from dtdata.video import iter_frames, probe
 
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     t0 = time.perf_counter()
     transforms, samples = pipeline._register(flight, args.video, info, 0, info.num_frames, lambda *a: None)
-    background = median_background(samples)
+    background = modal_background(samples)
     del samples
     print(f"registration + background: {time.perf_counter() - t0:.1f} s for {len(transforms)} frames")
     wanted = {int(x) for x in args.frames.split(",") if x}
