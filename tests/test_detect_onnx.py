@@ -168,3 +168,38 @@ def test_missing_onnxruntime_says_how_to_install(tmp_path: Path, monkeypatch: py
 def test_nms_keeps_best_first() -> None:
     b = np.array([[0, 0, 10, 10], [0, 0, 10, 11], [20, 20, 30, 30.0]])
     assert nms(b, np.array([0.5, 0.9, 0.4]), np.zeros(3, int), 0.5).tolist() == [1, 2]
+
+
+def test_recipe_errors_name_the_field(tmp_path: Path) -> None:
+    import yaml
+
+    from dtdata.recipe import load_recipe
+    from tests.conftest import square_gcps
+
+    recipe = {
+        "dataset": {"name": "t", "output": "out"},
+        "flights": [
+            {"id": "f1", "video": "clip.mp4", "altitude": 50, "view": "top-down", "gcps": square_gcps(), "detector": {"name": "onnx"}}
+        ],
+    }
+    path = tmp_path / "r.yaml"
+    path.write_text(yaml.safe_dump(recipe))
+    with pytest.raises(RecipeError, match=r"flights\[0\]\.detector\.model: required for the onnx detector"):
+        load_recipe(path)
+    make_model(tmp_path / "m.onnx", head_of([]))
+    recipe["flights"][0]["detector"] = {"name": "onnx", "model": "m.onnx", "class_map": {"lorry": "truck"}}
+    path.write_text(yaml.safe_dump(recipe))
+    flight = load_recipe(path).flights[0]
+    assert flight.settings.detector.model == str(tmp_path / "m.onnx")
+    from dtdata import pipeline
+
+    with pytest.raises(RecipeError, match=r"flights\[0\]\.detector\.class_map\.lorry: the model has no class"):
+        pipeline._make_detector(flight, None, None, None, None)  # type: ignore[arg-type]
+
+
+def test_import_dtdata_does_not_load_onnxruntime() -> None:
+    import subprocess
+
+    code = "import sys, dtdata, dtdata.pipeline, dtdata.detect.onnx; print('onnxruntime' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -14,7 +14,7 @@ import dtdata
 from dtdata import pipeline
 from dtdata.calibrate import fit_homography
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
-from dtdata.detect.motion import median_background
+from dtdata.detect.motion import modal_background
 from dtdata.errors import InputError
 from dtdata.evaluate import evaluate_kinematics
 from dtdata.recipe import load_recipe
@@ -58,7 +58,7 @@ def _detect(folder: Path) -> list[FrameBoxes]:
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     transforms, samples = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
-    bg = median_background(samples)
+    bg = modal_background(samples)
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     out = []
@@ -80,7 +80,7 @@ def test_stopped_vehicles_are_still_found(detections: list) -> None:
     m = evaluate_detections(moving, class_aware=False)["all"]
     assert s.num_gt > 30, "the red light should hold a queue"
     assert s.recall >= 0.9, s
-    # Measured 0.89 / 0.95 here; a road-grey van in the queue is the main miss.
+    # Measured recall 0.90, precision 0.98 here; a road-grey van in the queue is the main miss.
     assert m.recall >= 0.85 and m.precision >= 0.9, m
 
 
