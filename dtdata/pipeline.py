@@ -337,14 +337,9 @@ def _warp(img: np.ndarray, t: FrameTransform, size: tuple[int, int]) -> np.ndarr
 def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     if np.allclose(t.H, np.eye(3)):
         return None
-    # The frame's outline mapped into the reference frame, filled (much cheaper
-    # than warping a full frame), less a 2 px margin.
-    w, h = size
-    corners = np.array([[2, 2], [w - 3, 2], [w - 3, h - 3], [2, h - 3]], np.float64).reshape(-1, 1, 2)
-    poly = cv2.perspectiveTransform(corners, t.H).reshape(-1, 2)
-    m = np.zeros((h, w), np.uint8)
-    cv2.fillConvexPoly(m, np.round(poly).astype(np.int32), 255)
-    return m
+    ones = np.full((size[1], size[0]), 255, np.uint8)
+    m = cv2.warpPerspective(ones, t.H, size, flags=cv2.INTER_NEAREST, borderValue=0)
+    return cv2.erode(m, np.ones((5, 5), np.uint8))
 
 
 def _make_detector(
