@@ -43,7 +43,7 @@ from dtdata.calibrate import (
     box_anchor,
     top_down_footprint,
 )
-from dtdata.detect.motion import MotionDetector, median_background
+from dtdata.detect.motion import MotionDetector, median_background, modal_background
 from dtdata.errors import InputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
@@ -371,7 +371,9 @@ def _track_flight(
     if imported is not None:
         tracked = _imported_tracks(imported, transforms, first, flight.tracks.space)
     else:
-        background = median_background(samples)
+        background = (
+            median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
+        )
         del samples
         timer.add("background", t0)
         t0 = time.perf_counter()
@@ -630,6 +632,7 @@ def _make_detector(
         shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
         hold_frames=int(round(d.hold_seconds * info.fps)),
         low_threshold=d.low_threshold,
+        colour_cut=flight.view == "top-down",
     )
 
 

@@ -118,10 +118,10 @@ def evaluate_detections(
     class_agnostic: bool,
     json_out: Path | None,
 ) -> None:
-    """Detection precision, recall and AP per class against --truth.
+    """Precision, recall and AP of PREDICTIONS against --truth, per class.
 
-    Reports precision and recall at --iou, AP@0.5 and AP@0.5:0.95 for each
-    class of PREDICTIONS.
+    Prints precision and recall at --iou, AP@0.5 and AP@0.5:0.95 (COCO,
+    101 recall points) for every class and over all.
     """
     from dtdata.detect.metrics import evaluate_detections as run
     from dtdata.detect.metrics import frames_from_rows

@@ -39,12 +39,14 @@ import numpy as np
 
 from dtdata.types import Detections
 
-__all__ = ["MotionDetector", "median_background", "classify_metric_size"]
+__all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
+# Extra margin dropped inside the covered part of a warped frame.
+_EDGE_KERNEL = np.ones((15, 15), np.uint8)
 # The background is updated on every n-th frame (with n times the rate).
 _UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
@@ -61,6 +63,39 @@ def median_background(frames: Sequence[np.ndarray]) -> np.ndarray:
     out = np.empty(stack.shape[1:], dtype=np.uint8)
     for r in range(0, stack.shape[1], _STRIP_ROWS):
         out[r : r + _STRIP_ROWS] = np.median(stack[:, r : r + _STRIP_ROWS], axis=0).astype(np.uint8)
+    return out
+
+
+def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.ndarray:
+    """Per-pixel most frequent colour of frames (uint8 BGR), strip by strip.
+
+    The grey level of each sample is binned (``bin_width`` levels); the bin
+    with the most samples, counted with its two neighbours, wins, and the
+    background is the mean colour of the samples in those three bins. Unlike
+    the median this holds the road even where vehicles cover a pixel for
+    more than half the samples, as long as they are different vehicles
+    (queues that move up); only one vehicle standing still longer than the
+    road shows there wins.
+    """
+    if not frames:
+        raise ValueError("modal_background: expected at least one frame")
+    h, w = frames[0].shape[:2]
+    nb = 256 // bin_width
+    out = np.empty((h, w, 3), np.uint8)
+    for r in range(0, h, _STRIP_ROWS):
+        strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
+        grey = strip @ np.array([0.114, 0.587, 0.299], np.float32)
+        b = np.minimum((grey / bin_width).astype(np.int32), nb - 1)  # (N, rows, w)
+        counts = np.zeros((nb + 2, *b.shape[1:]), np.int32)
+        for k in range(len(frames)):
+            onehot = b[k] + 1
+            counts.reshape(nb + 2, -1)[onehot.ravel(), np.arange(onehot.size)] += 1
+        window = counts[:-2] + counts[1:-1] + counts[2:]  # (nb, rows, w), centred on bin i
+        best = window.argmax(axis=0)  # (rows, w)
+        near = np.abs(b - best[None]) <= 1  # (N, rows, w)
+        num = (strip * near[..., None]).sum(axis=0)
+        den = np.maximum(near.sum(axis=0), 1)[..., None]
+        out[r : r + _STRIP_ROWS] = np.clip(num / den + 0.5, 0, 255).astype(np.uint8)
     return out
 
 
@@ -131,6 +166,10 @@ class MotionDetector:
             foreground where it is connected to a pixel above ``threshold``
             (hysteresis), so vehicles of nearly the road's colour stay whole;
             ``None`` uses ``threshold`` alone.
+        colour_cut: Split a too-long or too-wide blob with no thin place at
+            the sharpest change of colour (vehicles touching nose to tail or
+            side by side). Right for top-down views; off for oblique ones,
+            where a vehicle's roof and sides differ in colour.
     """
 
     def __init__(
@@ -152,6 +191,7 @@ class MotionDetector:
         hold_frames: int = 900,
         hold_ncc: float = 0.8,
         low_threshold: float | None = 12.0,
+        colour_cut: bool = True,
     ) -> None:
         self.background = background.astype(np.float32)
         self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
@@ -176,6 +216,8 @@ class MotionDetector:
         self.hold_frames = int(hold_frames)
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
+        self._frame: np.ndarray | None = None
+        self.colour_cut = colour_cut
         self.gain = np.ones(3, np.float32)
 
     # -- foreground ---------------------------------------------------------------
@@ -229,7 +271,7 @@ class MotionDetector:
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)
                     tex = sb[yh, xh]
-                    kept = (tex > 4.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
@@ -282,6 +324,7 @@ class MotionDetector:
         """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
+        comp: list[int] = []
         for k in range(1, n):
             area = stats[k, cv2.CC_STAT_AREA]
             if area < self.min_area_px or area > self.max_area_px:
@@ -290,18 +333,22 @@ class MotionDetector:
             w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
             ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
             pts = np.stack([xs + x, ys + y], axis=1)
-            out.extend(self._split(pts) if self.to_ground is not None else [pts])
+            parts = self._split(pts) if self.to_ground is not None else [pts]
+            out.extend(parts)
+            comp.extend([k] * len(parts))
         if self.to_ground is not None and diff is not None and len(out) > 1:
-            out = self._merge_fragments(out, diff)
+            out = self._merge_fragments(out, comp, diff)
         return out
 
-    def _merge_fragments(self, blobs: list[np.ndarray], diff: np.ndarray) -> list[np.ndarray]:
+    def _merge_fragments(self, blobs: list[np.ndarray], comp: list[int], diff: np.ndarray) -> list[np.ndarray]:
         """Join pieces of one vehicle whose roof is close to the road's colour.
 
         Two blobs are joined when they lie within 1 m of each other, their
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does not).
+        With ``colour_cut``, parts that were split from one blob are not
+        joined again.
         """
         boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
         parent = list(range(len(blobs)))
@@ -319,7 +366,7 @@ class MotionDetector:
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
-                if j <= i or find(i) == find(int(j)):
+                if j <= i or find(i) == find(int(j)) or (self.colour_cut and comp[i] == comp[j]):
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
@@ -341,7 +388,7 @@ class MotionDetector:
         First at thin bridges (the blob falls apart when eroded by about a
         metre), then at the thinnest place of its profile across or along.
         """
-        (cx, cy), (rw, rh), ang = cv2.minAreaRect(pts.astype(np.float32))
+        (cx, cy), (rw, rh), _ = cv2.minAreaRect(pts.astype(np.float32))
         mpp = self._metres_per_px(cx, cy)
         length_m, width_m = max(rw, rh) * mpp, min(rw, rh) * mpp
         if len(pts) * mpp * mpp < self.min_area_m2:
@@ -352,14 +399,18 @@ class MotionDetector:
             return [pts]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) < 2:
-            axis_deg = ang if rw >= rh else ang + 90.0
-            t = np.radians(axis_deg)
-            along = np.array([np.cos(t), np.sin(t)])
-            across = np.array([-np.sin(t), np.cos(t)])
+            # The blob's long axis: the principal direction of its pixels.
+            evals, evecs = np.linalg.eigh(np.cov(pts.T.astype(np.float64)))
+            along = evecs[:, int(np.argmax(evals))]
+            across = np.array([-along[1], along[0]])
+            colour = self._frame if self.colour_cut else None
             if too_wide:
-                parts = _cut(pts, across, self.max_vehicle_width_m / mpp * 0.4)
+                # A colour cut across only for clearly two vehicles wide: a truck's
+                # side, seen off-nadir, widens it and differs from its roof.
+                wide = width_m > self.max_vehicle_width_m + 1.0
+                parts = _cut(pts, across, 1.5 / mpp, colour if wide else None)
             if len(parts) < 2 and too_long:
-                parts = _cut(pts, along, 2.5 / mpp)
+                parts = _cut(pts, along, 2.5 / mpp, colour)
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
@@ -381,8 +432,12 @@ class MotionDetector:
             metric size; ``unknown`` without ``to_ground``) and scores in
             [0, 1] from contrast and fill.
         """
+        if valid is not None:
+            # Near the edge of what a warped frame covers the background is unreliable.
+            valid = cv2.erode(valid, _EDGE_KERNEL)
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
+        self._frame = frame_ref
         boxes, obbs, scores, labels = [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
@@ -520,11 +575,15 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     return [pts[who == c] for c in cores]
 
 
-def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.ndarray]:
+def _cut(
+    pts: np.ndarray, direction: np.ndarray, min_part_px: float, frame: np.ndarray | None = None
+) -> list[np.ndarray]:
     """Cut a blob across ``direction`` at the thinnest place of its profile.
 
-    The cut is only made where the profile dips below 60 % of the thinner of
-    the two parts' peaks and both parts are at least ``min_part_px`` long.
+    The cut is made where the profile dips below 60 % of the thinner of the
+    two parts' peaks and both parts are at least ``min_part_px`` long; where
+    there is no such dip (vehicles touching in the picture), at the sharpest
+    change of mean colour along ``direction`` if it exceeds 25 grey levels.
     """
     s = pts @ direction
     lo = s.min()
@@ -538,7 +597,18 @@ def _cut(pts: np.ndarray, direction: np.ndarray, min_part_px: float) -> list[np.
         return [pts]
     i = a + int(np.argmin(prof[a:b]))
     peak = min(prof[:i].max(), prof[i + 1 :].max())
-    if prof[i] > 0.6 * peak:
+    if prof[i] <= 0.6 * peak:
+        return [pts[bins < i], pts[bins >= i]]
+    if frame is None:
+        return [pts]
+    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
+    counts = np.maximum(np.bincount(bins, minlength=len(prof)), 1)[:, None]
+    mean = np.stack([np.bincount(bins, colours[:, c], minlength=len(prof)) for c in range(3)], 1) / counts
+    # Compare the colour two bins before and after each place (edges are blurred).
+    jump = np.zeros(len(prof))
+    jump[2:-2] = np.abs(mean[4:] - mean[:-4]).max(axis=1)
+    i = a + int(np.argmax(jump[a:b]))
+    if jump[i] < 25.0:
         return [pts]
     return [pts[bins < i], pts[bins >= i]]
 
@@ -555,7 +625,11 @@ def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 
 def _ncc(a: np.ndarray, b: np.ndarray) -> float:
-    a = a.astype(np.float32) - a.mean()
-    b = b.astype(np.float32) - b.mean()
+    """Normalised cross-correlation; for two flat patches, 1 when their levels agree."""
+    a = a.astype(np.float32)
+    b = b.astype(np.float32)
+    if a.std() < 2.0 and b.std() < 2.0:
+        return 1.0 if abs(float(a.mean()) - float(b.mean())) < 10.0 else 0.0
+    a, b = a - a.mean(), b - b.mean()
     d = float(np.sqrt((a * a).sum() * (b * b).sum()))
     return float((a * b).sum() / d) if d > 1e-6 else 0.0
