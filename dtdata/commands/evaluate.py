@@ -19,13 +19,16 @@ def evaluate() -> None:
 @click.argument("recording", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--truth", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="truth.parquet from `dtdata synth`; default: the one the manifest names.")
 @click.option("--max-distance", type=click.FloatRange(min=0, min_open=True), default=2.0, show_default=True, help="Largest ground distance (m) at which a row matches a true vehicle.")
+@click.option("--min-track-seconds", type=click.FloatRange(min=0), default=2.0, show_default=True, help="Error statistics over tracks at least this long (their span of whole boxes); found counts use every track.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the metrics as JSON.")
 @handle_errors
-def evaluate_kinematics(recording: Path, truth: Path | None, max_distance: float, json_out: Path | None) -> None:
-    """Position, speed and heading errors of RECORDING against exact truth."""
+def evaluate_kinematics(
+    recording: Path, truth: Path | None, max_distance: float, min_track_seconds: float, json_out: Path | None
+) -> None:
+    """Position, speed, acceleration, lane and neighbour errors of RECORDING against exact truth."""
     from dtdata.evaluate import evaluate_kinematics as run
 
-    result = run(recording, truth, max_distance_m=max_distance)
+    result = run(recording, truth, max_distance_m=max_distance, min_track_seconds=min_track_seconds)
     if json_out is not None:
         json_out.write_text(json.dumps(result, indent=2) + "\n")
     width = max(len(k) for k in result)
