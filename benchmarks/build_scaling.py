@@ -51,13 +51,14 @@ def _build_cli(recipe: Path, *args: str) -> float:
 
 
 def _fresh(recipe: Path) -> None:
-    """Drop the recordings and stage caches of a build, keep the rendered videos."""
+    """Drop the recordings, stage and detection caches of a build; keep the rendered videos."""
     out = recipe.parent / yaml.safe_load(recipe.read_text())["dataset"]["output"]
     if not out.exists():
         return
     for p in out.iterdir():
         if p.name == ".cache":
             shutil.rmtree(p / "stages", ignore_errors=True)
+            shutil.rmtree(p / "detections", ignore_errors=True)
         elif p.is_dir():
             shutil.rmtree(p)
 

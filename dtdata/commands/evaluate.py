@@ -25,7 +25,11 @@ def evaluate() -> None:
 def evaluate_kinematics(
     recording: Path, truth: Path | None, max_distance: float, min_track_seconds: float, json_out: Path | None
 ) -> None:
-    """Position, speed, acceleration, lane and neighbour errors of RECORDING against exact truth."""
+    """Errors of RECORDING against exact synthetic truth.
+
+    Vehicles found; position, speed, acceleration and heading errors; lane
+    and preceding-vehicle agreement.
+    """
     from dtdata.evaluate import evaluate_kinematics as run
 
     result = run(recording, truth, max_distance_m=max_distance, min_track_seconds=min_track_seconds)
