@@ -27,7 +27,7 @@ from typing import Any
 from dtdata import __version__
 from dtdata.errors import OutputError, UsageError
 
-__all__ = ["BuildFolder", "write_json_atomic", "MARKER"]
+__all__ = ["BuildFolder", "write_json_atomic", "swap_into_place", "MARKER"]
 
 MARKER = ".dtdata-build.json"
 RECORDING_MARKER = "manifest.json"
@@ -44,6 +44,24 @@ def write_json_atomic(path: Path, data: Any) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def swap_into_place(staging: Path, target: Path, trash: Path, what: str) -> None:
+    """Replace ``target`` with the finished folder ``staging``; the old one is removed after.
+
+    If the move fails, the old ``target`` is put back and an
+    :class:`OutputError` names ``what`` could not be moved.
+    """
+    try:
+        if target.exists():
+            os.replace(target, trash)
+        os.replace(staging, target)
+    except OSError as exc:
+        if trash.exists() and not target.exists():
+            os.replace(trash, target)
+        raise OutputError(f"{target}: cannot move the finished {what} into place: {exc}") from None
+    if trash.exists():
+        shutil.rmtree(trash, ignore_errors=True)
 
 
 class BuildFolder:
@@ -123,17 +141,7 @@ class BuildFolder:
                 shutil.rmtree(staging, ignore_errors=True)
 
     def _swap(self, staging: Path, target: Path, tag: str) -> None:
-        trash = self.path / f".old-{target.name}-{tag}"
-        try:
-            if target.exists():
-                os.replace(target, trash)
-            os.replace(staging, target)
-        except OSError as exc:
-            if trash.exists() and not target.exists():
-                os.replace(trash, target)
-            raise OutputError(f"{target}: cannot move the finished recording into place: {exc}") from None
-        if trash.exists():
-            shutil.rmtree(trash, ignore_errors=True)
+        swap_into_place(staging, target, self.path / f".old-{target.name}-{tag}", "recording")
 
     def write_dataset_view(self, tables: tuple[str, ...]) -> Path:
         """Expose every recording as one partitioned Parquet dataset per table.
@@ -166,12 +174,11 @@ class BuildFolder:
                     except OSError:
                         shutil.copy2(src, dst)
             tmp.mkdir(exist_ok=True)
-            trash = self.path / f".old{DATASET_VIEW}-{uuid.uuid4().hex[:8]}"
-            if view.exists():
-                os.replace(view, trash)
-            os.replace(tmp, view)
-            shutil.rmtree(trash, ignore_errors=True)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
             raise OutputError(f"{view}: cannot write the dataset view: {exc}") from None
+        try:
+            swap_into_place(tmp, view, self.path / f".old{DATASET_VIEW}-{uuid.uuid4().hex[:8]}", "dataset view")
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
         return view

@@ -332,7 +332,7 @@ def _build_flight(
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
         timer.add("write", t0)
-        manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings)
+        manifest = _manifest(recipe, flight, video, truth, info, cal, transforms, timer.timings, folder.cache)
         manifest["lanes"] = _lanes_manifest(lane_map)
         manifest["flightKey"] = key
         manifest["stageKeys"] = {"tracking": stage_key}
@@ -688,7 +688,7 @@ def _cached_detections(
     if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
         yield from iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
         return
-    from dtdata.detect.cache import DetectionCache, cache_key, video_hash
+    from dtdata.detect.cache import DetectionCache, cache_key
 
     settings = {
         "detector": dataclasses.asdict(flight.settings.detector),
@@ -700,9 +700,9 @@ def _cached_detections(
     }
     d = flight.settings.detector
     if d.name == "onnx" and d.model:
-        settings["model_sha256"] = video_hash(d.model) if Path(d.model).is_file() else None
+        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
     cache = DetectionCache(cache_dir, flight.id)
-    key = cache_key(video_hash(video), settings)
+    key = cache_key(file_sha256(video, cache_dir), settings)
     hit = cache.load(key)
     if hit is not None and len(hit) == len(transforms):
         log.info("%s: detections read from %s", flight.id, cache.path)
@@ -1087,14 +1087,6 @@ def _median_or_none(values: list[float]) -> float | None:
     return float(np.median(v)) if len(v) else None
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _manifest(
     recipe: Recipe,
     flight: Flight,
@@ -1104,6 +1096,7 @@ def _manifest(
     cal: Calibration,
     transforms: list[FrameTransform],
     timings: dict[str, float],
+    cache_dir: Path | None = None,
 ) -> dict[str, Any]:
     import av
     import filterpy
@@ -1122,8 +1115,8 @@ def _manifest(
         "settingsSha256": hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest(),
         "synthetic": flight.synthetic.to_dict() if flight.synthetic else None,
         "inputs": {
-            "video": {"path": str(video.resolve()), "sha256": _sha256_file(video), "bytes": video.stat().st_size},
-            "truth": None if truth is None else {"path": str(truth.resolve()), "sha256": _sha256_file(truth)},
+            "video": {"path": str(video.resolve()), "sha256": file_sha256(video, cache_dir), "bytes": video.stat().st_size},
+            "truth": None if truth is None else {"path": str(truth.resolve()), "sha256": file_sha256(truth, cache_dir)},
         },
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
         "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},

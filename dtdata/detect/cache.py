@@ -27,16 +27,13 @@ from dtdata.types import Detections
 
 __all__ = ["DetectionCache", "video_hash", "cache_key"]
 
-_CHUNK = 8 << 20
 
 
 def video_hash(path: str | Path) -> str:
-    """SHA-256 of a file's bytes, read in 8 MiB chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
+    """SHA-256 of a file's bytes (see :func:`dtdata.executor.file_sha256`)."""
+    from dtdata.executor import file_sha256
+
+    return file_sha256(Path(path))
 
 
 def cache_key(video_sha256: str, settings: dict[str, Any]) -> str:

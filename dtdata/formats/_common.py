@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import shutil
 import uuid
 from abc import ABC, abstractmethod
@@ -32,6 +31,7 @@ import pyarrow.parquet as pq
 from dtdata import __version__
 from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.io import recording_folders
+from dtdata.output import swap_into_place
 from dtdata.schema import TABLES, columns, schema_version
 from dtdata.validation import validate_path
 
@@ -299,17 +299,7 @@ def staged_folder(dest: Path, fmt: str, source: str) -> Iterator[Path]:
         if marker_path.is_file():
             marker |= json.loads(marker_path.read_text(encoding="utf-8"))
         marker_path.write_text(json.dumps(marker, indent=2) + "\n", encoding="utf-8")
-        trash = parent / f".{dest.name}.old-{tag}"
-        try:
-            if dest.exists():
-                os.replace(dest, trash)
-            os.replace(staging, dest)
-        except OSError as exc:
-            if trash.exists() and not dest.exists():
-                os.replace(trash, dest)
-            raise OutputError(f"{dest}: cannot move the finished export into place: {exc}") from None
-        if trash.exists():
-            shutil.rmtree(trash, ignore_errors=True)
+        swap_into_place(staging, dest, parent / f".{dest.name}.old-{tag}", "export")
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
