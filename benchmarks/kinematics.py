@@ -39,6 +39,10 @@ def main() -> None:
     ap.add_argument("--resolution", default="1280x720")
     ap.add_argument("--work", type=Path, default=None)
     ap.add_argument("--only", default=None, help="Run only the flights whose id contains this text.")
+    ap.add_argument(
+        "--jerk-std", type=float, nargs="+", default=None,
+        help="Also build with these smoothing.jerk_std values (rts), to compare them.",
+    )
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="dtdata-kin-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -48,13 +52,15 @@ def main() -> None:
         fid = f"{altitude}m-{view}-{density}"
         if args.only and args.only not in fid:
             continue
-        for method in METHODS:
-            recipe = root / f"{fid}-{method}.yaml"
+        variants = [(m, {"method": m}) for m in METHODS]
+        variants += [(f"rts, jerk_std {j:g}", {"method": "rts", "jerk_std": j}) for j in args.jerk_std or []]
+        for method, smoothing in variants:
+            recipe = root / f"{fid}-{method.replace(', ', '-').replace(' ', '')}.yaml"
             recipe.write_text(
                 yaml.safe_dump(
                     {
                         "dataset": {"name": "kinematics", "output": "out"},
-                        "defaults": {"smoothing": {"method": method}},
+                        "defaults": {"smoothing": smoothing},
                         "flights": [
                             {
                                 "id": fid,
