@@ -215,6 +215,8 @@ def _run_ray(
         raise UsageError(
             "executor 'ray' needs the ray extra: pip install 'dtdata[ray]'"
         ) from None
+    if address:
+        _check_reachable(address)
     started = False
     if not ray.is_initialized():
         try:
@@ -240,6 +242,23 @@ def _run_ray(
     finally:
         if started:
             ray.shutdown()
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast, naming the address, when a Ray head does not answer (Ray itself retries for minutes)."""
+    import socket
+
+    hostport = address.split("://", 1)[-1]
+    if hostport in ("auto", "local") or ":" not in hostport:
+        return
+    host, _, port = hostport.rpartition(":")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        raise InputError(
+            f"ray: no Ray cluster answers at {address} ({exc}); expected HOST:PORT of a running head node"
+        ) from None
 
 
 def _ray_task(fn: Callable[..., Any], args: tuple) -> Any:

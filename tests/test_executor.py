@@ -135,3 +135,11 @@ def test_build_is_one_partitioned_parquet_dataset_per_table(serial: Path) -> Non
     assert sorted(meta.column("recordingId").to_pylist()) == ["f1", "f2"]
     # The view is not mistaken for a recording.
     assert sorted(set(dtdata.load(serial).tracks["recordingId"])) == ["f1", "f2"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install 'dtdata[ray]')")
+def test_a_ray_address_that_does_not_answer_is_named() -> None:
+    from dtdata.errors import InputError
+
+    with pytest.raises(InputError, match=r"no Ray cluster answers at 127.0.0.1:1"):
+        run_tasks(_twice, [("a", (1,))], jobs=1, executor="ray", address="127.0.0.1:1")
