@@ -81,6 +81,9 @@ _BORDER_MARGIN_PX = 8
 _BORDER_MARGIN_FRACTION = 0.012
 # Consecutive whole boxes that mark a vehicle as fully in view (see _settled).
 _SETTLED_RUN = 5
+# Imported boxes are cut when they reach the outermost pixel (boxes clipped to
+# [0, w-1] x [0, h-1] or to [0, w] x [0, h]).
+_EXACT_BORDER_PX = 0.01
 
 _CLASS_COUNTS = {
     "car": "numCars",
@@ -305,7 +308,7 @@ def _build_flight(
 
     t0 = time.perf_counter()
     camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
-    inputs = _kinematics(flight, tracked, cal, info, first, transforms, camera)
+    inputs = _kinematics(flight, tracked, cal, info, first, transforms, camera, exact_boxes=imported is not None)
     timer.add("kinematics", t0)
 
     t0 = time.perf_counter()
@@ -788,9 +791,19 @@ def _box_to_frame(box: np.ndarray, H: np.ndarray) -> np.ndarray:
     return np.array([p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()])
 
 
-def _cut_by_border(boxes_frame: np.ndarray, info: VideoInfo) -> np.ndarray:
-    """True for boxes that touch the frame border: the vehicle is only partly in view."""
+def _cut_by_border(boxes_frame: np.ndarray, info: VideoInfo, exact: bool = False) -> np.ndarray:
+    """True for boxes that touch the frame border: the vehicle is only partly in view.
+
+    A detector's box near the border is judged with a margin (its edge may
+    miss the border by a few pixels although the vehicle is cut); ``exact``
+    boxes (imported tracks: labelled or tracked elsewhere) are cut only where
+    they reach the first or last pixel row or column.
+    """
     b = boxes_frame
+    if exact:
+        m = _EXACT_BORDER_PX
+        w, h = info.width - 1, info.height - 1
+        return (b[:, 0] <= m) | (b[:, 1] <= m) | (b[:, 2] >= w - m) | (b[:, 3] >= h - m)
     m = max(_BORDER_MARGIN_PX, _BORDER_MARGIN_FRACTION * max(info.width, info.height))
     return (b[:, 0] <= m) | (b[:, 1] <= m) | (b[:, 2] >= info.width - m) | (b[:, 3] >= info.height - m)
 
@@ -803,16 +816,19 @@ def _kinematics(
     first: int,
     transforms: list[FrameTransform],
     camera: CameraGeometry | None = None,
+    exact_boxes: bool = False,
 ) -> list[TrackInput]:
     """Per track: ground anchor -> smoothed kinematics, size estimate, final id.
 
     Boxes cut by the frame border do not measure where the vehicle is (the
     visible part moves at a different speed), so they are left out; a track
-    spans its first to its last whole box.
+    spans its first to its last whole box. ``exact_boxes`` (imported tracks)
+    trusts every box that does not reach the frame edge: no margin, no
+    settling run, and no minimum track length.
     """
     fps = info.fps
     sm, tr = flight.settings.smoothing, flight.settings.tracker
-    cut = _cut_by_border(tracked.boxes_frame, info)
+    cut = _cut_by_border(tracked.boxes_frame, info, exact=exact_boxes)
     whole = ~cut
     degraded_frames = np.array([not t.ok for t in transforms])
     nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
@@ -822,8 +838,10 @@ def _kinematics(
     by_first = sorted(ids, key=lambda i: (tracked.frame[tracked.track_id == i].min(), i))
     next_id = 1
     for tid in by_first:
-        sel = _settled(tracked.track_id == tid, whole)
-        if sel.sum() < tr.min_track_frames:
+        sel = _settled(tracked.track_id == tid, whole, run=1 if exact_boxes else _SETTLED_RUN)
+        # A short track from the tracker is likely spurious; an imported one is
+        # kept whole, down to a single box in view.
+        if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
         ground, boxes_ref, fitted = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)

@@ -167,18 +167,38 @@ def test_tracks_without_video_need_frame_size_and_fps(still_flight: Path) -> Non
         load_recipe(_tracks_only_recipe(still_flight, drop="fps"))
 
 
-def test_imported_ground_truth_tracks_keep_every_identity(still_flight: Path) -> None:
+@pytest.fixture(scope="module")
+def jitter_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """50 m top-down with camera jitter: imported frame-pixel tracks go through the registration."""
+    out = tmp_path_factory.mktemp("jitter")
+    render_flight(SynthSpec(altitude=50, seconds=3, fps=10, resolution=(640, 360), jitter=1.0, seed=6), out)
+    return out
+
+
+@pytest.mark.parametrize("with_video", [False, True], ids=["reference-pixels", "video-registered"])
+def test_imported_ground_truth_tracks_keep_every_identity(
+    still_flight: Path, jitter_flight: Path, with_video: bool
+) -> None:
     # The flight's own MOTChallenge ground truth, imported as its tracks and
-    # built: every identity survives calibration, kinematics and the tables
-    # (no switch, every row on its true vehicle). Rows of a vehicle before it
-    # is settled in view and after it starts to leave (boxes near
-    # the border) are not measurements and are left out, so recall is < 1.
+    # built: every identity and every box of a vehicle wholly in view
+    # survives calibration, registration, kinematics and the tables.
     from dtdata.track.evaluation import evaluate_tracks
     from dtdata.track.readers import read_tracks
 
-    rec = dtdata.build(_tracks_only_recipe(still_flight)).recordings[0]
-    gt = read_tracks(still_flight / "gt.txt", "gt")
+    folder = jitter_flight if with_video else still_flight
+    if with_video:
+        data = yaml.safe_load((folder / "recipe.yaml").read_text())
+        data["flights"][0]["tracks"] = {"path": "gt.txt", "format": "mot"}
+        data["dataset"]["output"] = "out-gt"
+        recipe = folder / "recipe-gt.yaml"
+        recipe.write_text(yaml.safe_dump(data))
+    else:
+        recipe = _tracks_only_recipe(folder)
+    rec = dtdata.build(recipe).recordings[0]
+    gt = read_tracks(folder / "gt.txt", "gt")
     pred = read_tracks(rec.folder, "pred")
     m = evaluate_tracks(gt, pred, space="image", min_visibility=0.99)
-    assert m["num_switches"] == 0 and m["idp"] == pytest.approx(1.0) and m["precision"] == pytest.approx(1.0), m
-    assert m["recall"] > 0.85, m
+    assert m["num_switches"] == 0, m
+    assert m["idf1"] == pytest.approx(1.0) and m["recall"] == pytest.approx(1.0), m
+    # Boxes cut by the border are not measurements: scored with them, recall drops.
+    assert evaluate_tracks(gt, pred, space="image", min_visibility=0.0)["recall"] < 1.0
