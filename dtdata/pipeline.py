@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import json
 import logging
@@ -44,7 +45,7 @@ from dtdata.calibrate import (
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background, modal_background
-from dtdata.errors import InputError, RecipeError, SchemaError
+from dtdata.errors import InputError, OutputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
 from dtdata.interactions import (
@@ -200,9 +201,33 @@ def build(
 def _flight_task(
     recipe: Recipe, flight_id: str, folder_path: str, key: str, progress: Progress | None = None
 ) -> RecordingResult:
-    """One flight as a task for :func:`dtdata.executor.run_tasks`."""
+    """One flight as a task for :func:`dtdata.executor.run_tasks`.
+
+    A file system error while the flight is built (a full disk, a folder that
+    cannot be written) becomes an :class:`OutputError` naming the flight and
+    the file; the recording is staged, so its earlier version and every
+    finished recording stay as they were.
+    """
     folder = BuildFolder(folder_path, dataset=recipe.name)
-    return _build_flight(recipe, recipe.flight(flight_id), folder, progress or _noop, key)
+    flight = recipe.flight(flight_id)
+    try:
+        return _build_flight(recipe, flight, folder, progress or _noop, key)
+    except OSError as exc:
+        raise OutputError(_os_error_message(flight, folder, exc)) from None
+
+
+def _os_error_message(flight: Flight, folder: BuildFolder, exc: OSError) -> str:
+    where = f" ({exc.filename})" if exc.filename else ""
+    if exc.errno == errno.ENOSPC or "No space left on device" in str(exc):
+        what = "the disk is full"
+        todo = "free some space (or choose another --out) and run the build again: it builds only what is missing"
+    else:
+        what = exc.strerror or str(exc)
+        todo = "fix the cause and run the build again: it builds only what is missing"
+    return (
+        f"{flight.field_path} ({flight.id}): {what}{where}; the recording was not written and "
+        f"the recordings already finished in {folder.path} are intact. {todo.capitalize()}"
+    )
 
 
 def _skipped(flight_id: str, target: Path) -> RecordingResult:

@@ -137,6 +137,26 @@ def test_second_build_reads_the_detection_cache(still_flight: Path, tmp_path: Pa
     assert again.timings["detect+track"] < first.timings["detect+track"]
 
 
+def test_cache_folder_of_another_version_is_not_read(
+    still_flight: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import h5py
+
+    recipe = still_flight / "recipe.yaml"
+    first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    from dtdata import executor
+
+    for module in (dtdata, pipeline, executor):
+        monkeypatch.setattr(module, "__version__", "0.0.0+other")
+    again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    # Neither the tracking stage nor the detections of the other version are reused:
+    # the flight is rebuilt and its detections are stored under a second key.
+    assert not again.skipped and again.reused == ()
+    with h5py.File(tmp_path / "o" / ".cache" / "detections" / "synth.h5", "r") as f:
+        assert len(f) == 2
+    assert again.num_tracks == first.num_tracks
+
+
 def _tracks_only_recipe(folder: Path, drop: str | None = None) -> Path:
     data = yaml.safe_load((folder / "recipe.yaml").read_text())
     f = data["flights"][0]

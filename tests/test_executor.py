@@ -143,3 +143,31 @@ def test_a_ray_address_that_does_not_answer_is_named() -> None:
 
     with pytest.raises(InputError, match=r"no Ray cluster answers at 127.0.0.1:1"):
         run_tasks(_twice, [("a", (1,))], jobs=1, executor="ray", address="127.0.0.1:1")
+
+
+def test_a_full_disk_names_the_flight_and_keeps_finished_recordings(
+    serial: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    import pyarrow.parquet as pq
+
+    from dtdata import pipeline
+    from dtdata.errors import OutputError
+
+    out = tmp_path / "full"
+    shutil.copytree(serial, out)
+    before = _table_bytes(out)
+    real = pq.write_table
+
+    def write_table(table, where, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        if ".staging-f2-" in str(where):
+            raise OSError(errno.ENOSPC, "No space left on device", str(where))
+        return real(table, where, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline.pq, "write_table", write_table)
+    with pytest.raises(OutputError, match=r"flights\[1\] \(f2\): the disk is full \(.*tracks\.parquet\).*intact"):
+        dtdata.build(_recipe(tmp_path, "full"), jobs=1, force=True)
+    # f1 was rebuilt (same bytes), f2 keeps its earlier recording, nothing is left half-written.
+    assert _table_bytes(out) == before
+    assert not [p.name for p in out.iterdir() if p.name.startswith((".staging", ".old"))]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,6 +28,7 @@ from dtdata.types import Detections
 
 __all__ = ["DetectionCache", "video_hash", "cache_key"]
 
+log = logging.getLogger(__name__)
 
 
 def video_hash(path: str | Path) -> str:
@@ -37,8 +39,14 @@ def video_hash(path: str | Path) -> str:
 
 
 def cache_key(video_sha256: str, settings: dict[str, Any]) -> str:
-    """The cache key of a video and the settings that shape its detections."""
-    blob = json.dumps({"video": video_sha256, "settings": settings}, sort_keys=True, default=str)
+    """The cache key of a video and the settings that shape its detections.
+
+    The dtdata version is part of the key: a cache folder left by another
+    version (whose detector may differ) is never read, only replaced.
+    """
+    from dtdata import __version__
+
+    blob = json.dumps({"dtdata": __version__, "video": video_sha256, "settings": settings}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
@@ -115,14 +123,19 @@ class DetectionCache:
         labels = [
             str(x).encode() for d in dets for x in (d.labels if d.labels is not None else ["unknown"] * len(d))
         ]
-        with h5py.File(tmp, "a") as f:
-            g = f.create_group(key)
-            g.create_dataset("index", data=np.array([d.frame for d in dets], np.int64))
-            g.create_dataset("frame", data=frames)
-            g.create_dataset("boxes", data=boxes.reshape(-1, 4), compression="gzip")
-            g.create_dataset("scores", data=scores)
-            g.create_dataset("oriented", data=oriented.reshape(-1, 5), compression="gzip")
-            g.create_dataset("labels", data=np.array(labels, dtype="S"))
-            g.attrs["space"] = dets[0].space if dets else "reference"
-            g.attrs["settings"] = json.dumps(settings, sort_keys=True, default=str)
-        os.replace(tmp, self.path)
+        # A cache that cannot be written (a full disk) costs only a re-run later.
+        try:
+            with h5py.File(tmp, "a") as f:
+                g = f.create_group(key)
+                g.create_dataset("index", data=np.array([d.frame for d in dets], np.int64))
+                g.create_dataset("frame", data=frames)
+                g.create_dataset("boxes", data=boxes.reshape(-1, 4), compression="gzip")
+                g.create_dataset("scores", data=scores)
+                g.create_dataset("oriented", data=oriented.reshape(-1, 5), compression="gzip")
+                g.create_dataset("labels", data=np.array(labels, dtype="S"))
+                g.attrs["space"] = dets[0].space if dets else "reference"
+                g.attrs["settings"] = json.dumps(settings, sort_keys=True, default=str)
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            log.warning("%s: detections not cached (%s); a rebuild detects them again", self.path, exc)
