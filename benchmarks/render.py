@@ -55,10 +55,10 @@ def iter_frames_run(video: Path, frames: int) -> tuple[float, float]:
     return n / (time.perf_counter() - t0), 1e3 * (time.process_time() - c0) / n
 
 
-def render_run(recording: Path, out: Path, scale: float, preset: str) -> tuple[float, float, str]:
-    """(frames per second, CPU ms per frame, size) of rendering the whole recording."""
+def render_run(recording: Path, out: Path, scale: float | None, preset: str, crf: int) -> tuple[float, float, str]:
+    """(frames per second, CPU ms per frame, size) of rendering the whole recording (``scale`` None: default size)."""
     c0 = time.process_time()
-    r = render_video(recording, out, scale=scale, preset=preset)
+    r = render_video(recording, out, scale=scale, preset=preset, crf=crf)
     cpu = 1e3 * (time.process_time() - c0) / r.frames
     return r.fps, cpu, f"{r.width}x{r.height}, {out.stat().st_size / 1e6:.1f} MB"
 
@@ -66,16 +66,18 @@ def render_run(recording: Path, out: Path, scale: float, preset: str) -> tuple[f
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("recording", type=Path)
-    ap.add_argument("--scales", default="1,0.5")
+    ap.add_argument("--scales", default="default,1", help="output scales to render; 'default' is dtdata render's default size")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--preset", default="ultrafast")
+    ap.add_argument("--crf", type=int, default=23)
     args = ap.parse_args()
     rec = open_recording(args.recording)
     video = rec.video_path
     assert video is not None and video.is_file(), f"{args.recording}: video not found"
     frames = rec.num_frames or 0
-    scales = [float(s) for s in args.scales.split(",")]
-    keys = ["decode", "iter_frames"] + [f"render x{s:g}" for s in scales]
+    scales = [None if s == "default" else float(s) for s in args.scales.split(",")]
+    names = {s: "render" if s is None else f"render x{s:g}" for s in scales}
+    keys = ["decode", "iter_frames"] + [names[s] for s in scales]
     fps: dict[str, list[float]] = {k: [] for k in keys}
     cpu: dict[str, list[float]] = {k: [] for k in keys}
     sizes: dict[str, str] = {}
@@ -88,13 +90,16 @@ def main() -> None:
             fps["iter_frames"].append(f)
             cpu["iter_frames"].append(c)
             for s in scales:
-                k = f"render x{s:g}"
-                f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{s}.mp4", s, args.preset)
+                k = names[s]
+                f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{s}.mp4", s, args.preset, args.crf)
                 fps[k].append(f)
                 cpu[k].append(c)
     med_f = {k: statistics.median(v) for k, v in fps.items()}
     med_c = {k: statistics.median(v) for k, v in cpu.items()}
-    print(f"video {video.name}, {frames} frames; {os.cpu_count()} cpus; preset {args.preset}; {args.rounds} rounds, medians")
+    print(
+        f"video {video.name}, {frames} frames; {os.cpu_count()} cpus; preset {args.preset}, crf {args.crf}; "
+        f"{args.rounds} rounds, medians"
+    )
     print(f"{'':<11} {'frames/s':>9} {'x decode':>9} {'CPU ms/frame':>13} {'x decode (CPU)':>15}")
     for k in keys:
         runs = ", ".join(f"{v:.1f}" for v in fps[k])

@@ -14,7 +14,8 @@ from dtdata.commands._common import ProgressPrinter, handle_errors
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The MP4 file to write (H.264, plays in a browser).")
 @click.option("--start", type=click.FloatRange(min=0), default=None, help="First second to draw (recording time); default: the start.")
 @click.option("--end", type=click.FloatRange(min=0), default=None, help="Second to stop at (recording time); default: the end.")
-@click.option("--scale", type=click.FloatRange(0.1, 1.0), default=1.0, show_default=True, help="Output size relative to the video; 0.5 turns 4K into 1080p and renders about twice as fast.")
+@click.option("--scale", type=click.FloatRange(0.1, 1.0), default=None, help="Output size relative to the video; 1 is full size (a 4K render then runs at about a quarter of decoding speed). Default: the video's size, at most --max-width wide.")
+@click.option("--max-width", type=click.IntRange(min=1), default=None, help="Largest output width in pixels, keeping the aspect ratio (applied after --scale). Default: 1920 when --scale is not given, so a 4K video gives a 1920x1080 video at over half of decoding speed; none when it is.")
 @click.option("--layers", default="boxes,ids,speed,trails,lanes,gcps", show_default=True, help="Comma-separated layers: boxes (oriented footprints), bbox (the table's axis-aligned boxes), ids (id and class), speed (km/h), trails, lanes, gcps; or 'all'.")
 @click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None, help="The source video, if it has moved since the build; default: the one manifest.json names.")
 @click.option("--trail", "trail_seconds", type=click.FloatRange(0, 30), default=1.5, show_default=True, help="Length of the trails in seconds.")
@@ -28,7 +29,8 @@ def render(
     out: Path,
     start: float | None,
     end: float | None,
-    scale: float,
+    scale: float | None,
+    max_width: int | None,
     layers: str,
     video: Path | None,
     trail_seconds: float,
@@ -41,6 +43,9 @@ def render(
     lane centre lines (when the build has lanes) and GCPs with their
     residuals, mapped into each frame through its registration. The video
     is streamed; the file appears only when complete.
+
+    By default the output is at most 1920 pixels wide (a 4K flight gives
+    1920x1080); --scale 1 keeps the full size, --max-width sets another limit.
     """
     from dtdata.render.video import parse_layers, render_video
 
@@ -52,6 +57,7 @@ def render(
         start=start,
         end=end,
         scale=scale,
+        max_width=max_width,
         layers=parse_layers(layers),
         video=video,
         trail_seconds=trail_seconds,

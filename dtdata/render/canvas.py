@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -78,22 +79,56 @@ class YuvCanvas:
         )
 
     def polylines(
-        self, lines: list[np.ndarray], bgr: tuple[int, int, int], thickness: int, closed: bool = False
+        self,
+        lines: Sequence[np.ndarray],
+        bgr: tuple[int, int, int],
+        thickness: int,
+        closed: bool = False,
+        factor: float = 1.0,
+        simplify: float = 0.0,
     ) -> None:
-        """Draw several polylines of one colour, each (K, 2) points in pixels."""
-        lines = [p for p in lines if len(p) >= 2 and np.isfinite(p).all()]
+        """Draw several polylines of one colour, each (K, 2) points in pixels times ``factor``.
+
+        A line with fewer than two points or a non-finite one is skipped.
+        ``simplify`` > 0 first drops the vertices that move a line by less
+        than that many pixels (Douglas-Peucker): a trail of dozens of
+        points a pixel apart is drawn as the same stroke, with a fraction
+        of the anti-aliased joints, which are what make thick lines slow.
+        """
+        lines = [p for p in lines if len(p) >= 2]
         if not lines:
             return
+        # All lines' points at once: one rounding for the lot, not one per line.
+        pts = np.concatenate(lines).astype(np.float64, copy=False).reshape(-1, 2)
+        ends = np.cumsum([len(p) for p in lines])
+        finite = np.isfinite(pts).all(axis=1)
+        if not finite.all():
+            bad = np.add.reduceat(~finite, np.r_[0, ends[:-1]]) > 0
+            lines = [p for p, b in zip(lines, bad, strict=True) if not b]
+            if not lines:
+                return
+            pts = np.concatenate(lines).astype(np.float64, copy=False).reshape(-1, 2)
+            ends = np.cumsum([len(p) for p in lines])
+        if simplify > 0:
+            lines = [
+                cv2.approxPolyDP(p.astype(np.float32).reshape(-1, 1, 2) * np.float32(factor), simplify, closed).reshape(-1, 2)
+                / factor
+                if len(p) > 3
+                else p
+                for p in lines
+            ]
+            pts = np.concatenate(lines).astype(np.float64, copy=False).reshape(-1, 2)
+            ends = np.cumsum([len(p) for p in lines])
+        spans = list(zip([0, *ends[:-1].tolist()], ends.tolist(), strict=True))
+        fixed = np.round(pts * (16 * factor)).astype(np.int32).reshape(-1, 1, 2)
+        full = [fixed[i:j] for i, j in spans]
+        fixed = np.round(pts * (8 * factor)).astype(np.int32).reshape(-1, 1, 2)
+        half = [fixed[i:j] for i, j in spans]
         y, u, v = bgr_to_yuv(bgr)
-        cv2.polylines(self.y, [self._pts(p, 1.0) for p in lines], closed, y, thickness, cv2.LINE_AA, 4)
-        half = [self._pts(p, 0.5) for p in lines]
+        cv2.polylines(self.y, full, closed, y, thickness, cv2.LINE_AA, 4)
         t = max(1, thickness // 2)
         cv2.polylines(self.u, half, closed, u, t, cv2.LINE_8, 4)
         cv2.polylines(self.v, half, closed, v, t, cv2.LINE_8, 4)
-
-    @staticmethod
-    def _pts(points: np.ndarray, f: float) -> np.ndarray:
-        return np.round(np.asarray(points, np.float64) * f * 16).astype(np.int32).reshape(-1, 1, 2)
 
     def polyline(self, points: np.ndarray, bgr: tuple[int, int, int], thickness: int, closed: bool = False) -> None:
         """Draw one polyline through (K, 2) points (pixels)."""

@@ -7,6 +7,15 @@ in a browser. Frames are streamed: memory stays bounded by a few frames
 whatever the length of the video. The file is written under a temporary
 name and moved into place only when complete.
 
+By default the output is at most :data:`DEFAULT_MAX_WIDTH` pixels wide
+(a 4K video gives a 1920x1080 preview, which renders at more than half the
+speed of decoding it; a full-size 4K H.264 encode does not, on CPU);
+``scale=1`` gives the video's full size.
+
+Three threads share the work: one decodes and scales the next frames, one
+draws, one encodes and writes (FFmpeg, x264 and OpenCV release the GIL),
+joined by short queues so that memory stays bounded.
+
 Example:
     >>> render_video("build/demo/demo01", "demo01.mp4", start=0, end=4)  # doctest: +SKIP
     RenderResult(path=PosixPath('demo01.mp4'), frames=120, ...)
@@ -34,17 +43,22 @@ from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.render.canvas import YuvCanvas
 from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
 from dtdata.render.recording import Recording, open_recording
-from dtdata.video import probe
+from dtdata.video import VideoInfo, _open
 
-__all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "parse_layers"]
+__all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "DEFAULT_MAX_WIDTH", "output_size", "parse_layers"]
 
 log = logging.getLogger(__name__)
 
 #: Layers drawn unless told otherwise.
 DEFAULT_LAYERS = ("boxes", "ids", "speed", "trails", "lanes", "gcps")
 
+#: Output width limit, pixels, when no scale is given: a 4K video is drawn at 1920x1080.
+DEFAULT_MAX_WIDTH = 1920
+
 _LANE_BGR = (255, 255, 255)
 _GCP_BGR = (255, 0, 255)
+# Trails and lane lines are drawn through the vertices that matter to a quarter pixel.
+_SIMPLIFY_PX = 0.25
 
 
 @dataclass(frozen=True)
@@ -91,7 +105,7 @@ def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float
     thick = max(1, int(round(canvas.width / 960)))
     font = max(0.33, canvas.width / 4200)
     if "lanes" in layers:
-        canvas.polylines([line * scale for line in s.lanes], _LANE_BGR, thick)
+        canvas.polylines(s.lanes, _LANE_BGR, thick, factor=scale, simplify=_SIMPLIFY_PX)
     if "gcps" in layers:
         for (x, y), text in zip(s.gcps * scale, s.gcp_labels, strict=True):
             canvas.cross(x, y, 5 * thick, _GCP_BGR, thick)
@@ -103,9 +117,9 @@ def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float
         sel = [k for k, c in enumerate(classes) if c == cls]
         col = CLASS_COLORS.get(cls, CLASS_COLORS["unknown"])
         if "trails" in layers:
-            canvas.polylines([s.trails[k] * scale for k in sel], col, max(1, thick // 2 + 1))
+            canvas.polylines([s.trails[k] for k in sel], col, max(1, thick // 2 + 1), factor=scale, simplify=_SIMPLIFY_PX)
         if "boxes" in layers and len(s.boxes):
-            canvas.polylines([s.boxes[k] * scale for k in sel], col, thick, closed=True)
+            canvas.polylines([s.boxes[k] for k in sel], col, thick, closed=True, factor=scale)
     if "bbox" in layers:
         for b in s.bboxes:
             canvas.rect(*(b * scale), (230, 230, 230), thickness=max(1, thick // 2))
@@ -124,6 +138,41 @@ def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float
             else:
                 continue
             canvas.label(" ".join(parts), x, y, font, colors[k])
+
+
+def _check_size_options(scale: float | None, max_width: int | None) -> None:
+    if scale is not None and not 0.1 <= scale <= 1.0:
+        raise UsageError(f"--scale: expected a value from 0.1 to 1, got {scale}")
+    if max_width is not None and max_width < 16:
+        raise UsageError(f"--max-width: expected at least 16 pixels, got {max_width}")
+
+
+def output_size(width: int, height: int, scale: float | None = None, max_width: int | None = None) -> tuple[int, int]:
+    """Output size (even, at least 2x2) for a ``width`` x ``height`` video.
+
+    ``scale`` multiplies the video's size; ``max_width`` then caps the
+    width, keeping the aspect ratio (never enlarging). With neither, the cap
+    is :data:`DEFAULT_MAX_WIDTH`; with ``scale`` alone there is no cap, so
+    ``scale=1`` is the full size.
+
+    Example:
+        >>> output_size(3840, 2160), output_size(3840, 2160, scale=1), output_size(1280, 720)
+        ((1920, 1080), (3840, 2160), (1280, 720))
+
+    Raises:
+        UsageError: ``scale`` is outside 0.1 to 1 or ``max_width`` is below 16.
+    """
+    _check_size_options(scale, max_width)
+    if scale is None and max_width is None:
+        max_width = DEFAULT_MAX_WIDTH
+    f = 1.0 if scale is None else scale
+    if max_width is not None:
+        f = min(f, max_width / width)
+    w = max(2, int(round(width * f / 2)) * 2)
+    h = max(2, int(round(height * f / 2)) * 2)
+    if max_width is not None and w > max_width:
+        w -= 2
+    return w, h
 
 
 def _resolve_video(rec: Recording, video: str | Path | None) -> Path:
@@ -145,13 +194,14 @@ def render_video(
     out: str | Path,
     start: float | None = None,
     end: float | None = None,
-    scale: float = 1.0,
+    scale: float | None = None,
     layers: Sequence[str] = DEFAULT_LAYERS,
     video: str | Path | None = None,
     trail_seconds: float = 1.5,
     crf: int = 23,
     preset: str = "ultrafast",
     progress: Callable[[int, int], None] | None = None,
+    max_width: int | None = None,
 ) -> RenderResult:
     """Draw a recording's tracks on its video and write H.264.
 
@@ -161,7 +211,8 @@ def render_video(
             frame of the window, as a picture.
         start, end: Time window in seconds of recording time (``tracks.time``);
             default: the whole recording.
-        scale: Output size relative to the video (0.1 to 1); halves 4K to 1080p at 0.5.
+        scale: Output size relative to the video (0.1 to 1); ``1`` is full
+            size. Default: the video's size, made at most ``max_width`` wide.
         layers: Which of :data:`~dtdata.render.overlay.LAYERS` to draw.
         video: The source video; default: the one named in ``manifest.json``.
         trail_seconds: Length of the trails, seconds.
@@ -169,6 +220,9 @@ def render_video(
         preset: x264 preset; ``ultrafast`` is quickest, ``veryfast`` gives
             files about a quarter the size at some cost in speed.
         progress: Optional callback ``(frames done, frames total)``.
+        max_width: Largest output width in pixels, applied after ``scale``;
+            default: :data:`DEFAULT_MAX_WIDTH` when ``scale`` is not given,
+            none when it is (see :func:`output_size`).
 
     Returns:
         What was written, with its frame count and speed.
@@ -178,8 +232,7 @@ def render_video(
         UsageError: An option is out of range.
         OutputError: The output file cannot be written.
     """
-    if not 0.1 <= scale <= 1.0:
-        raise UsageError(f"--scale: expected a value from 0.1 to 1, got {scale}")
+    _check_size_options(scale, max_width)
     layers = tuple(layers)
     rec = open_recording(recording)
     if rec.tracks is None and rec.manifest is None:
@@ -191,7 +244,48 @@ def render_video(
             )
     rec.require("tracks")
     src = _resolve_video(rec, video)
-    info = probe(src)
+    inp, info = _open_video(src)
+    try:
+        return _render(rec, inp, info, out, start, end, scale, max_width, layers, trail_seconds, crf, preset, progress)
+    finally:
+        inp.close()
+
+
+def _open_video(path: Path) -> tuple[av.container.InputContainer, VideoInfo]:
+    """The video, opened once: its size and rate are read here and its frames decoded later.
+
+    Raises:
+        InputError: The file is missing or unreadable, or has no usable size or rate.
+    """
+    inp = _open(path)
+    stream = inp.streams.video[0]
+    rate = stream.average_rate or stream.guessed_rate or Fraction(0)
+    num = int(stream.frames or 0)
+    if num == 0 and stream.duration and stream.time_base and rate:
+        num = int(round(float(stream.duration * stream.time_base) * float(rate)))
+    width, height = stream.codec_context.width, stream.codec_context.height
+    if rate <= 0 or width <= 0 or height <= 0:
+        inp.close()
+        raise InputError(f"{path}: video has no usable frame rate or size")
+    return inp, VideoInfo(path, width, height, float(rate), num, stream.codec_context.name)
+
+
+def _render(
+    rec: Recording,
+    inp: av.container.InputContainer,
+    info: VideoInfo,
+    out: str | Path,
+    start: float | None,
+    end: float | None,
+    scale: float | None,
+    max_width: int | None,
+    layers: tuple[str, ...],
+    trail_seconds: float,
+    crf: int,
+    preset: str,
+    progress: Callable[[int, int], None] | None,
+) -> RenderResult:
+    src = info.path
     overlay = Overlay.from_recording(rec, trail_seconds)
     fps = rec.fps or info.fps
     num_frames = rec.num_frames or max(info.num_frames - rec.video_start_frame, 0)
@@ -202,8 +296,7 @@ def render_video(
     if stop <= first:
         raise UsageError(f"--end: {end} s must be after --start ({(start or 0.0):.2f} s)")
     offset = rec.video_start_frame
-    w = max(2, int(round(info.width * scale / 2)) * 2)
-    h = max(2, int(round(info.height * scale / 2)) * 2)
+    w, h = output_size(info.width, info.height, scale, max_width)
     f_scale = w / info.width
     out = Path(out)
     if out.is_dir():
@@ -218,8 +311,10 @@ def render_video(
     done = 0
     t0 = time.perf_counter()
     try:
-        args = (src, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers)
+        args = (inp, tmp, offset + first, offset + stop, first, w, h, f_scale, fps, overlay, layers)
         done = _still(*args) if still else _stream(*args, crf, preset, progress, total)
+        if done == 0:
+            raise InputError(f"{src}: video holds no decodable frame from frame {offset + first} on")
         os.replace(tmp, out)
     except av.error.FFmpegError as exc:
         raise InputError(f"{src}: decoding or encoding failed: {exc}") from None
@@ -243,34 +338,34 @@ def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out[0], out[1], out[2]
 
 
-def _frames(src: Path, video_first: int, video_stop: int, w: int, h: int) -> Iterator[av.VideoFrame]:
-    """Frames ``video_first <= i < video_stop`` as new yuv420p frames of w x h, ready to draw on.
+def _frames(
+    inp: av.container.InputContainer, video_first: int, video_stop: int, w: int, h: int
+) -> Iterator[av.VideoFrame]:
+    """Frames ``video_first <= i < video_stop`` of an open video as new yuv420p frames of w x h, ready to draw on.
 
     The decoder's own frames are never written to (it may still refer to
-    them); each is copied, or scaled, into a new frame.
+    them); each is copied, or scaled, into a new frame. The caller closes ``inp``.
     """
-    inp = av.open(str(src))
-    try:
-        ist = inp.streams.video[0]
-        ist.thread_type = "AUTO"
-        for index, frame in enumerate(inp.decode(ist)):
-            if index < video_first:
-                continue
-            if index >= video_stop:
-                break
-            if frame.format.name != "yuv420p" or frame.width % 2 or frame.height % 2:
-                yield frame.reformat(width=w, height=h, format="yuv420p")
-                continue
-            out = av.VideoFrame(w, h, "yuv420p")
-            for s_plane, d_plane in zip(_planes(frame), _planes(out), strict=True):
-                if s_plane.shape == d_plane.shape:
-                    np.copyto(d_plane, s_plane)
-                else:
-                    size = (d_plane.shape[1], d_plane.shape[0])
-                    np.copyto(d_plane, cv2.resize(s_plane, size, interpolation=cv2.INTER_AREA))
-            yield out
-    finally:
-        inp.close()
+    ist = inp.streams.video[0]
+    ist.thread_type = "AUTO"
+    for index, frame in enumerate(inp.decode(ist)):
+        if index < video_first:
+            continue
+        if index >= video_stop:
+            break
+        if frame.format.name != "yuv420p" or frame.width % 2 or frame.height % 2:
+            yield frame.reformat(width=w, height=h, format="yuv420p")
+            continue
+        out = av.VideoFrame(w, h, "yuv420p")
+        for s_plane, d_plane in zip(_planes(frame), _planes(out), strict=True):
+            if s_plane.shape == d_plane.shape:
+                np.copyto(d_plane, s_plane)
+            elif d_plane.flags.c_contiguous:
+                # Straight into the new frame (OpenCV writes to a dst of the right size in place).
+                cv2.resize(s_plane, d_plane.shape[::-1], dst=d_plane, interpolation=cv2.INTER_AREA)
+            else:
+                np.copyto(d_plane, cv2.resize(s_plane, d_plane.shape[::-1], interpolation=cv2.INTER_AREA))
+        yield out
 
 
 class _Prefetch:
@@ -328,8 +423,55 @@ class _Prefetch:
             self._thread.join()
 
 
+class _Writer:
+    """Encodes frames and writes the packets in a background thread, ``depth`` frames behind.
+
+    :meth:`put` hands a finished frame over (the caller must not touch it
+    again); :meth:`close` ends the stream, flushing the encoder unless told
+    to drop the rest, and raises an error met in the thread.
+    """
+
+    _FLUSH = object()
+    _DROP = object()
+
+    def __init__(self, container: av.container.OutputContainer, stream: Any, depth: int = 3) -> None:
+        self._out, self._stream = container, stream
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        failed = False
+        while True:
+            item = self._q.get()
+            if item is self._DROP or (failed and item is self._FLUSH):
+                return
+            if failed:
+                continue  # keep taking frames so that put() never blocks for good
+            try:
+                for packet in self._stream.encode(None if item is self._FLUSH else item):
+                    self._out.mux(packet)
+            except BaseException as exc:  # handed to the caller
+                self._error, failed = exc, True
+                continue
+            if item is self._FLUSH:
+                return
+
+    def put(self, frame: av.VideoFrame) -> None:
+        if self._error is not None:
+            raise self._error
+        self._q.put(frame)
+
+    def close(self, flush: bool = True) -> None:
+        self._q.put(self._FLUSH if flush else self._DROP)
+        self._thread.join()
+        if self._error is not None and flush:
+            raise self._error
+
+
 def _still(
-    src: Path,
+    inp: av.container.InputContainer,
     dst: Path,
     video_first: int,
     video_stop: int,
@@ -342,7 +484,7 @@ def _still(
     layers: tuple[str, ...],
 ) -> int:
     """Draw one frame and write it as PNG."""
-    for frame in _frames(src, video_first, video_first + 1, w, h):
+    for frame in _frames(inp, video_first, video_first + 1, w, h):
         y, u, v = _planes(frame)
         _draw(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
         i420 = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(h * 3 // 2, w)
@@ -354,7 +496,7 @@ def _still(
 
 
 def _stream(
-    src: Path,
+    inp: av.container.InputContainer,
     dst: Path,
     video_first: int,
     video_stop: int,
@@ -377,18 +519,21 @@ def _stream(
         ost.width, ost.height, ost.pix_fmt = w, h, "yuv420p"
         ost.options = {"crf": str(crf), "preset": preset}
         ost.codec_context.thread_type = "AUTO"
+        writer = _Writer(outp, ost)
         done = 0
-        for frame in _Prefetch(_frames(src, video_first, video_stop, w, h)):
-            _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
-            frame.pts = done
-            frame.time_base = Fraction(1) / rate
-            for packet in ost.encode(frame):
-                outp.mux(packet)
-            done += 1
-            if progress is not None and (done % 10 == 0 or done == total):
-                progress(done, total)
-        for packet in ost.encode():
-            outp.mux(packet)
+        try:
+            for frame in _Prefetch(_frames(inp, video_first, video_stop, w, h)):
+                _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
+                frame.pts = done
+                frame.time_base = Fraction(1) / rate
+                writer.put(frame)
+                done += 1
+                if progress is not None and (done % 10 == 0 or done == total):
+                    progress(done, total)
+        except BaseException:
+            writer.close(flush=False)
+            raise
+        writer.close()
     finally:
         outp.close()
     return done

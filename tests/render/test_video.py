@@ -20,7 +20,7 @@ from dtdata.errors import UsageError
 from dtdata.render.canvas import YuvCanvas, bgr_to_yuv
 from dtdata.render.overlay import CLASS_COLORS, Overlay, lane_centre_lines
 from dtdata.render.recording import open_recording
-from dtdata.render.video import parse_layers, render_video
+from dtdata.render.video import DEFAULT_MAX_WIDTH, output_size, parse_layers, render_video
 
 
 def _frames(path: Path) -> list[np.ndarray]:
@@ -191,3 +191,114 @@ def test_a_recording_that_starts_late_in_its_video_is_drawn_on_the_right_frames(
     # ... and not the frame at the start of the video.
     render_video(small_build / "b", tmp_path / "first.png", start=0, layers=layers)
     assert not np.array_equal(cv2.imread(str(tmp_path / "first.png")), b)
+
+
+def test_output_size_is_at_most_1920_wide_by_default_and_scale_1_is_full_size() -> None:
+    assert output_size(3840, 2160) == (DEFAULT_MAX_WIDTH, 1080) == (1920, 1080)
+    assert output_size(3840, 2160, scale=1) == (3840, 2160)
+    assert output_size(3840, 2160, scale=0.25) == (960, 540)
+    assert output_size(1280, 720) == (1280, 720)  # never enlarged
+    assert output_size(3840, 2160, max_width=1280) == (1280, 720)
+    # Both: scale first, then the cap; sizes stay even and within the cap.
+    assert output_size(3840, 2160, scale=0.5, max_width=1000) == (1000, 562)
+    assert output_size(2160, 3840) == (1920, 3414)
+    w, h = output_size(3840, 2160, max_width=1001)
+    assert w <= 1001 and w % 2 == 0 and h % 2 == 0
+    with pytest.raises(UsageError, match="--max-width: expected at least 16"):
+        output_size(3840, 2160, max_width=8)
+    with pytest.raises(UsageError, match="--scale"):
+        output_size(3840, 2160, scale=2)
+
+
+def test_max_width_renders_a_smaller_video_with_the_drawing_in_place(small_build: Path, tmp_path: Path) -> None:
+    rec = open_recording(small_build / "a")
+    res = CliRunner().invoke(
+        main, ["render", str(rec.folder), "--out", str(tmp_path / "s.mp4"), "--end", "0.5", "--max-width", "320"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "15 frames, 320x180" in res.output
+    with av.open(str(tmp_path / "s.mp4")) as c:
+        assert (c.streams.video[0].width, c.streams.video[0].height) == (320, 180)
+    res = CliRunner().invoke(main, ["render", str(rec.folder), "--out", str(tmp_path / "x.mp4"), "--max-width", "8"])
+    assert res.exit_code == 2 and "--max-width: expected at least 16 pixels, got 8" in res.output
+    r = render_video(rec.folder, tmp_path / "t.mp4", end=0.2, scale=0.5, max_width=200)
+    assert (r.width, r.height) == (200, 112)
+    # The small picture is drawn where the full-size one is, shrunk.
+    def drawn(**kw: object) -> np.ndarray:
+        """Pixels that the drawing changed (against the same frame drawn with no layer)."""
+        pics = []
+        for name, layers in (("plain", ()), ("drawn", ("boxes", "trails"))):
+            render_video(rec.folder, tmp_path / f"{name}.png", start=1, layers=layers, **kw)  # type: ignore[arg-type]
+            pics.append(cv2.imread(str(tmp_path / f"{name}.png")).astype(int))
+        return np.abs(pics[1] - pics[0]).sum(axis=2) > 40
+
+    full, small = drawn(), drawn(max_width=320)
+    assert full.shape == (360, 640) and small.shape == (180, 320)
+    full_small = full.reshape(180, 2, 320, 2).any(axis=(1, 3)).astype(np.uint8)
+    near_full = cv2.dilate(full_small, np.ones((3, 3), np.uint8)) > 0
+    assert small.sum() > 100
+    # (chroma is drawn at half resolution, so colour spreads a little wider)
+    assert (small & near_full).sum() / small.sum() > 0.9
+    # An unscaled drawing (the full-size shapes cut to the small picture) would not match.
+    unscaled = cv2.dilate(full[:180, :320].astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert (small & unscaled).sum() / small.sum() < 0.5
+
+
+def test_a_failure_while_drawing_stops_all_threads_and_leaves_no_file(
+    small_build: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    import dtdata.render.video as rv
+
+    calls = []
+    draw = rv._draw
+
+    def failing_draw(*args: object) -> None:
+        calls.append(1)
+        if len(calls) == 5:
+            raise RuntimeError("drawing failed")
+        draw(*args)
+
+    before = threading.active_count()
+    monkeypatch.setattr(rv, "_draw", failing_draw)
+    with pytest.raises(RuntimeError, match="drawing failed"):
+        render_video(small_build / "a", tmp_path / "x.mp4")
+    assert threading.active_count() == before
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_encoder_error_in_the_writer_thread_reaches_the_caller() -> None:
+    import dtdata.render.video as rv
+
+    class Stream:
+        def __init__(self) -> None:
+            self.n = 0
+
+        def encode(self, frame: object) -> list[object]:
+            self.n += 1
+            if self.n == 3:
+                raise av.error.InvalidDataError(1094995529, "bad frame")
+            return [frame]
+
+    class Container:
+        def __init__(self) -> None:
+            self.packets: list[object] = []
+
+        def mux(self, packet: object) -> None:
+            self.packets.append(packet)
+
+    out = Container()
+    w = rv._Writer(out, Stream(), depth=1)  # type: ignore[arg-type]
+    with pytest.raises(av.error.FFmpegError, match="bad frame"):
+        for k in range(50):
+            w.put(k)  # type: ignore[arg-type]
+        w.close()
+    w.close(flush=False)
+    assert out.packets == [0, 1]
+    # A stream that ends normally is flushed: the last call is encode(None).
+    out = Container()
+    w = rv._Writer(out, Stream())  # type: ignore[arg-type]
+    w.put("a")  # type: ignore[arg-type]
+    w.close()
+    assert out.packets == ["a", None]
