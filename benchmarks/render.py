@@ -2,33 +2,47 @@
 
 Decodes a recording's source video (PyAV, frame threads, no conversion;
 and, for comparison, with ``dtdata.video.iter_frames``, which also turns
-each frame into a BGR array as the build reads it) and renders it with every default layer at the given output scales,
-alternating the runs ``--rounds`` times so that a busy machine slows all
-of them alike. Prints, for each, the median frames per second of wall time
-and the CPU time per frame (all threads of the process), and the ratio
-render / decode of both: on a machine shared with other work the CPU
-ratio is the steadier figure.
+each frame into a BGR array as the build reads it) and renders it with
+every default layer at the given output sizes, alternating the runs
+``--rounds`` times so that a busy machine slows all of them alike. Prints,
+for each, the median frames per second of wall time and the CPU time per
+frame (all threads of the process), and the ratio render / decode of
+both: on a machine shared with other work the CPU ratio is the steadier
+figure.
+
+``--parts`` then times the parts of a render one at a time, CPU per frame
+(medians of the rounds): decoding alone, decoding and scaling to the
+output size, drawing the default layers, and x264 encoding of the drawn
+frames (held in memory for the purpose: keep ``--parts-frames`` small at 4K).
 
 Usage:
-    python benchmarks/render.py RECORDING [--scales 1,0.5] [--rounds 3] [--preset ultrafast]
+    python benchmarks/render.py RECORDING [--outputs default,scale=1,max-width=1280]
+        [--rounds 3] [--preset ultrafast] [--crf 23] [--parts]
 
-RECORDING is a built recording folder whose manifest names its video,
-e.g. the 4K DRIFT clip built with the recipe in docs/benchmarks.md.
+``--outputs``: ``default`` is ``dtdata render``'s default size (at most
+1920 px wide), ``scale=F`` is ``--scale F`` and ``max-width=N`` is
+``--max-width N``. RECORDING is a built recording folder whose manifest
+names its video, e.g. the 4K DRIFT clip built with the recipe in
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import statistics
 import tempfile
 import time
+from fractions import Fraction
 from pathlib import Path
 
 import av
 
+from dtdata.render.canvas import YuvCanvas
+from dtdata.render.overlay import Overlay
 from dtdata.render.recording import open_recording
-from dtdata.render.video import render_video
+from dtdata.render.video import DEFAULT_LAYERS, _draw, _frames, _planes, output_size, render_video
 from dtdata.video import iter_frames
 
 
@@ -55,29 +69,81 @@ def iter_frames_run(video: Path, frames: int) -> tuple[float, float]:
     return n / (time.perf_counter() - t0), 1e3 * (time.process_time() - c0) / n
 
 
-def render_run(recording: Path, out: Path, scale: float | None, preset: str, crf: int) -> tuple[float, float, str]:
-    """(frames per second, CPU ms per frame, size) of rendering the whole recording (``scale`` None: default size)."""
+def parse_output(text: str) -> dict[str, float | int]:
+    """``default`` -> {}, ``scale=0.5`` -> {"scale": 0.5}, ``max-width=1280`` -> {"max_width": 1280}."""
+    if text == "default":
+        return {}
+    key, _, value = text.partition("=")
+    if key == "scale":
+        return {"scale": float(value)}
+    if key == "max-width":
+        return {"max_width": int(value)}
+    raise SystemExit(f"--outputs: expected default, scale=F or max-width=N, got {text!r}")
+
+
+def render_run(recording: Path, out: Path, size: dict[str, float | int], preset: str, crf: int) -> tuple[float, float, str]:
+    """(frames per second, CPU ms per frame, size) of rendering the whole recording."""
     c0 = time.process_time()
-    r = render_video(recording, out, scale=scale, preset=preset, crf=crf)
+    r = render_video(recording, out, preset=preset, crf=crf, **size)  # type: ignore[arg-type]
     cpu = 1e3 * (time.process_time() - c0) / r.frames
     return r.fps, cpu, f"{r.width}x{r.height}, {out.stat().st_size / 1e6:.1f} MB"
+
+
+def parts_run(recording: Path, size: dict[str, float | int], frames: int, preset: str, crf: int) -> dict[str, float]:
+    """CPU ms per frame of each part of a render, timed one at a time on ``frames`` frames."""
+    rec = open_recording(recording)
+    video = rec.video_path
+    assert video is not None
+    overlay = Overlay.from_recording(rec)
+    cpu: dict[str, float] = {}
+    c0 = time.process_time()
+    decode_run(video, frames)
+    cpu["decode"] = 1e3 * (time.process_time() - c0) / frames
+    with av.open(str(video)) as c:
+        width, height = c.streams.video[0].codec_context.width, c.streams.video[0].codec_context.height
+    w, h = output_size(width, height, **size)  # type: ignore[arg-type]
+    c0 = time.process_time()
+    with av.open(str(video)) as c:
+        held = list(_frames(c, 0, frames, w, h))
+    cpu["decode + scale"] = 1e3 * (time.process_time() - c0) / frames
+    cpu["scale"] = cpu["decode + scale"] - cpu["decode"]
+    c0 = time.process_time()
+    for k, frame in enumerate(held):
+        _draw(YuvCanvas(*_planes(frame)), overlay.frame(k), DEFAULT_LAYERS, w / width)
+    cpu["draw"] = 1e3 * (time.process_time() - c0) / frames
+    c0 = time.process_time()
+    with av.open(io.BytesIO(), mode="w", format="mp4") as out:
+        st = out.add_stream("libx264", rate=Fraction(30))
+        st.width, st.height, st.pix_fmt = w, h, "yuv420p"
+        st.options = {"crf": str(crf), "preset": preset}
+        st.codec_context.thread_type = "AUTO"
+        for k, frame in enumerate(held):
+            frame.pts, frame.time_base = k, Fraction(1, 30)
+            for packet in st.encode(frame):
+                out.mux(packet)
+        for packet in st.encode():
+            out.mux(packet)
+    cpu["encode"] = 1e3 * (time.process_time() - c0) / frames
+    return cpu
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("recording", type=Path)
-    ap.add_argument("--scales", default="default,1", help="output scales to render; 'default' is dtdata render's default size")
+    ap.add_argument("--outputs", default="default,scale=1", help="output sizes: default, scale=F, max-width=N")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--preset", default="ultrafast")
     ap.add_argument("--crf", type=int, default=23)
+    ap.add_argument("--parts", action="store_true", help="also time decode, scale, draw and encode one at a time")
+    ap.add_argument("--parts-frames", type=int, default=60)
     args = ap.parse_args()
     rec = open_recording(args.recording)
     video = rec.video_path
     assert video is not None and video.is_file(), f"{args.recording}: video not found"
     frames = rec.num_frames or 0
-    scales = [None if s == "default" else float(s) for s in args.scales.split(",")]
-    names = {s: "render" if s is None else f"render x{s:g}" for s in scales}
-    keys = ["decode", "iter_frames"] + [names[s] for s in scales]
+    outputs = args.outputs.split(",")
+    sizes_of = {o: parse_output(o) for o in outputs}
+    keys = ["decode", "iter_frames"] + [f"render {o}" for o in outputs]
     fps: dict[str, list[float]] = {k: [] for k in keys}
     cpu: dict[str, list[float]] = {k: [] for k in keys}
     sizes: dict[str, str] = {}
@@ -89,9 +155,9 @@ def main() -> None:
             f, c = iter_frames_run(video, frames)
             fps["iter_frames"].append(f)
             cpu["iter_frames"].append(c)
-            for s in scales:
-                k = names[s]
-                f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{s}.mp4", s, args.preset, args.crf)
+            for i, o in enumerate(outputs):
+                k = f"render {o}"
+                f, c, sizes[k] = render_run(args.recording, Path(tmp) / f"r{i}.mp4", sizes_of[o], args.preset, args.crf)
                 fps[k].append(f)
                 cpu[k].append(c)
     med_f = {k: statistics.median(v) for k, v in fps.items()}
@@ -100,13 +166,20 @@ def main() -> None:
         f"video {video.name}, {frames} frames; {os.cpu_count()} cpus; preset {args.preset}, crf {args.crf}; "
         f"{args.rounds} rounds, medians"
     )
-    print(f"{'':<11} {'frames/s':>9} {'x decode':>9} {'CPU ms/frame':>13} {'x decode (CPU)':>15}")
+    width = max(len(k) for k in keys)
+    print(f"{'':<{width}} {'frames/s':>9} {'x decode':>9} {'CPU ms/frame':>13} {'x decode (CPU)':>15}")
     for k in keys:
         runs = ", ".join(f"{v:.1f}" for v in fps[k])
+        cruns = ", ".join(f"{v:.1f}" for v in cpu[k])
         print(
-            f"{k:<11} {med_f[k]:9.1f} {med_f[k] / med_f['decode']:9.2f} {med_c[k]:13.1f} "
-            f"{med_c['decode'] / med_c[k]:15.2f}   {sizes.get(k, '')} (runs: {runs} frames/s)"
+            f"{k:<{width}} {med_f[k]:9.1f} {med_f[k] / med_f['decode']:9.2f} {med_c[k]:13.1f} "
+            f"{med_c['decode'] / med_c[k]:15.2f}   {sizes.get(k, '')} (runs: {runs} frames/s; {cruns} CPU ms)"
         )
+    if args.parts:
+        for o in outputs:
+            runs = [parts_run(args.recording, sizes_of[o], args.parts_frames, args.preset, args.crf) for _ in range(args.rounds)]
+            med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+            print(f"parts of render {o}, CPU ms/frame, {args.parts_frames} frames: " + ", ".join(f"{k} {v:.1f}" for k, v in med.items()))
 
 
 if __name__ == "__main__":

@@ -149,8 +149,7 @@ class YuvCanvas:
         """Draw a ``+`` marker with a circle around it, centred at (x, y)."""
         if not np.isfinite([x, y]).all():
             return
-        self.polyline(np.array([[x - size, y], [x + size, y]]), bgr, thickness)
-        self.polyline(np.array([[x, y - size], [x, y + size]]), bgr, thickness)
+        self.polylines([np.array([[x - size, y], [x + size, y]]), np.array([[x, y - size], [x, y + size]])], bgr, thickness)
         yy, u, v = bgr_to_yuv(bgr)
         cv2.circle(self.y, (int(x), int(y)), size, yy, thickness, cv2.LINE_AA)
         cv2.circle(self.u, (int(x) // 2, int(y) // 2), size // 2, u, max(1, thickness // 2))
