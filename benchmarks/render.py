@@ -15,9 +15,14 @@ figure.
 output size, drawing the default layers, and x264 encoding of the drawn
 frames (held in memory for the purpose: keep ``--parts-frames`` small at 4K).
 
+``--x264 'VARIANT;VARIANT;...'`` instead times x264 alone on those frames
+with each variant of its options (e.g. ``threads=2``,
+``x264-params=sliced-threads=1``, ``crf=26``), alternated, with the
+resulting kB per frame.
+
 Usage:
     python benchmarks/render.py RECORDING [--outputs default,scale=1,max-width=1280]
-        [--rounds 3] [--preset ultrafast] [--crf 23] [--parts]
+        [--rounds 3] [--preset ultrafast] [--crf 23] [--parts] [--x264 ';crf=26']
 
 ``--outputs``: ``default`` is ``dtdata render``'s default size (at most
 1920 px wide), ``scale=F`` is ``--scale F`` and ``max-width=N`` is
@@ -111,20 +116,49 @@ def parts_run(recording: Path, size: dict[str, float | int], frames: int, preset
     for k, frame in enumerate(held):
         _draw(YuvCanvas(*_planes(frame)), overlay.frame(k), DEFAULT_LAYERS, w / width)
     cpu["draw"] = 1e3 * (time.process_time() - c0) / frames
+    cpu["encode"] = encode_run(held, {"crf": str(crf), "preset": preset})[0]
+    return cpu
+
+
+def encode_run(frames: list[av.VideoFrame], options: dict[str, str]) -> tuple[float, float]:
+    """(CPU ms per frame, kB per frame) of x264-encoding ``frames`` into an in-memory MP4."""
+    buf = io.BytesIO()
     c0 = time.process_time()
-    with av.open(io.BytesIO(), mode="w", format="mp4") as out:
+    with av.open(buf, mode="w", format="mp4") as out:
         st = out.add_stream("libx264", rate=Fraction(30))
-        st.width, st.height, st.pix_fmt = w, h, "yuv420p"
-        st.options = {"crf": str(crf), "preset": preset}
+        st.width, st.height, st.pix_fmt = frames[0].width, frames[0].height, "yuv420p"
+        st.options = options
         st.codec_context.thread_type = "AUTO"
-        for k, frame in enumerate(held):
+        for k, frame in enumerate(frames):
             frame.pts, frame.time_base = k, Fraction(1, 30)
             for packet in st.encode(frame):
                 out.mux(packet)
         for packet in st.encode():
             out.mux(packet)
-    cpu["encode"] = 1e3 * (time.process_time() - c0) / frames
-    return cpu
+    return 1e3 * (time.process_time() - c0) / len(frames), len(buf.getvalue()) / 1e3 / len(frames)
+
+
+def x264_runs(recording: Path, size: dict[str, float | int], frames: int, variants: list[str], base: dict[str, str], rounds: int) -> None:
+    """Print CPU ms and kB per frame of x264 with each ``x264-params`` variant, alternated ``rounds`` times."""
+    rec = open_recording(recording)
+    assert rec.video_path is not None
+    with av.open(str(rec.video_path)) as c:
+        width, height = c.streams.video[0].codec_context.width, c.streams.video[0].codec_context.height
+        w, h = output_size(width, height, **size)  # type: ignore[arg-type]
+        held = list(_frames(c, 0, frames, w, h))
+    res: dict[str, list[tuple[float, float]]] = {v: [] for v in variants}
+    for _ in range(rounds):
+        for v in variants:
+            opts = dict(base)
+            for item in filter(None, v.split("/")):
+                key, _, value = item.partition("=")
+                opts[key] = value
+            res[v].append(encode_run(held, opts))
+    print(f"x264 at {w}x{h}, {frames} frames, {rounds} rounds, medians; base options {base}")
+    for v, runs in res.items():
+        c = statistics.median(r[0] for r in runs)
+        kb = statistics.median(r[1] for r in runs)
+        print(f"  {v or '(base)':<48} CPU {c:5.1f} ms/frame  {kb:6.1f} kB/frame")
 
 
 def main() -> None:
@@ -136,6 +170,13 @@ def main() -> None:
     ap.add_argument("--crf", type=int, default=23)
     ap.add_argument("--parts", action="store_true", help="also time decode, scale, draw and encode one at a time")
     ap.add_argument("--parts-frames", type=int, default=60)
+    ap.add_argument(
+        "--x264",
+        default=None,
+        help="time x264 alone instead, on --parts-frames frames at the first output size, with each of these "
+        "';'-separated variants of options ('/'-separated key=value, e.g. 'crf=26;x264-params=sliced-threads=1'; "
+        "an empty variant is the base: --preset, --crf)",
+    )
     args = ap.parse_args()
     rec = open_recording(args.recording)
     video = rec.video_path
@@ -143,6 +184,10 @@ def main() -> None:
     frames = rec.num_frames or 0
     outputs = args.outputs.split(",")
     sizes_of = {o: parse_output(o) for o in outputs}
+    if args.x264 is not None:
+        base = {"crf": str(args.crf), "preset": args.preset}
+        x264_runs(args.recording, sizes_of[outputs[0]], args.parts_frames, args.x264.split(";"), base, args.rounds)
+        return
     keys = ["decode", "iter_frames"] + [f"render {o}" for o in outputs]
     fps: dict[str, list[float]] = {k: [] for k in keys}
     cpu: dict[str, list[float]] = {k: [] for k in keys}

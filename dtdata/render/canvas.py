@@ -18,6 +18,7 @@ Example:
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 
 import cv2
@@ -136,7 +137,7 @@ class YuvCanvas:
 
     def rect(self, x1: float, y1: float, x2: float, y2: float, bgr: tuple[int, int, int], filled: bool = False, thickness: int = 1) -> None:
         """Draw an axis-aligned rectangle (pixels); ``filled`` paints it solid."""
-        if not np.isfinite([x1, y1, x2, y2]).all():
+        if not all(map(math.isfinite, (x1, y1, x2, y2))):
             return
         y, u, v = bgr_to_yuv(bgr)
         t = -1 if filled else thickness
@@ -147,7 +148,7 @@ class YuvCanvas:
 
     def cross(self, x: float, y: float, size: int, bgr: tuple[int, int, int], thickness: int) -> None:
         """Draw a ``+`` marker with a circle around it, centred at (x, y)."""
-        if not np.isfinite([x, y]).all():
+        if not (math.isfinite(x) and math.isfinite(y)):
             return
         self.polylines([np.array([[x - size, y], [x + size, y]]), np.array([[x, y - size], [x, y + size]])], bgr, thickness)
         yy, u, v = bgr_to_yuv(bgr)
@@ -157,7 +158,7 @@ class YuvCanvas:
 
     def label(self, text: str, x: float, y: float, scale: float, bgr: tuple[int, int, int]) -> None:
         """White text on a box of colour ``bgr`` whose bottom-left corner is (x, y)."""
-        if not text or not np.isfinite([x, y]).all():
+        if not text or not (math.isfinite(x) and math.isfinite(y)):
             return
         thick = max(1, int(round(scale * 1.5)))
         (w, h), base = cv2.getTextSize(text, _FONT, scale, thick)

@@ -263,18 +263,21 @@ class Overlay:
         boxes = (
             _apply(H, self._box_ref[rows]) if self._box_ref is not None else np.zeros((0, 4, 2))
         )
-        trails = []
-        for r in rows:
-            a = max(int(self._track_start[r]), int(r) - self.trail_frames)
-            trails.append(_apply(H, self._anchor[a : r + 1]))
+        # Every trail and lane line through the homography at once, then cut apart.
+        firsts = np.maximum(self._track_start[rows], rows - self.trail_frames).astype(np.int64)
+        pieces = [self._anchor[a : r + 1] for a, r in zip(firsts.tolist(), rows.tolist(), strict=True)]
+        pieces += list(self._lanes_ref.values())
+        ends = np.cumsum([len(p) for p in pieces]).tolist()
+        mapped = _apply(H, np.concatenate(pieces).reshape(-1, 2)) if pieces else np.zeros((0, 2))
+        lines = [mapped[i:j] for i, j in zip([0, *ends[:-1]], ends, strict=True)]
         return FrameShapes(
             track_ids=self._tid[rows],
             classes=self._class[rows],
             speeds_kmh=self._speed_kmh[rows],
             boxes=boxes,
             bboxes=self._bbox[rows],
-            trails=trails,
-            lanes=[_apply(H, line) for line in self._lanes_ref.values()],
+            trails=lines[: len(rows)],
+            lanes=lines[len(rows) :],
             gcps=_apply(H, self._gcp_ref),
             gcp_labels=self._gcp_labels,
         )
