@@ -7,10 +7,11 @@ in a browser. Frames are streamed: memory stays bounded by a few frames
 whatever the length of the video. The file is written under a temporary
 name and moved into place only when complete.
 
-By default the output is at most :data:`DEFAULT_MAX_WIDTH` pixels wide
-(a 4K video gives a 1920x1080 preview, which renders at more than half the
-speed of decoding it; a full-size 4K H.264 encode does not, on CPU);
-``scale=1`` gives the video's full size.
+By default the output is at most :data:`DEFAULT_MAX_WIDTH` pixels wide:
+a 4K video gives a 1920x1080 preview, which renders at about half the
+speed of decoding it on 2 cores, where a full-size 4K H.264 encode
+manages about a quarter (docs/benchmarks.md, "Rendering"); ``scale=1``
+gives the video's full size.
 
 Three threads share the work: one decodes and scales the next frames, one
 draws, one encodes and writes (FFmpeg, x264 and OpenCV release the GIL),
@@ -262,8 +263,7 @@ def _threads() -> int:
     """Decoder and encoder threads: one per core each (FFmpeg and x264 would start more).
 
     Decoding, drawing and encoding run side by side, so threads beyond the
-    core count only add switching; this saves about 1.5 ms of CPU per
-    4K frame on 2 cores.
+    core count only add switching.
     """
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
