@@ -79,7 +79,7 @@ def run_flight(name: str, spec: SynthSpec, work: Path, overrides: dict | None = 
     first, stop = pipeline._frame_range(flight, info)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     t0 = time.perf_counter()
-    transforms, samples = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None)
+    transforms, samples = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None, cal)
     background = (
         median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
     )

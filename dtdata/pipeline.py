@@ -62,7 +62,7 @@ from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_t
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.validation import validate_recording
-from dtdata.video import VideoInfo, iter_frames, probe
+from dtdata.video import View, VideoInfo, iter_frame_views, iter_frames, prefetch, probe
 
 __all__ = ["build", "BuildResult", "RecordingResult", "Progress", "resolve_flight", "reference_image"]
 
@@ -81,6 +81,15 @@ _BORDER_MARGIN_PX = 8
 _BORDER_MARGIN_FRACTION = 0.012
 # Consecutive whole boxes that mark a vehicle as fully in view (see _settled).
 _SETTLED_RUN = 5
+
+# Auto processing scale of the built-in detector: a car (4.5 m) keeps at least
+# this many pixels of length at the coarsest place of the picture, and the
+# scale is a multiple of 1/_SCALE_STEPS (a scale over 1 - 1/_SCALE_STEPS is 1).
+_AUTO_CAR_PX = 48.0
+_CAR_LENGTH_M = 4.5
+_SCALE_STEPS = 8
+# Frames decoded ahead of the stage that uses them (in a thread).
+_PREFETCH = 3
 
 _CLASS_COUNTS = {
     "car": "numCars",
@@ -363,7 +372,7 @@ def _track_flight(
     if flight.video is None and flight.synthetic is None:
         transforms = [identity_transform(i) for i in range(first, stop)]
     else:
-        transforms, samples = _register(flight, video, info, first, stop, progress)
+        transforms, samples = _register(flight, video, info, first, stop, progress, cal)
     timer.add("register", t0)
     if not transforms:
         raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
@@ -528,33 +537,134 @@ def _roi_mask(flight: Flight, info: VideoInfo) -> np.ndarray | None:
     return mask
 
 
+def detection_scale(flight: Flight, info: VideoInfo, cal: Calibration | None) -> float:
+    """The processing scale of the flight's built-in detector (``detector.scale``).
+
+    ``auto`` is the largest reduction at which a 4.5 m car still spans
+    ``_AUTO_CAR_PX`` pixels at the coarsest place of the picture (inside the
+    region of interest when there is one), from the calibration's metres
+    per pixel, in steps of 1/8; 1 without a calibration, for other
+    detectors and for the ``deepsort`` tracker (its appearance features
+    need the full picture).
+
+    Raises:
+        RecipeError: A scale below 1 is asked for with the ``deepsort`` tracker.
+    """
+    d = flight.settings.detector
+    if d.name != "motion":
+        return 1.0
+    deepsort = flight.settings.tracker.name == "deepsort"
+    if d.scale != "auto":
+        scale = float(d.scale)
+        if scale < 1.0 and deepsort:
+            raise RecipeError(
+                f"{flight.field_path}.detector.scale: {scale:g} needs a tracker without appearance "
+                "features; deepsort crops full-resolution frames (use scale: 1 or auto)"
+            )
+        return scale
+    if cal is None or deepsort:
+        return 1.0
+    mpp = _coarsest_metres_per_px(flight, info, cal)
+    if not np.isfinite(mpp) or mpp <= 0:
+        return 1.0
+    raw = _AUTO_CAR_PX * mpp / _CAR_LENGTH_M
+    scale = float(np.ceil(raw * _SCALE_STEPS) / _SCALE_STEPS)
+    return 1.0 if scale > 1.0 - 1.0 / _SCALE_STEPS else scale
+
+
+def _coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> float:
+    """Largest ground size of one reference pixel (m, square root of its area) over a grid of the picture."""
+    xs = np.linspace(0.5, info.width - 1.5, 13)
+    ys = np.linspace(0.5, info.height - 1.5, 13)
+    p = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    if flight.roi is not None:
+        roi = np.array(flight.roi, np.float32).reshape(-1, 1, 2)
+        inside = np.array([cv2.pointPolygonTest(roi, (float(x), float(y)), False) >= 0 for x, y in p])
+        p = p[inside] if inside.any() else p
+    g0, gx, gy = (cal.to_ground(p + d) for d in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))
+    a, b = gx - g0, gy - g0
+    area = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    if not np.all(np.isfinite(area)):
+        return float("inf")
+    return float(np.sqrt(area.max()))
+
+
+def _scaled_size(info: VideoInfo, scale: float) -> tuple[int, int]:
+    """Frame size at a processing scale (width, height), at least 16 px each."""
+    return max(16, int(round(info.width * scale))), max(16, int(round(info.height * scale)))
+
+
+def _scale_matrix(small: tuple[int, int], full: tuple[int, int]) -> np.ndarray:
+    """Full-resolution pixels -> pixels of a reduced picture (pixel centres kept aligned)."""
+    sx, sy = small[0] / full[0], small[1] / full[1]
+    return np.array([[sx, 0.0, (sx - 1.0) / 2.0], [0.0, sy, (sy - 1.0) / 2.0], [0.0, 0.0, 1.0]])
+
+
 def _register(
-    flight: Flight, video: Path, info: VideoInfo, first: int, stop: int, progress: Progress
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    progress: Progress,
+    cal: Calibration | None = None,
 ) -> tuple[list[FrameTransform], list[np.ndarray]]:
-    """Pass 1: frame-to-reference transforms and background samples (in reference pixels)."""
+    """Pass 1: frame-to-reference transforms and background samples (in reference pixels).
+
+    The samples are at the detector's processing scale
+    (:func:`detection_scale`; ``cal`` is needed for ``auto``): at scale 1
+    every frame is decoded to full-resolution BGR, below 1 each frame is
+    scaled while decoding, to grey at the registration's resolution and, for
+    the sampled frames only, to BGR at the processing scale.
+    """
     st = flight.settings.stabilization
     total = stop - first
     n_samples = min(flight.settings.detector.background_frames, max(total, 1))
     wanted = set(np.linspace(first, first + max(total, 1) - 1, n_samples).round().astype(int).tolist())
+    size = (info.width, info.height)
+    scale = detection_scale(flight, info, cal)
+    reduced = scale < 1.0
+    reg_size = size
+    if reduced:
+        r = min(1.0, st.max_width_px / float(info.width))
+        reg_size = _scaled_size(info, r)
     registrar = None
     if st.enabled:
-        ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
-        if ref is None:
+        if reduced:
+            ref = next(iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame,
+                                        flight.reference_frame + 1), None)
+            ref_img = None if ref is None else ref[1][0]
+        else:
+            ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+            ref_img = None if ref is None else ref[1]
+        if ref_img is None:
             raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
         mask = _roi_mask(flight, info) if st.features_in_roi else None
         limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
         registrar = Registrar(
-            ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+            ref_img, st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
             reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
+            full_size=size if reduced else None,
         )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
-    size = (info.width, info.height)
-    for i, img in iter_frames(video, first, stop):
+    if reduced:
+        det_size = _scaled_size(info, scale)
+        views = [View(*det_size, "bgr24", when=wanted.__contains__)]
+        if registrar is not None:
+            views.append(View(*reg_size, "gray"))
+        S = _scale_matrix(det_size, size)
+        frames: Iterator[tuple[int, Any, Any]] = (
+            (i, v[-1] if registrar is not None else None, v[0])
+            for i, v in prefetch(iter_frame_views(video, views, first, stop), _PREFETCH)
+        )
+    else:
+        frames = ((i, img, img) for i, img in prefetch(iter_frames(video, first, stop), _PREFETCH))
+    for i, img, colour in frames:
         t = registrar.register(img, i) if registrar else identity_transform(i)
         transforms.append(t)
         if i in wanted:
-            samples.append(_warp(img, t, size))
+            samples.append(_warp_scaled(colour, t, S, det_size) if reduced else _warp(colour, t, size))
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
     progress(flight.id, "register", len(transforms), total)
@@ -587,6 +697,21 @@ def _warp(img: np.ndarray, t: FrameTransform, size: tuple[int, int]) -> np.ndarr
     return cv2.warpPerspective(img, t.H, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
+def _warp_scaled(img: np.ndarray, t: FrameTransform, S: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A frame already reduced by ``S`` warped into the reference frame reduced by ``S``."""
+    if np.allclose(t.H, np.eye(3)):
+        return img
+    M = S @ t.H @ np.linalg.inv(S)
+    return cv2.warpPerspective(img, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _valid_mask_scaled(t: FrameTransform, S: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
+    """:func:`_valid_mask` of a frame reduced by ``S``."""
+    if np.allclose(t.H, np.eye(3)):
+        return None
+    return _valid_mask(FrameTransform(t.frame, S @ t.H @ np.linalg.inv(S), t.inliers, t.error_px, t.ok), size)
+
+
 def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     if np.allclose(t.H, np.eye(3)):
         return None
@@ -616,6 +741,9 @@ def _make_detector(
             raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
     if d.name == "file":
         return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
+    small = (background.shape[1], background.shape[0])
+    if small != (info.width, info.height):
+        return _ScaledDetector(flight, info, background, roi_mask, cal)
     return MotionDetector(
         background,
         d.threshold,
@@ -634,6 +762,75 @@ def _make_detector(
         low_threshold=d.low_threshold,
         colour_cut=flight.view == "top-down",
     )
+
+
+class _ScaledDetector:
+    """The built-in detector at a processing scale below 1.
+
+    It works on frames warped into the reference frame reduced to the size
+    of ``background``; its pixel settings (``min_area_px``,
+    ``morph_kernel_px``, the region of interest) are scaled to match, its
+    ground mapping takes reduced pixels, and its boxes are returned in
+    full-resolution reference pixels.
+    """
+
+    def __init__(
+        self,
+        flight: Flight,
+        info: VideoInfo,
+        background: np.ndarray,
+        roi_mask: np.ndarray | None,
+        cal: Calibration | None,
+    ) -> None:
+        d = flight.settings.detector
+        self.size = (background.shape[1], background.shape[0])
+        self.S = _scale_matrix(self.size, (info.width, info.height))
+        sx, sy = float(self.S[0, 0]), float(self.S[1, 1])
+        self._sx, self._sy = sx, sy
+        S_inv = np.linalg.inv(self.S)
+        to_ground = None
+        if cal is not None:
+
+            def to_ground(p: np.ndarray) -> np.ndarray:
+                q = np.asarray(p, np.float64).reshape(-1, 2)
+                return cal.to_ground(q * (S_inv[0, 0], S_inv[1, 1]) + (S_inv[0, 2], S_inv[1, 2]))
+
+        roi = None if roi_mask is None else cv2.resize(roi_mask, self.size, interpolation=cv2.INTER_NEAREST)
+        self.detector = MotionDetector(
+            background,
+            d.threshold,
+            d.min_area_px * sx * sy,
+            d.max_area_fraction,
+            max(1, int(round(d.morph_kernel_px * (sx + sy) / 2))),
+            roi,
+            to_ground=to_ground,
+            min_area_m2=d.min_area_m2,
+            max_vehicle_width_m=d.max_vehicle_width_m,
+            max_car_length_m=d.max_car_length_m,
+            update_seconds=d.update_seconds,
+            fps=info.fps,
+            shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
+            hold_frames=int(round(d.hold_seconds * info.fps)),
+            low_threshold=d.low_threshold,
+            colour_cut=flight.view == "top-down",
+        )
+
+    def detect(self, frame_ref: np.ndarray, index: int, valid: np.ndarray | None = None) -> Detections:
+        """Detections of one reduced reference-aligned frame, in full-resolution reference pixels."""
+        dets = self.detector.detect(frame_ref, index, valid)
+        if len(dets) == 0:
+            return dets
+        sx, sy = self._sx, self._sy
+        # Box edges scale as they are; pixel centres keep the half-pixel offset.
+        boxes = dets.boxes / (sx, sy, sx, sy)
+        oriented = None
+        if dets.oriented is not None:
+            o = dets.oriented.copy()
+            o[:, 0] = (o[:, 0] + 0.5) / sx - 0.5
+            o[:, 1] = (o[:, 1] + 0.5) / sy - 0.5
+            o[:, 2:4] /= (sx + sy) / 2
+            oriented = o
+        return dataclasses.replace(dets, boxes=boxes, oriented=oriented)
 
 
 def iter_detections(
@@ -665,9 +862,21 @@ def iter_detections(
 def _detect_frames(
     detector: Any, video: Path, info: VideoInfo, transforms: list[FrameTransform], first: int
 ) -> Iterator[tuple[int, Detections, np.ndarray]]:
-    """Decode each frame, warp it into the reference frame, detect: ``(index, detections, warped frame)``."""
+    """Decode each frame, warp it into the reference frame, detect: ``(index, detections, warped frame)``.
+
+    A detector at a processing scale below 1 (:class:`_ScaledDetector`) gets
+    frames scaled while decoding and warped into the reduced reference frame.
+    """
     size = (info.width, info.height)
-    for i, img in iter_frames(video, first, first + len(transforms)):
+    stop = first + len(transforms)
+    if isinstance(detector, _ScaledDetector):
+        small, S = detector.size, detector.S
+        for i, (img,) in prefetch(iter_frame_views(video, [View(*small, "bgr24")], first, stop), _PREFETCH):
+            t = transforms[i - first]
+            ref = _warp_scaled(img, t, S, small)
+            yield i, detector.detect(ref, i, _valid_mask_scaled(t, S, small)), ref
+        return
+    for i, img in prefetch(iter_frames(video, first, stop), _PREFETCH):
         t = transforms[i - first]
         ref = _warp(img, t, size)
         yield i, detector.detect(ref, i, _valid_mask(t, size)), ref

@@ -110,6 +110,12 @@ class Registrar:
         limits: Quality limits for a trusted frame.
         reference_index: Frame index of the reference in the video.
         label: Prefix of log messages, e.g. the flight (``flights[0] (f1)``).
+        full_size: ``(width, height)`` of the full-resolution frames when
+            ``reference`` and the frames given to :meth:`register` are
+            already reduced (grey or BGR, e.g. scaled while decoding); they
+            are then used at the size given and ``max_width_px`` is not
+            applied. Transforms and errors are still in full-resolution
+            pixels. ``None``: frames are full resolution.
     """
 
     def __init__(
@@ -123,10 +129,17 @@ class Registrar:
         limits: RegistrationLimits | None = None,
         reference_index: int = 0,
         label: str = "",
+        full_size: tuple[int, int] | None = None,
     ) -> None:
         h, w = reference.shape[:2]
-        self.size = (w, h)
-        self.scale = min(1.0, max_width_px / float(w))
+        if full_size is None:
+            self.size = (w, h)
+            self.scale = min(1.0, max_width_px / float(w))
+            self._given_small = False
+        else:
+            self.size = (int(full_size[0]), int(full_size[1]))
+            self.scale = w / float(self.size[0])
+            self._given_small = True
         self.ransac_px = ransac_px
         self.max_features = max_features
         self.limits = limits or RegistrationLimits()
@@ -151,6 +164,8 @@ class Registrar:
 
     def _grey(self, bgr: np.ndarray) -> np.ndarray:
         grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr
+        if self._given_small:
+            return grey
         if self.scale < 1.0:
             grey = cv2.resize(grey, None, fx=self.scale, fy=self.scale, interpolation=cv2.INTER_AREA)
         return grey

@@ -1,7 +1,11 @@
 """Streamed video decoding with PyAV.
 
 Frames are decoded one at a time (with FFmpeg frame threads) and handed on
-as BGR arrays; a video is never held in memory as a whole.
+as BGR arrays; a video is never held in memory as a whole. Where only a
+reduced picture is needed, :func:`iter_frame_views` scales the decoded
+frame in libswscale (straight from the codec's YUV), which costs a small
+part of a full-resolution BGR conversion, and can decode ahead in a
+thread while the caller works on the previous frame.
 
 Example:
     >>> info = probe("flight.mp4")  # doctest: +SKIP
@@ -11,7 +15,9 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import queue
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -21,7 +27,7 @@ import numpy as np
 
 from dtdata.errors import InputError
 
-__all__ = ["VideoInfo", "probe", "iter_frames"]
+__all__ = ["VideoInfo", "View", "probe", "iter_frames", "iter_frame_views", "prefetch"]
 
 
 @dataclass(frozen=True)
@@ -123,3 +129,117 @@ def iter_frames(
             raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
     finally:
         container.close()
+
+
+@dataclass(frozen=True)
+class View:
+    """A picture to make of every decoded frame.
+
+    Attributes:
+        width, height: Its size in pixels (the frame's own size: no scaling).
+        format: ``bgr24`` (H, W, 3) or ``gray`` (H, W), uint8.
+        when: Optional ``when(frame index)``; frames it refuses get ``None``
+            for this view (nothing is converted).
+    """
+
+    width: int
+    height: int
+    format: str = "bgr24"
+    when: Callable[[int], bool] | None = None
+
+
+def iter_frame_views(
+    path: str | Path, views: Sequence[View], start: int = 0, stop: int | None = None
+) -> Iterator[tuple[int, list[np.ndarray | None]]]:
+    """Yield ``(frame index, [one array per view])`` for frames ``start <= i < stop``.
+
+    Each view is made by libswscale from the decoded frame (area
+    interpolation when it is reduced), never through a full-resolution BGR
+    copy. Frame indices count decoded frames as in :func:`iter_frames`.
+
+    Raises:
+        InputError: The file cannot be opened, or decoding fails part way.
+    """
+    path = Path(path)
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        full = (stream.codec_context.width, stream.codec_context.height)
+        index = -1
+        try:
+            for frame in container.decode(stream):
+                index += 1
+                if index < start:
+                    continue
+                if stop is not None and index >= stop:
+                    break
+                out: list[np.ndarray | None] = []
+                for v in views:
+                    if v.when is not None and not v.when(index):
+                        out.append(None)
+                    elif (v.width, v.height) == full:
+                        out.append(frame.to_ndarray(format=v.format))
+                    else:
+                        out.append(
+                            frame.to_ndarray(width=v.width, height=v.height, format=v.format, interpolation="AREA")
+                        )
+                yield index, out
+        except av.error.FFmpegError as exc:
+            raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
+    finally:
+        container.close()
+
+
+_DONE = object()
+
+
+def prefetch(items: Iterator, depth: int = 3) -> Iterator:
+    """Run an iterator in a thread, at most ``depth`` items ahead of the caller.
+
+    Decoding and scaling release the GIL, so the next frame is decoded while
+    the caller works on this one; memory stays bounded by ``depth`` items.
+    An exception in the iterator is raised in the caller. Closing the
+    returned generator (or dropping it) stops the thread.
+    """
+    q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def work() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((item, None), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    break
+        except BaseException as exc:  # handed to the caller
+            q.put((_DONE, exc))
+            return
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None and stop.is_set():
+                close()
+        q.put((_DONE, None))
+
+    thread = threading.Thread(target=work, name="dtdata-decode", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, exc = q.get()
+            if item is _DONE:
+                if exc is not None:
+                    raise exc
+                return
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():
+            try:
+                q.get(timeout=0.1)
+            except queue.Empty:
+                pass
+        thread.join()
