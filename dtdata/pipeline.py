@@ -83,9 +83,11 @@ _BORDER_MARGIN_FRACTION = 0.012
 _SETTLED_RUN = 5
 
 # Auto processing scale of the built-in detector: a car (4.5 m) keeps at least
-# this many pixels of length at the coarsest place of the picture, and the
-# scale is a multiple of 1/_SCALE_STEPS (a scale over 1 - 1/_SCALE_STEPS is 1).
-_AUTO_CAR_PX = 48.0
+# this many pixels of length at the coarsest place of the picture (0.06 m per
+# pixel, a motorcycle 13 px wide: the 1280x720 flights at 50 m, whose
+# accuracy is measured), and the scale is a multiple of 1/_SCALE_STEPS (a
+# scale over 1 - 1/_SCALE_STEPS is 1).
+_AUTO_CAR_PX = 75.0
 _CAR_LENGTH_M = 4.5
 _SCALE_STEPS = 8
 # Frames decoded ahead of the stage that uses them (in a thread).
@@ -764,12 +766,17 @@ def _make_detector(
     )
 
 
+def _odd_kernel(size_px: float) -> int:
+    """The odd kernel size nearest to ``size_px`` (at least 1): an even one would shift the blobs by half a pixel."""
+    return max(1, 2 * int(round((size_px - 1.0) / 2.0)) + 1)
+
+
 class _ScaledDetector:
     """The built-in detector at a processing scale below 1.
 
     It works on frames warped into the reference frame reduced to the size
     of ``background``; its pixel settings (``min_area_px``,
-    ``morph_kernel_px``, the region of interest) are scaled to match, its
+    ``morph_kernel_px`` to the nearest odd size, the region of interest) are scaled to match, its
     ground mapping takes reduced pixels, and its boxes are returned in
     full-resolution reference pixels.
     """
@@ -801,7 +808,7 @@ class _ScaledDetector:
             d.threshold,
             d.min_area_px * sx * sy,
             d.max_area_fraction,
-            max(1, int(round(d.morph_kernel_px * (sx + sy) / 2))),
+            _odd_kernel(d.morph_kernel_px * (sx + sy) / 2),
             roi,
             to_ground=to_ground,
             min_area_m2=d.min_area_m2,
