@@ -3,13 +3,15 @@
 Each part renders the synthetic flights it needs (once, into --work) and
 prints Markdown table rows for docs/benchmarks.md:
 
-    python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 4
+    python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 10 --repeat 3
     python benchmarks/build_scaling.py memory --resolution 1280x720 --seconds 30 120
     python benchmarks/build_scaling.py jobs --flights 4 --seconds 4
 
-``decode`` times decoding the rendered video to frames (PyAV, the same
-reader the pipeline uses) and the whole build of it, side by side, then
-prints the build's own per-stage timings (manifest.json). ``memory`` runs
+``decode`` times decoding the rendered video to BGR frames (PyAV,
+``dtdata.video.iter_frames``) and the whole build of it, side by side and
+alternating (``--repeat`` rounds; medians), with the CPU time of each
+(all threads; the build's from its process), then prints the per-stage
+timings of the last build (manifest.json). ``memory`` runs
 each build in a fresh process and reports its peak resident memory.
 ``jobs`` builds the same flights with --jobs 1 and --jobs 2 and checks the
 tables are byte-identical.
@@ -19,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -50,6 +54,11 @@ def _build_cli(recipe: Path, *args: str) -> float:
     return time.perf_counter() - t0
 
 
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _fresh(recipe: Path) -> None:
     """Drop the recordings, stage and detection caches of a build; keep the rendered videos."""
     out = recipe.parent / yaml.safe_load(recipe.read_text())["dataset"]["output"]
@@ -64,9 +73,13 @@ def _fresh(recipe: Path) -> None:
 
 
 def _render(recipe: Path) -> Path:
-    """Build once (renders the video into the cache) and return the build folder."""
-    _build_cli(recipe)
-    return recipe.parent / yaml.safe_load(recipe.read_text())["dataset"]["output"]
+    """Render the recipe's synthetic flights into the build cache (once) and return the build folder."""
+    from dtdata.pipeline import resolve_flight
+
+    data = yaml.safe_load(recipe.read_text())
+    for f in data["flights"]:
+        resolve_flight(recipe, f["id"])
+    return recipe.parent / data["dataset"]["output"]
 
 
 def decode(args: argparse.Namespace) -> None:
@@ -75,13 +88,22 @@ def decode(args: argparse.Namespace) -> None:
     recipe = _recipe(args.work, "decode", [_flight("d1", args.resolution, args.seconds, 1)])
     out = _render(recipe)
     video = next((out / ".cache" / "synth").glob("d1-*/video.mp4"))
-    t0 = time.perf_counter()
-    n = sum(1 for _ in iter_frames(video, 0, None))
-    t_decode = time.perf_counter() - t0
-    _fresh(recipe)
-    t_build = _build_cli(recipe, "--jobs", "1")
+    rows = []
+    for _ in range(args.repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        n = sum(1 for _ in iter_frames(video, 0, None))
+        t_decode, c_decode = time.perf_counter() - t0, time.process_time() - c0
+        _fresh(recipe)
+        c0 = _children_cpu()
+        t_build = _build_cli(recipe, "--jobs", "1")
+        c_build = _children_cpu() - c0
+        rows.append((t_decode, c_decode, t_build, c_build, t_build / t_decode))
+        print(f"round: decode {t_decode:.1f} s ({c_decode:.1f} s CPU), build {t_build:.1f} s ({c_build:.1f} s CPU), "
+              f"{t_build / t_decode:.2f}x", file=sys.stderr)
+    td, cd, tb, cb, ratio = (statistics.median(c) for c in zip(*rows, strict=True))
     timings = json.loads((out / "d1" / "manifest.json").read_text())["timings"]
-    print(f"| {args.resolution} | {n} | {t_decode:.1f} | {n / t_decode:.1f} | {t_build:.1f} | {t_build / t_decode:.1f}x |")
+    print(f"| {args.resolution}, {args.seconds:g} s | {n} | {td:.1f} ({cd:.1f}) | {n / td:.1f} | {tb:.1f} ({cb:.1f}) | "
+          f"{ratio:.2f}x | {cb / cd:.2f}x |")
     total = sum(timings.values())
     for stage, t in sorted(timings.items(), key=lambda kv: -kv[1]):
         print(f"| {stage} | {t:.2f} | {t / total:.0%} |")
@@ -127,7 +149,8 @@ def main() -> None:
     sub = ap.add_subparsers(dest="part", required=True)
     d = sub.add_parser("decode")
     d.add_argument("--resolution", default="3840x2160")
-    d.add_argument("--seconds", type=float, default=4)
+    d.add_argument("--seconds", type=float, default=10)
+    d.add_argument("--repeat", type=int, default=3, help="alternating decode/build rounds (medians)")
     m = sub.add_parser("memory")
     m.add_argument("--resolution", default="1280x720")
     m.add_argument("--seconds", dest="seconds_list", type=float, nargs="+", default=[30, 120])

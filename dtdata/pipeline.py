@@ -62,7 +62,17 @@ from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_t
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.validation import validate_recording
-from dtdata.video import View, VideoInfo, iter_frame_views, iter_frames, prefetch, probe
+from dtdata.video import (
+    SKIP_LEVELS,
+    View,
+    VideoInfo,
+    iter_frame_views,
+    iter_frames,
+    iter_sparse_frames,
+    prefetch,
+    probe,
+    to_view,
+)
 
 __all__ = ["build", "BuildResult", "RecordingResult", "Progress", "resolve_flight", "reference_image"]
 
@@ -83,11 +93,11 @@ _BORDER_MARGIN_FRACTION = 0.012
 _SETTLED_RUN = 5
 
 # Auto processing scale of the built-in detector: a car (4.5 m) keeps at least
-# this many pixels of length at the coarsest place of the picture (0.06 m per
-# pixel, a motorcycle 13 px wide: the 1280x720 flights at 50 m, whose
-# accuracy is measured), and the scale is a multiple of 1/_SCALE_STEPS (a
-# scale over 1 - 1/_SCALE_STEPS is 1).
-_AUTO_CAR_PX = 75.0
+# this many pixels of length at the coarsest place of the picture (0.08 m per
+# pixel; the detection benchmark loses nothing there, see docs/benchmarks.md),
+# and the scale is a multiple of 1/_SCALE_STEPS (a scale over
+# 1 - 1/_SCALE_STEPS is 1).
+_AUTO_CAR_PX = 56.0
 _CAR_LENGTH_M = 4.5
 _SCALE_STEPS = 8
 # Frames decoded ahead of the stage that uses them (in a thread).
@@ -371,7 +381,10 @@ def _track_flight(
 ) -> tuple[list[FrameTransform], TrackedBoxes]:
     """Registration, background, detection and tracking of one flight (or its imported tracks)."""
     t0 = time.perf_counter()
-    if flight.video is None and flight.synthetic is None:
+    has_video = flight.video is not None or flight.synthetic is not None
+    if has_video and imported is None and detection_scale(flight, info, cal) < 1.0:
+        return _reduced_track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer, folder)
+    if not has_video:
         transforms = [identity_transform(i) for i in range(first, stop)]
     else:
         transforms, samples = _register(flight, video, info, first, stop, progress, cal)
@@ -393,6 +406,141 @@ def _track_flight(
         )
     timer.add("detect+track", t0)
     return transforms, tracked
+
+
+def _reduced_track_flight(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    roi_mask: np.ndarray | None,
+    cal: Calibration,
+    progress: Progress,
+    timer: _Timer,
+    folder: BuildFolder,
+) -> tuple[list[FrameTransform], TrackedBoxes]:
+    """:func:`_track_flight` for the built-in detector at a processing scale below 1.
+
+    The background comes from a sparse first pass
+    (:func:`_background_samples`); then one pass decodes every frame,
+    scaled while decoding, and registers, detects and tracks it. Detections
+    in the detection cache are reused (the pass then only registers).
+    """
+    t0 = time.perf_counter()
+    scale = detection_scale(flight, info, cal)
+    size = (info.width, info.height)
+    det_size = _scaled_size(info, scale)
+    samples = _background_samples(flight, video, info, first, stop, det_size)
+    background = (
+        median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
+    )
+    del samples
+    timer.add("background", t0)
+    st = flight.settings.stabilization
+    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
+    registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+    cache, key, settings = _detection_cache(flight, video, first, stop, folder.cache)
+    hit = cache.load(key) if cache is not None else None
+    if hit is not None and len(hit) != stop - first:
+        hit = None
+    detector = None if hit is not None else _ScaledDetector(flight, info, background, roi_mask, cal)
+    views = [View(*reg_size, "gray")] if registrar is not None else []
+    if detector is not None:
+        views.append(View(*det_size, "bgr24"))
+    S = _scale_matrix(det_size, size)
+    transforms: list[FrameTransform] = []
+    done: list[Detections] = []
+    spent = {"register": 0.0, "detect+track": 0.0}
+
+    def detections() -> Iterator[tuple[Detections, None]]:
+        t = time.perf_counter()
+        frames = prefetch(iter_frame_views(video, views, first, stop), _PREFETCH) if views else (
+            (i, []) for i in range(first, stop)
+        )
+        for k, (i, arrays) in enumerate(frames):
+            tr = registrar.register(arrays[0], i) if registrar is not None else identity_transform(i)
+            transforms.append(tr)
+            now = time.perf_counter()
+            spent["register"] += now - t
+            if detector is not None:
+                dets = detector.detect(_warp_scaled(arrays[-1], tr, S, det_size), i, _valid_mask_scaled(tr, S, det_size))
+                done.append(dets)
+            else:
+                dets = hit[k]
+            yield dets, None
+            t = time.perf_counter()
+            spent["detect+track"] += t - now
+
+    tracked = _track_detections(flight, detections(), transforms, first, stop - first, progress, cal)
+    if not transforms:
+        raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
+    _check_registration(flight, video, transforms)
+    if cache is not None and detector is not None:
+        cache.store(key, done, settings)
+    for stage, t in spent.items():
+        timer.timings[stage] = round(timer.timings.get(stage, 0.0) + t, 4)
+    return transforms, tracked
+
+
+def _reduced_registrar(flight: Flight, video: Path, info: VideoInfo, reg_size: tuple[int, int]) -> Registrar:
+    """A registrar that takes grey frames scaled to ``reg_size`` while decoding."""
+    st = flight.settings.stabilization
+    ref = next(
+        iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame, flight.reference_frame + 1), None
+    )
+    if ref is None:
+        raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
+    mask = _roi_mask(flight, info) if st.features_in_roi else None
+    limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
+    return Registrar(
+        ref[1][0], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+        reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
+        full_size=(info.width, info.height),
+    )
+
+
+def _background_samples(
+    flight: Flight, video: Path, info: VideoInfo, first: int, stop: int, det_size: tuple[int, int]
+) -> list[np.ndarray]:
+    """``background_frames`` frames spread over the flight, warped into the reference frame reduced to ``det_size``.
+
+    Only the frames the codec decodes cheaply are looked at (B-frames
+    skipped, see :func:`dtdata.video.iter_sparse_frames`): for each evenly
+    spaced wanted frame, the first such frame at or after it. Where they are
+    too sparse for ``background_frames`` distinct samples (a short clip),
+    the next denser level is decoded. The samples are registered to the
+    reference in order with their own registrar (at the registration's
+    resolution); a sample whose registration fails is left out.
+    """
+    st = flight.settings.stabilization
+    total = stop - first
+    n = min(flight.settings.detector.background_frames, max(total, 1))
+    wanted = np.linspace(first, first + max(total, 1) - 1, n).round().astype(int)
+    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
+    S = _scale_matrix(det_size, (info.width, info.height))
+    colour, grey = View(*det_size, "bgr24"), View(*reg_size, "gray")
+    samples: list[np.ndarray] = []
+    for skip in SKIP_LEVELS:
+        registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+        samples, picked, k = [], 0, 0
+        for i, frame in iter_sparse_frames(video, first, stop, skip):
+            if k >= n or i < wanted[k]:
+                continue
+            picked += 1
+            while k < n and wanted[k] <= i:
+                k += 1
+            t = registrar.register(to_view(frame, grey), i) if registrar is not None else identity_transform(i)
+            if t.ok:
+                samples.append(_warp_scaled(to_view(frame, colour), t, S, det_size))
+        if picked >= n:
+            break
+    if not samples:
+        raise InputError(
+            f"{video}: none of the frames sampled for the background of {flight.field_path} "
+            f"({flight.id}) could be registered to reference frame {flight.reference_frame}"
+        )
+    return samples
 
 
 def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
@@ -889,6 +1037,32 @@ def _detect_frames(
         yield i, detector.detect(ref, i, _valid_mask(t, size)), ref
 
 
+def _detection_cache(
+    flight: Flight, video: Path, first: int, stop: int, cache_dir: Path | None
+) -> tuple[Any, str, dict[str, Any]]:
+    """The recording's detection cache, the key of these frames and settings, and the settings.
+
+    The cache is None where detections are not cached (no cache folder,
+    ``detector.cache: false``, imported detections).
+    """
+    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+        return None, "", {}
+    from dtdata.detect.cache import DetectionCache, cache_key
+
+    settings: dict[str, Any] = {
+        "detector": dataclasses.asdict(flight.settings.detector),
+        "stabilization": dataclasses.asdict(flight.settings.stabilization),
+        "frames": [first, stop],
+        "reference_frame": flight.reference_frame,
+        "roi": flight.roi,
+        "gcps": [(g.pixel, g.world) for g in flight.gcps],
+    }
+    d = flight.settings.detector
+    if d.name == "onnx" and d.model:
+        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
+    return DetectionCache(cache_dir, flight.id), cache_key(file_sha256(video, cache_dir), settings), settings
+
+
 def _cached_detections(
     flight: Flight,
     video: Path,
@@ -901,24 +1075,10 @@ def _cached_detections(
     cache_dir: Path | None,
 ) -> Iterator[tuple[int, Detections]]:
     """:func:`iter_detections` through the HDF5 detection cache of the recording."""
-    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+    cache, key, settings = _detection_cache(flight, video, first, first + len(transforms), cache_dir)
+    if cache is None:
         yield from iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
         return
-    from dtdata.detect.cache import DetectionCache, cache_key
-
-    settings = {
-        "detector": dataclasses.asdict(flight.settings.detector),
-        "stabilization": dataclasses.asdict(flight.settings.stabilization),
-        "frames": [first, first + len(transforms)],
-        "reference_frame": flight.reference_frame,
-        "roi": flight.roi,
-        "gcps": [(g.pixel, g.world) for g in flight.gcps],
-    }
-    d = flight.settings.detector
-    if d.name == "onnx" and d.model:
-        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
-    cache = DetectionCache(cache_dir, flight.id)
-    key = cache_key(file_sha256(video, cache_dir), settings)
     hit = cache.load(key)
     if hit is not None and len(hit) == len(transforms):
         log.info("%s: detections read from %s", flight.id, cache.path)
@@ -959,17 +1119,34 @@ def _detect_and_track(
     reference frame; then detections are computed alongside, not read from
     the detection cache.
     """
-    tracker = _make_tracker(flight, cal.to_ground if cal is not None else None)
-    rows: list[tuple[int, int, np.ndarray, float]] = []
-    total = len(transforms)
     if flight.settings.tracker.name == "deepsort" and flight.settings.detector.name != "file":
         detector = _make_detector(flight, info, background, roi_mask, cal)
-        pairs = ((dets, ref) for _, dets, ref in _detect_frames(detector, video, info, transforms, first))
+        pairs: Iterator[tuple[Detections, np.ndarray | None]] = (
+            (dets, ref) for _, dets, ref in _detect_frames(detector, video, info, transforms, first)
+        )
     else:
         pairs = (
             (dets, None)
             for _, dets in _cached_detections(flight, video, info, transforms, background, roi_mask, first, cal, cache_dir)
         )
+    return _track_detections(flight, pairs, transforms, first, len(transforms), progress, cal)
+
+
+def _track_detections(
+    flight: Flight,
+    pairs: Iterator[tuple[Detections, np.ndarray | None]],
+    transforms: list[FrameTransform],
+    first: int,
+    total: int,
+    progress: Progress,
+    cal: Calibration | None,
+) -> TrackedBoxes:
+    """Track ``(detections, warped frame or None)`` of consecutive frames; boxes in reference and frame pixels.
+
+    ``transforms`` must hold every frame's transform once ``pairs`` is used up.
+    """
+    tracker = _make_tracker(flight, cal.to_ground if cal is not None else None)
+    rows: list[tuple[int, int, np.ndarray, float]] = []
     for n, (dets, image) in enumerate(pairs):
         rows.extend(tracker.update(dets, image=image))
         if (n + 1) % 25 == 0:

@@ -27,7 +27,7 @@ import numpy as np
 
 from dtdata.errors import InputError
 
-__all__ = ["VideoInfo", "View", "probe", "iter_frames", "iter_frame_views", "prefetch"]
+__all__ = ["VideoInfo", "View", "probe", "iter_frames", "iter_frame_views", "iter_sparse_frames", "to_view", "prefetch"]
 
 
 @dataclass(frozen=True)
@@ -185,6 +185,61 @@ def iter_frame_views(
                             frame.to_ndarray(width=v.width, height=v.height, format=v.format, interpolation="AREA")
                         )
                 yield index, out
+        except av.error.FFmpegError as exc:
+            raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
+    finally:
+        container.close()
+
+
+def to_view(frame: av.VideoFrame, view: View) -> np.ndarray:
+    """One decoded frame as the array of a view (scaled by libswscale when the size differs)."""
+    if (view.width, view.height) == (frame.width, frame.height):
+        return frame.to_ndarray(format=view.format)
+    return frame.to_ndarray(width=view.width, height=view.height, format=view.format, interpolation="AREA")
+
+
+#: ``skip_frame`` levels of :func:`iter_sparse_frames`, sparsest first: only
+#: intra and predicted frames (B-frames skipped), only reference frames, all.
+SKIP_LEVELS = ("BIDIR", "NONREF", "DEFAULT")
+
+
+def iter_sparse_frames(
+    path: str | Path, start: int = 0, stop: int | None = None, skip: str = "BIDIR"
+) -> Iterator[tuple[int, av.VideoFrame]]:
+    """Yield ``(frame index, decoded frame)`` for the frames the codec decodes with ``skip_frame=skip``.
+
+    Skipping frames that no other frame refers to (``NONREF``) or all
+    B-frames (``BIDIR``) cuts the decoding work to a half or a third in
+    typical H.264 (the frames kept are every second or fourth); ``DEFAULT``
+    decodes every frame. The index of a frame is worked out from its
+    timestamp and the stream's frame rate (exact for constant-rate video);
+    frames without a timestamp are left out.
+
+    Raises:
+        InputError: The file cannot be opened, or decoding fails part way.
+    """
+    path = Path(path)
+    container = _open(path)
+    try:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        stream.codec_context.skip_frame = skip
+        rate = stream.average_rate or stream.guessed_rate
+        tb = stream.time_base
+        t0 = stream.start_time
+        index = -1
+        try:
+            for frame in container.decode(stream):
+                if frame.pts is None or not rate or tb is None:
+                    continue
+                if t0 is None:
+                    t0 = frame.pts
+                index = int(round(float((frame.pts - t0) * tb * rate)))
+                if index < start:
+                    continue
+                if stop is not None and index >= stop:
+                    break
+                yield index, frame
         except av.error.FFmpegError as exc:
             raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
     finally:
