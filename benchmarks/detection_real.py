@@ -8,9 +8,13 @@ no GCPs, so no metric scale: blobs are filtered in pixels only.
 
     python benchmarks/detection_real.py --frames 0,40,80,120,160
     python benchmarks/detection_real.py --throughput 30
+    python benchmarks/detection_real.py --frames "" --throughput 60 --scale 1 0.5 0.25
 
-The throughput run times decoding alone and then decoding + warping +
-detecting the same frames, and prints the ratio detect / decode.
+The throughput run times decoding alone (full-resolution BGR frames) and
+then decoding + warping + detecting the same frames, once per processing
+scale (``detector.scale``; the clip has no calibration, so ``auto`` would be
+1): below 1 the frames are scaled while decoding and warped into the reduced
+reference frame, as in `dtdata build`. It prints both ratios to decoding.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--throughput", type=int, default=0, help="time this many frames (0: skip)")
     ap.add_argument("--min-area-px", type=float, default=600.0)
     ap.add_argument("--save", type=Path, help="write annotated PNGs of the counted frames here")
+    ap.add_argument("--scale", type=float, nargs="+", default=[1.0], help="processing scales for --throughput")
     args = ap.parse_args(argv)
     if not args.video.is_file():
         print(f"{args.video}: not found; this benchmark needs ../shared/data", file=sys.stderr)
@@ -73,23 +78,41 @@ def main(argv: list[str] | None = None) -> int:
                     cv2.rectangle(out, (b[0], b[1]), (b[2], b[3]), (0, 0, 255), 4)
                 cv2.imwrite(str(args.save / f"od_{i:03d}.png"), cv2.resize(out, (1920, 1080)))
     if args.throughput:
-        n = args.throughput
-        t0 = time.perf_counter()
-        for _ in iter_frames(args.video, 0, n):
-            pass
-        decode = time.perf_counter() - t0
-        det = detector()
-        t0 = time.perf_counter()
-        for i, img in iter_frames(args.video, 0, n):
-            t = transforms[i]
-            det.detect(pipeline._warp(img, t, size), i, pipeline._valid_mask(t, size))
-        total = time.perf_counter() - t0
-        detect = total - decode
-        print(
-            f"{n} frames 4K: decode {decode / n * 1000:.0f} ms/frame, warp+detect {detect / n * 1000:.0f} ms/frame, "
-            f"ratio detect/decode {detect / decode:.2f}; detector throughput {n / detect:.2f} frames/s"
-        )
+        n = min(args.throughput, len(transforms))
+        print("| scale | frames | decode (ms/frame) | decode + warp + detect (ms/frame) | ratio to decode | "
+              "ratio (warp + detect) / decode | detector frames/s |")
+        print("|---|---|---|---|---|---|---|")
+        for scale in args.scale:
+            _throughput(flight, args.video, info, transforms, background, scale, n)
     return 0
+
+
+def _throughput(
+    flight: Flight, video: Path, info: object, transforms: list, background: object, scale: float, n: int
+) -> None:
+    """Time decoding n frames, then decoding + warping + detecting them at a processing scale."""
+    import dataclasses
+
+    t0 = time.perf_counter()
+    for _ in iter_frames(video, 0, n):
+        pass
+    decode = time.perf_counter() - t0
+    f = dataclasses.replace(
+        flight, settings=dataclasses.replace(flight.settings, detector=dataclasses.replace(flight.settings.detector, scale=scale))
+    )
+    if scale < 1.0:
+        bg = modal_background(pipeline._background_samples(f, video, info, 0, info.num_frames,
+                                                             pipeline._scaled_size(info, scale)))
+    else:
+        bg = background
+    det = pipeline._make_detector(f, info, bg, None, None)
+    t0 = time.perf_counter()
+    for _ in pipeline._detect_frames(det, video, info, transforms[:n], 0):
+        pass
+    total = time.perf_counter() - t0
+    detect = total - decode
+    print(f"| {scale:g} | {n} | {decode / n * 1000:.0f} | {total / n * 1000:.0f} | {total / decode:.2f} | "
+          f"{detect / decode:.2f} | {n / detect:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

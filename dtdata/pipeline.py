@@ -763,9 +763,9 @@ def _register(
 
     The samples are at the detector's processing scale
     (:func:`detection_scale`; ``cal`` is needed for ``auto``): at scale 1
-    every frame is decoded to full-resolution BGR, below 1 each frame is
-    scaled while decoding, to grey at the registration's resolution and, for
-    the sampled frames only, to BGR at the processing scale.
+    every frame is decoded to full-resolution BGR; below 1 each frame is
+    scaled to grey at the registration's resolution while decoding, and the
+    samples come from :func:`_background_samples`, as in the build.
     """
     st = flight.settings.stabilization
     total = stop - first
@@ -799,22 +799,22 @@ def _register(
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
     if reduced:
-        det_size = _scaled_size(info, scale)
-        views = [View(*det_size, "bgr24", when=wanted.__contains__)]
-        if registrar is not None:
-            views.append(View(*reg_size, "gray"))
-        S = _scale_matrix(det_size, size)
-        frames: Iterator[tuple[int, Any, Any]] = (
-            (i, v[-1] if registrar is not None else None, v[0])
-            for i, v in prefetch(iter_frame_views(video, views, first, stop), _PREFETCH)
+        # The background samples exactly as the build takes them (a sparse pass).
+        samples = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale))
+        frames: Iterator[tuple[int, Any]] = (
+            (i, v[0] if v else None)
+            for i, v in prefetch(
+                iter_frame_views(video, [View(*reg_size, "gray")] if registrar is not None else [], first, stop),
+                _PREFETCH,
+            )
         )
     else:
-        frames = ((i, img, img) for i, img in prefetch(iter_frames(video, first, stop), _PREFETCH))
-    for i, img, colour in frames:
+        frames = prefetch(iter_frames(video, first, stop), _PREFETCH)
+    for i, img in frames:
         t = registrar.register(img, i) if registrar else identity_transform(i)
         transforms.append(t)
-        if i in wanted:
-            samples.append(_warp_scaled(colour, t, S, det_size) if reduced else _warp(colour, t, size))
+        if not reduced and i in wanted:
+            samples.append(_warp(img, t, size))
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
     progress(flight.id, "register", len(transforms), total)
