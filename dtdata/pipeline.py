@@ -93,11 +93,11 @@ _BORDER_MARGIN_FRACTION = 0.012
 _SETTLED_RUN = 5
 
 # Auto processing scale of the built-in detector: a car (4.5 m) keeps at least
-# this many pixels of length at the coarsest place of the picture (0.08 m per
-# pixel; the detection benchmark loses nothing there, see docs/benchmarks.md),
-# and the scale is a multiple of 1/_SCALE_STEPS (a scale over
-# 1 - 1/_SCALE_STEPS is 1).
-_AUTO_CAR_PX = 56.0
+# this many pixels of length at the coarsest place of the picture (0.06 m per
+# pixel, as in the 1280x720 flights at 50 m; at 62 px, dense traffic at 30 m
+# loses tracks, see docs/benchmarks.md), and the scale is a multiple of
+# 1/_SCALE_STEPS (a scale over 1 - 1/_SCALE_STEPS is 1).
+_AUTO_CAR_PX = 75.0
 _CAR_LENGTH_M = 4.5
 _SCALE_STEPS = 8
 # Frames decoded ahead of the stage that uses them (in a thread).

@@ -59,8 +59,8 @@ def _score(folder: Path, flight: Flight) -> tuple[float, float, list[np.ndarray]
 
 def test_auto_scale_finds_the_same_vehicles_in_full_resolution_pixels(flight_dir: Path) -> None:
     p1, r1, boxes1, shape1 = _score(flight_dir, _flight(flight_dir, scale=1.0))
-    p2, r2, boxes2, shape2 = _score(flight_dir, _flight(flight_dir))  # auto: 0.5
-    assert shape1 == (720, 1280, 3) and shape2 == (360, 640, 3)
+    p2, r2, boxes2, shape2 = _score(flight_dir, _flight(flight_dir))  # auto: 0.625
+    assert shape1 == (720, 1280, 3) and shape2 == (450, 800, 3)
     assert r1 > 0.9 and p1 > 0.9
     assert r2 >= r1 - 0.03 and p2 >= p1 - 0.03, (p1, r1, p2, r2)
     # Boxes come back in full-resolution reference pixels, within a few pixels of the full-scale ones.
