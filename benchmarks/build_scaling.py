@@ -4,7 +4,7 @@ Each part renders the synthetic flights it needs (once, into --work) and
 prints Markdown table rows for docs/benchmarks.md:
 
     python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 10 --repeat 3
-    python benchmarks/build_scaling.py memory --resolution 1280x720 --seconds 30 120
+    python benchmarks/build_scaling.py memory --resolution 1280x720 --altitude 30 --seconds 30 120
     python benchmarks/build_scaling.py jobs --flights 4 --seconds 4
 
 ``decode`` times decoding the rendered video to BGR frames (PyAV,
@@ -40,10 +40,10 @@ def _recipe(work: Path, name: str, flights: list[dict]) -> Path:
     return path
 
 
-def _flight(fid: str, resolution: str, seconds: float, seed: int) -> dict:
+def _flight(fid: str, resolution: str, seconds: float, seed: int, altitude: float = 50) -> dict:
     return {
         "id": fid,
-        "synthetic": {"altitude": 50, "view": "top-down", "resolution": resolution, "seconds": seconds,
+        "synthetic": {"altitude": altitude, "view": "top-down", "resolution": resolution, "seconds": seconds,
                       "density": "moderate", "seed": seed},
     }
 
@@ -111,7 +111,8 @@ def decode(args: argparse.Namespace) -> None:
 
 def memory(args: argparse.Namespace) -> None:
     for seconds in args.seconds_list:
-        recipe = _recipe(args.work, f"mem{int(seconds)}", [_flight("m1", args.resolution, seconds, 2)])
+        recipe = _recipe(args.work, f"mem{int(seconds)}-{args.resolution}-{args.altitude:g}m",
+                         [_flight("m1", args.resolution, seconds, 2, args.altitude)])
         _render(recipe)
         _fresh(recipe)
         code = (
@@ -121,7 +122,8 @@ def memory(args: argparse.Namespace) -> None:
         t0 = time.perf_counter()
         res = subprocess.run([sys.executable, "-c", code, str(recipe)], check=True, capture_output=True, text=True)
         peak_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
-        print(f"| {args.resolution} | {seconds:g} s | {time.perf_counter() - t0:.0f} s | {peak_mb:.0f} MB |")
+        print(f"| {args.resolution}, {args.altitude:g} m | {seconds:g} s | {time.perf_counter() - t0:.0f} s | "
+              f"{peak_mb:.0f} MB |", flush=True)
 
 
 def jobs(args: argparse.Namespace) -> None:
@@ -154,6 +156,7 @@ def main() -> None:
     m = sub.add_parser("memory")
     m.add_argument("--resolution", default="1280x720")
     m.add_argument("--seconds", dest="seconds_list", type=float, nargs="+", default=[30, 120])
+    m.add_argument("--altitude", type=float, default=50, help="30 m at 1280x720 runs the detector at scale 0.625")
     j = sub.add_parser("jobs")
     j.add_argument("--flights", type=int, default=4)
     j.add_argument("--resolution", default="1280x720")

@@ -18,7 +18,7 @@ from dtdata.recipe import Flight, load_recipe
 from dtdata.stabilize import Registrar
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
-from dtdata.video import View, iter_frame_views, iter_frames, prefetch, probe
+from dtdata.video import View, iter_frame_views, iter_frames, iter_sparse_frames, prefetch, probe
 
 SPEC = SynthSpec(altitude=30, seconds=3, fps=10, resolution=(1280, 720), seed=7, jitter=3.0)
 
@@ -159,3 +159,16 @@ def test_prefetch_keeps_order_raises_and_stops() -> None:
     it.close()  # the thread stops: no further items are made
     n = len(produced)
     assert n <= 5
+
+
+def test_background_samples_fall_back_to_every_frame_on_a_short_clip(flight_dir: Path) -> None:
+    flight = _flight(flight_dir, background_frames=12)
+    info = probe(flight.video)
+    # 30 frames: the I- and P-frames alone (about every fourth) give fewer than 12 distinct samples.
+    sparse = [i for i, _ in iter_sparse_frames(flight.video, 0, 30, "BIDIR")]
+    assert len(sparse) < 12
+    samples = pipeline._background_samples(flight, flight.video, info, 0, 30, (640, 360))
+    assert len(samples) == 12 and all(s.shape == (360, 640, 3) for s in samples)
+    # On the whole clip with 5 samples, the sparse frames are enough.
+    few = pipeline._background_samples(_flight(flight_dir, background_frames=5), flight.video, info, 0, 30, (320, 180))
+    assert len(few) == 5 and few[0].shape == (180, 320, 3)
