@@ -425,7 +425,9 @@ def _reduced_track_flight(
     The background comes from a sparse first pass
     (:func:`_background_samples`); then one pass decodes every frame,
     scaled while decoding, and registers, detects and tracks it. Detections
-    in the detection cache are reused (the pass then only registers).
+    in the detection cache are reused (the pass then only registers). The
+    ``register`` and ``detect+track`` timings are the time spent in each
+    (they overlap in wall time, and decoding is in neither).
     """
     t0 = time.perf_counter()
     scale = detection_scale(flight, info, cal)
@@ -453,24 +455,29 @@ def _reduced_track_flight(
     done: list[Detections] = []
     spent = {"register": 0.0, "detect+track": 0.0}
 
-    def detections() -> Iterator[tuple[Detections, None]]:
-        t = time.perf_counter()
+    def registered() -> Iterator[tuple[int, FrameTransform, np.ndarray | None]]:
         frames = prefetch(iter_frame_views(video, views, first, stop), _PREFETCH) if views else (
             (i, []) for i in range(first, stop)
         )
-        for k, (i, arrays) in enumerate(frames):
+        for i, arrays in frames:
+            t = time.perf_counter()
             tr = registrar.register(arrays[0], i) if registrar is not None else identity_transform(i)
+            spent["register"] += time.perf_counter() - t
+            yield i, tr, arrays[-1] if detector is not None else None
+
+    def detections() -> Iterator[tuple[Detections, None]]:
+        # Decoding, registration and detection + tracking run in three threads,
+        # each in frame order (the results do not depend on the overlap).
+        for k, (i, tr, img) in enumerate(prefetch(registered(), _PREFETCH)):
             transforms.append(tr)
-            now = time.perf_counter()
-            spent["register"] += now - t
+            t = time.perf_counter()
             if detector is not None:
-                dets = detector.detect(_warp_scaled(arrays[-1], tr, S, det_size), i, _valid_mask_scaled(tr, S, det_size))
+                dets = detector.detect(_warp_scaled(img, tr, S, det_size), i, _valid_mask_scaled(tr, S, det_size))
                 done.append(dets)
             else:
                 dets = hit[k]
             yield dets, None
-            t = time.perf_counter()
-            spent["detect+track"] += t - now
+            spent["detect+track"] += time.perf_counter() - t
 
     tracked = _track_detections(flight, detections(), transforms, first, stop - first, progress, cal)
     if not transforms:
@@ -509,7 +516,7 @@ def _background_samples(
     skipped, see :func:`dtdata.video.iter_sparse_frames`): for each evenly
     spaced wanted frame, the first such frame at or after it. Where they are
     too sparse for ``background_frames`` distinct samples (a short clip),
-    the next denser level is decoded. The samples are registered to the
+    a denser level is decoded. The samples are registered to the
     reference in order with their own registrar (at the registration's
     resolution); a sample whose registration fails is left out.
     """
@@ -521,7 +528,10 @@ def _background_samples(
     S = _scale_matrix(det_size, (info.width, info.height))
     colour, grey = View(*det_size, "bgr24"), View(*reg_size, "gray")
     samples: list[np.ndarray] = []
-    for skip in SKIP_LEVELS:
+    # A level that keeps every 4th (BIDIR) or 2nd (NONREF) frame of typical
+    # H.264 is tried only where that leaves enough frames, with a margin.
+    levels = [lv for lv, every in zip(SKIP_LEVELS, (4, 2, 1), strict=True) if every == 1 or total / every >= 1.25 * n]
+    for skip in levels:
         registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
         samples, picked, k = [], 0, 0
         for i, frame in iter_sparse_frames(video, first, stop, skip):
