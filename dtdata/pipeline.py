@@ -64,8 +64,8 @@ from dtdata.uncertainty import calibration_std, homography_covariance, registrat
 from dtdata.validation import validate_recording
 from dtdata.video import (
     SKIP_LEVELS,
-    View,
     VideoInfo,
+    View,
     iter_frame_views,
     iter_frames,
     iter_sparse_frames,
