@@ -63,7 +63,17 @@ from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_t
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.validation import validate_recording
-from dtdata.video import VideoInfo, iter_frames, probe
+from dtdata.video import (
+    SKIP_LEVELS,
+    VideoInfo,
+    View,
+    iter_frame_views,
+    iter_frames,
+    iter_sparse_frames,
+    prefetch,
+    probe,
+    to_view,
+)
 
 __all__ = ["build", "BuildResult", "RecordingResult", "Progress", "resolve_flight", "reference_image"]
 
@@ -85,6 +95,17 @@ _SETTLED_RUN = 5
 # Imported boxes are cut when they reach the outermost pixel (boxes clipped to
 # [0, w-1] x [0, h-1] or to [0, w] x [0, h]).
 _EXACT_BORDER_PX = 0.01
+
+# Auto processing scale of the built-in detector: a car (4.5 m) keeps at least
+# this many pixels of length at the coarsest place of the picture (0.06 m per
+# pixel, as in the 1280x720 flights at 50 m; at 62 px, dense traffic at 30 m
+# loses tracks, see docs/benchmarks.md), and the scale is a multiple of
+# 1/_SCALE_STEPS (a scale over 1 - 1/_SCALE_STEPS is 1).
+_AUTO_CAR_PX = 75.0
+_CAR_LENGTH_M = 4.5
+_SCALE_STEPS = 8
+# Frames decoded ahead of the stage that uses them (in a thread).
+_PREFETCH = 3
 
 _CLASS_COUNTS = {
     "car": "numCars",
@@ -388,10 +409,13 @@ def _track_flight(
 ) -> tuple[list[FrameTransform], TrackedBoxes]:
     """Registration, background, detection and tracking of one flight (or its imported tracks)."""
     t0 = time.perf_counter()
-    if flight.video is None and flight.synthetic is None:
+    has_video = flight.video is not None or flight.synthetic is not None
+    if has_video and imported is None and detection_scale(flight, info, cal) < 1.0:
+        return _reduced_track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer, folder)
+    if not has_video:
         transforms = [identity_transform(i) for i in range(first, stop)]
     else:
-        transforms, samples = _register(flight, video, info, first, stop, progress)
+        transforms, samples = _register(flight, video, info, first, stop, progress, cal)
     timer.add("register", t0)
     if not transforms:
         raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
@@ -410,6 +434,151 @@ def _track_flight(
         )
     timer.add("detect+track", t0)
     return transforms, tracked
+
+
+def _reduced_track_flight(
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    roi_mask: np.ndarray | None,
+    cal: Calibration,
+    progress: Progress,
+    timer: _Timer,
+    folder: BuildFolder,
+) -> tuple[list[FrameTransform], TrackedBoxes]:
+    """:func:`_track_flight` for the built-in detector at a processing scale below 1.
+
+    The background comes from a sparse first pass
+    (:func:`_background_samples`); then one pass decodes every frame,
+    scaled while decoding, and registers, detects and tracks it. Detections
+    in the detection cache are reused (the pass then only registers). The
+    ``register`` and ``detect+track`` timings are the time spent in each
+    (they overlap in wall time, and decoding is in neither).
+    """
+    t0 = time.perf_counter()
+    scale = detection_scale(flight, info, cal)
+    size = (info.width, info.height)
+    det_size = _scaled_size(info, scale)
+    samples = _background_samples(flight, video, info, first, stop, det_size)
+    background = (
+        median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
+    )
+    del samples
+    timer.add("background", t0)
+    st = flight.settings.stabilization
+    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
+    registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+    cache, key, settings = _detection_cache(flight, video, first, stop, folder.cache)
+    hit = cache.load(key) if cache is not None else None
+    if hit is not None and len(hit) != stop - first:
+        hit = None
+    detector = None if hit is not None else _ScaledDetector(flight, info, background, roi_mask, cal)
+    views = [View(*reg_size, "gray")] if registrar is not None else []
+    if detector is not None:
+        views.append(View(*det_size, "bgr24"))
+    S = _scale_matrix(det_size, size)
+    transforms: list[FrameTransform] = []
+    done: list[Detections] = []
+    spent = {"register": 0.0, "detect+track": 0.0}
+
+    def registered() -> Iterator[tuple[int, FrameTransform, np.ndarray | None]]:
+        frames = prefetch(iter_frame_views(video, views, first, stop), _PREFETCH) if views else (
+            (i, []) for i in range(first, stop)
+        )
+        for i, arrays in frames:
+            t = time.perf_counter()
+            tr = registrar.register(arrays[0], i) if registrar is not None else identity_transform(i)
+            spent["register"] += time.perf_counter() - t
+            yield i, tr, arrays[-1] if detector is not None else None
+
+    def detections() -> Iterator[tuple[Detections, None]]:
+        # Decoding, registration and detection + tracking run in three threads,
+        # each in frame order (the results do not depend on the overlap).
+        for k, (i, tr, img) in enumerate(prefetch(registered(), _PREFETCH)):
+            transforms.append(tr)
+            t = time.perf_counter()
+            if detector is not None:
+                dets = detector.detect(_warp_scaled(img, tr, S, det_size), i, _valid_mask_scaled(tr, S, det_size))
+                done.append(dets)
+            else:
+                dets = hit[k]
+            yield dets, None
+            spent["detect+track"] += time.perf_counter() - t
+
+    tracked = _track_detections(flight, detections(), transforms, first, stop - first, progress, cal)
+    if not transforms:
+        raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
+    _check_registration(flight, video, transforms)
+    if cache is not None and detector is not None:
+        cache.store(key, done, settings)
+    for stage, t in spent.items():
+        timer.timings[stage] = round(timer.timings.get(stage, 0.0) + t, 4)
+    return transforms, tracked
+
+
+def _reduced_registrar(flight: Flight, video: Path, info: VideoInfo, reg_size: tuple[int, int]) -> Registrar:
+    """A registrar that takes grey frames scaled to ``reg_size`` while decoding."""
+    st = flight.settings.stabilization
+    ref = next(
+        iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame, flight.reference_frame + 1), None
+    )
+    if ref is None:
+        raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
+    mask = _roi_mask(flight, info) if st.features_in_roi else None
+    limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
+    return Registrar(
+        ref[1][0], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+        reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
+        full_size=(info.width, info.height),
+    )
+
+
+def _background_samples(
+    flight: Flight, video: Path, info: VideoInfo, first: int, stop: int, det_size: tuple[int, int]
+) -> list[np.ndarray]:
+    """``background_frames`` frames spread over the flight, warped into the reference frame reduced to ``det_size``.
+
+    Only the frames the codec decodes cheaply are looked at (B-frames
+    skipped, see :func:`dtdata.video.iter_sparse_frames`): for each evenly
+    spaced wanted frame, the first such frame at or after it. Where they are
+    too sparse for ``background_frames`` distinct samples (a short clip),
+    a denser level is decoded. The samples are registered to the
+    reference in order with their own registrar (at the registration's
+    resolution); a sample whose registration fails is left out.
+    """
+    st = flight.settings.stabilization
+    total = stop - first
+    n = min(flight.settings.detector.background_frames, max(total, 1))
+    wanted = np.linspace(first, first + max(total, 1) - 1, n).round().astype(int)
+    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
+    S = _scale_matrix(det_size, (info.width, info.height))
+    colour, grey = View(*det_size, "bgr24"), View(*reg_size, "gray")
+    samples: list[np.ndarray] = []
+    # A level that keeps every 4th (BIDIR) or 2nd (NONREF) frame of typical
+    # H.264 is tried only where that leaves enough frames, with a margin.
+    levels = [lv for lv, every in zip(SKIP_LEVELS, (4, 2, 1), strict=True) if every == 1 or total / every >= 1.25 * n]
+    for skip in levels:
+        registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+        samples, picked, k = [], 0, 0
+        for i, frame in iter_sparse_frames(video, first, stop, skip):
+            if k >= n or i < wanted[k]:
+                continue
+            picked += 1
+            while k < n and wanted[k] <= i:
+                k += 1
+            t = registrar.register(to_view(frame, grey), i) if registrar is not None else identity_transform(i)
+            if t.ok:
+                samples.append(_warp_scaled(to_view(frame, colour), t, S, det_size))
+        if picked >= n:
+            break
+    if not samples:
+        raise InputError(
+            f"{video}: none of the frames sampled for the background of {flight.field_path} "
+            f"({flight.id}) could be registered to reference frame {flight.reference_frame}"
+        )
+    return samples
 
 
 def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
@@ -556,32 +725,133 @@ def _roi_mask(flight: Flight, info: VideoInfo) -> np.ndarray | None:
     return mask
 
 
+def detection_scale(flight: Flight, info: VideoInfo, cal: Calibration | None) -> float:
+    """The processing scale of the flight's built-in detector (``detector.scale``).
+
+    ``auto`` is the largest reduction at which a 4.5 m car still spans
+    ``_AUTO_CAR_PX`` pixels at the coarsest place of the picture (inside the
+    region of interest when there is one), from the calibration's metres
+    per pixel, in steps of 1/8; 1 without a calibration, for other
+    detectors and for the ``deepsort`` tracker (its appearance features
+    need the full picture).
+
+    Raises:
+        RecipeError: A scale below 1 is asked for with the ``deepsort`` tracker.
+    """
+    d = flight.settings.detector
+    if d.name != "motion":
+        return 1.0
+    deepsort = flight.settings.tracker.name == "deepsort"
+    if d.scale != "auto":
+        scale = float(d.scale)
+        if scale < 1.0 and deepsort:
+            raise RecipeError(
+                f"{flight.field_path}.detector.scale: {scale:g} needs a tracker without appearance "
+                "features; deepsort crops full-resolution frames (use scale: 1 or auto)"
+            )
+        return scale
+    if cal is None or deepsort:
+        return 1.0
+    mpp = _coarsest_metres_per_px(flight, info, cal)
+    if not np.isfinite(mpp) or mpp <= 0:
+        return 1.0
+    raw = _AUTO_CAR_PX * mpp / _CAR_LENGTH_M
+    scale = float(np.ceil(raw * _SCALE_STEPS) / _SCALE_STEPS)
+    return 1.0 if scale > 1.0 - 1.0 / _SCALE_STEPS else scale
+
+
+def _coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> float:
+    """Largest ground size of one reference pixel (m, square root of its area) over a grid of the picture."""
+    xs = np.linspace(0.5, info.width - 1.5, 13)
+    ys = np.linspace(0.5, info.height - 1.5, 13)
+    p = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    if flight.roi is not None:
+        roi = np.array(flight.roi, np.float32).reshape(-1, 1, 2)
+        inside = np.array([cv2.pointPolygonTest(roi, (float(x), float(y)), False) >= 0 for x, y in p])
+        p = p[inside] if inside.any() else p
+    g0, gx, gy = (cal.to_ground(p + d) for d in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))
+    a, b = gx - g0, gy - g0
+    area = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    if not np.all(np.isfinite(area)):
+        return float("inf")
+    return float(np.sqrt(area.max()))
+
+
+def _scaled_size(info: VideoInfo, scale: float) -> tuple[int, int]:
+    """Frame size at a processing scale (width, height), at least 16 px each."""
+    return max(16, int(round(info.width * scale))), max(16, int(round(info.height * scale)))
+
+
+def _scale_matrix(small: tuple[int, int], full: tuple[int, int]) -> np.ndarray:
+    """Full-resolution pixels -> pixels of a reduced picture (pixel centres kept aligned)."""
+    sx, sy = small[0] / full[0], small[1] / full[1]
+    return np.array([[sx, 0.0, (sx - 1.0) / 2.0], [0.0, sy, (sy - 1.0) / 2.0], [0.0, 0.0, 1.0]])
+
+
 def _register(
-    flight: Flight, video: Path, info: VideoInfo, first: int, stop: int, progress: Progress
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    progress: Progress,
+    cal: Calibration | None = None,
 ) -> tuple[list[FrameTransform], list[np.ndarray]]:
-    """Pass 1: frame-to-reference transforms and background samples (in reference pixels)."""
+    """Pass 1: frame-to-reference transforms and background samples (in reference pixels).
+
+    The samples are at the detector's processing scale
+    (:func:`detection_scale`; ``cal`` is needed for ``auto``): at scale 1
+    every frame is decoded to full-resolution BGR; below 1 each frame is
+    scaled to grey at the registration's resolution while decoding, and the
+    samples come from :func:`_background_samples`, as in the build.
+    """
     st = flight.settings.stabilization
     total = stop - first
     n_samples = min(flight.settings.detector.background_frames, max(total, 1))
     wanted = set(np.linspace(first, first + max(total, 1) - 1, n_samples).round().astype(int).tolist())
+    size = (info.width, info.height)
+    scale = detection_scale(flight, info, cal)
+    reduced = scale < 1.0
+    reg_size = size
+    if reduced:
+        r = min(1.0, st.max_width_px / float(info.width))
+        reg_size = _scaled_size(info, r)
     registrar = None
     if st.enabled:
-        ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
-        if ref is None:
+        if reduced:
+            ref = next(iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame,
+                                        flight.reference_frame + 1), None)
+            ref_img = None if ref is None else ref[1][0]
+        else:
+            ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+            ref_img = None if ref is None else ref[1]
+        if ref_img is None:
             raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
         mask = _roi_mask(flight, info) if st.features_in_roi else None
         limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
         registrar = Registrar(
-            ref[1], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+            ref_img, st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
             reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
+            full_size=size if reduced else None,
         )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
-    size = (info.width, info.height)
-    for i, img in iter_frames(video, first, stop):
+    if reduced:
+        # The background samples exactly as the build takes them (a sparse pass).
+        samples = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale))
+        frames: Iterator[tuple[int, Any]] = (
+            (i, v[0] if v else None)
+            for i, v in prefetch(
+                iter_frame_views(video, [View(*reg_size, "gray")] if registrar is not None else [], first, stop),
+                _PREFETCH,
+            )
+        )
+    else:
+        frames = prefetch(iter_frames(video, first, stop), _PREFETCH)
+    for i, img in frames:
         t = registrar.register(img, i) if registrar else identity_transform(i)
         transforms.append(t)
-        if i in wanted:
+        if not reduced and i in wanted:
             samples.append(_warp(img, t, size))
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
@@ -615,6 +885,21 @@ def _warp(img: np.ndarray, t: FrameTransform, size: tuple[int, int]) -> np.ndarr
     return cv2.warpPerspective(img, t.H, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
+def _warp_scaled(img: np.ndarray, t: FrameTransform, S: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A frame already reduced by ``S`` warped into the reference frame reduced by ``S``."""
+    if np.allclose(t.H, np.eye(3)):
+        return img
+    M = S @ t.H @ np.linalg.inv(S)
+    return cv2.warpPerspective(img, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _valid_mask_scaled(t: FrameTransform, S: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
+    """:func:`_valid_mask` of a frame reduced by ``S``."""
+    if np.allclose(t.H, np.eye(3)):
+        return None
+    return _valid_mask(FrameTransform(t.frame, S @ t.H @ np.linalg.inv(S), t.inliers, t.error_px, t.ok), size)
+
+
 def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     if np.allclose(t.H, np.eye(3)):
         return None
@@ -644,6 +929,9 @@ def _make_detector(
             raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
     if d.name == "file":
         return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
+    small = (background.shape[1], background.shape[0])
+    if small != (info.width, info.height):
+        return _ScaledDetector(flight, info, background, roi_mask, cal)
     return MotionDetector(
         background,
         d.threshold,
@@ -662,6 +950,80 @@ def _make_detector(
         low_threshold=d.low_threshold,
         colour_cut=flight.view == "top-down",
     )
+
+
+def _odd_kernel(size_px: float) -> int:
+    """The odd kernel size nearest to ``size_px`` (at least 1): an even one would shift the blobs by half a pixel."""
+    return max(1, 2 * int(round((size_px - 1.0) / 2.0)) + 1)
+
+
+class _ScaledDetector:
+    """The built-in detector at a processing scale below 1.
+
+    It works on frames warped into the reference frame reduced to the size
+    of ``background``; its pixel settings (``min_area_px``,
+    ``morph_kernel_px`` to the nearest odd size, the region of interest) are scaled to match, its
+    ground mapping takes reduced pixels, and its boxes are returned in
+    full-resolution reference pixels.
+    """
+
+    def __init__(
+        self,
+        flight: Flight,
+        info: VideoInfo,
+        background: np.ndarray,
+        roi_mask: np.ndarray | None,
+        cal: Calibration | None,
+    ) -> None:
+        d = flight.settings.detector
+        self.size = (background.shape[1], background.shape[0])
+        self.S = _scale_matrix(self.size, (info.width, info.height))
+        sx, sy = float(self.S[0, 0]), float(self.S[1, 1])
+        self._sx, self._sy = sx, sy
+        S_inv = np.linalg.inv(self.S)
+        to_ground = None
+        if cal is not None:
+
+            def to_ground(p: np.ndarray) -> np.ndarray:
+                q = np.asarray(p, np.float64).reshape(-1, 2)
+                return cal.to_ground(q * (S_inv[0, 0], S_inv[1, 1]) + (S_inv[0, 2], S_inv[1, 2]))
+
+        roi = None if roi_mask is None else cv2.resize(roi_mask, self.size, interpolation=cv2.INTER_NEAREST)
+        self.detector = MotionDetector(
+            background,
+            d.threshold,
+            d.min_area_px * sx * sy,
+            d.max_area_fraction,
+            _odd_kernel(d.morph_kernel_px * (sx + sy) / 2),
+            roi,
+            to_ground=to_ground,
+            min_area_m2=d.min_area_m2,
+            max_vehicle_width_m=d.max_vehicle_width_m,
+            max_car_length_m=d.max_car_length_m,
+            update_seconds=d.update_seconds,
+            fps=info.fps,
+            shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
+            hold_frames=int(round(d.hold_seconds * info.fps)),
+            low_threshold=d.low_threshold,
+            colour_cut=flight.view == "top-down",
+        )
+
+    def detect(self, frame_ref: np.ndarray, index: int, valid: np.ndarray | None = None) -> Detections:
+        """Detections of one reduced reference-aligned frame, in full-resolution reference pixels."""
+        dets = self.detector.detect(frame_ref, index, valid)
+        if len(dets) == 0:
+            return dets
+        sx, sy = self._sx, self._sy
+        # Box edges scale as they are; pixel centres keep the half-pixel offset.
+        boxes = dets.boxes / (sx, sy, sx, sy)
+        oriented = None
+        if dets.oriented is not None:
+            o = dets.oriented.copy()
+            o[:, 0] = (o[:, 0] + 0.5) / sx - 0.5
+            o[:, 1] = (o[:, 1] + 0.5) / sy - 0.5
+            o[:, 2:4] /= (sx + sy) / 2
+            oriented = o
+        return dataclasses.replace(dets, boxes=boxes, oriented=oriented)
 
 
 def iter_detections(
@@ -693,12 +1055,50 @@ def iter_detections(
 def _detect_frames(
     detector: Any, video: Path, info: VideoInfo, transforms: list[FrameTransform], first: int
 ) -> Iterator[tuple[int, Detections, np.ndarray]]:
-    """Decode each frame, warp it into the reference frame, detect: ``(index, detections, warped frame)``."""
+    """Decode each frame, warp it into the reference frame, detect: ``(index, detections, warped frame)``.
+
+    A detector at a processing scale below 1 (:class:`_ScaledDetector`) gets
+    frames scaled while decoding and warped into the reduced reference frame.
+    """
     size = (info.width, info.height)
-    for i, img in iter_frames(video, first, first + len(transforms)):
+    stop = first + len(transforms)
+    if isinstance(detector, _ScaledDetector):
+        small, S = detector.size, detector.S
+        for i, (img,) in prefetch(iter_frame_views(video, [View(*small, "bgr24")], first, stop), _PREFETCH):
+            t = transforms[i - first]
+            ref = _warp_scaled(img, t, S, small)
+            yield i, detector.detect(ref, i, _valid_mask_scaled(t, S, small)), ref
+        return
+    for i, img in prefetch(iter_frames(video, first, stop), _PREFETCH):
         t = transforms[i - first]
         ref = _warp(img, t, size)
         yield i, detector.detect(ref, i, _valid_mask(t, size)), ref
+
+
+def _detection_cache(
+    flight: Flight, video: Path, first: int, stop: int, cache_dir: Path | None
+) -> tuple[Any, str, dict[str, Any]]:
+    """The recording's detection cache, the key of these frames and settings, and the settings.
+
+    The cache is None where detections are not cached (no cache folder,
+    ``detector.cache: false``, imported detections).
+    """
+    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+        return None, "", {}
+    from dtdata.detect.cache import DetectionCache, cache_key
+
+    settings: dict[str, Any] = {
+        "detector": dataclasses.asdict(flight.settings.detector),
+        "stabilization": dataclasses.asdict(flight.settings.stabilization),
+        "frames": [first, stop],
+        "reference_frame": flight.reference_frame,
+        "roi": flight.roi,
+        "gcps": [(g.pixel, g.world) for g in flight.gcps],
+    }
+    d = flight.settings.detector
+    if d.name == "onnx" and d.model:
+        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
+    return DetectionCache(cache_dir, flight.id), cache_key(file_sha256(video, cache_dir), settings), settings
 
 
 def _cached_detections(
@@ -713,24 +1113,10 @@ def _cached_detections(
     cache_dir: Path | None,
 ) -> Iterator[tuple[int, Detections]]:
     """:func:`iter_detections` through the HDF5 detection cache of the recording."""
-    if cache_dir is None or not flight.settings.detector.cache or flight.settings.detector.name == "file":
+    cache, key, settings = _detection_cache(flight, video, first, first + len(transforms), cache_dir)
+    if cache is None:
         yield from iter_detections(flight, video, info, transforms, background, roi_mask, first, cal)
         return
-    from dtdata.detect.cache import DetectionCache, cache_key
-
-    settings = {
-        "detector": dataclasses.asdict(flight.settings.detector),
-        "stabilization": dataclasses.asdict(flight.settings.stabilization),
-        "frames": [first, first + len(transforms)],
-        "reference_frame": flight.reference_frame,
-        "roi": flight.roi,
-        "gcps": [(g.pixel, g.world) for g in flight.gcps],
-    }
-    d = flight.settings.detector
-    if d.name == "onnx" and d.model:
-        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
-    cache = DetectionCache(cache_dir, flight.id)
-    key = cache_key(file_sha256(video, cache_dir), settings)
     hit = cache.load(key)
     if hit is not None and len(hit) == len(transforms):
         log.info("%s: detections read from %s", flight.id, cache.path)
@@ -771,17 +1157,34 @@ def _detect_and_track(
     reference frame; then detections are computed alongside, not read from
     the detection cache.
     """
-    tracker = _make_tracker(flight, cal.to_ground if cal is not None else None)
-    rows: list[tuple[int, int, np.ndarray, float]] = []
-    total = len(transforms)
     if flight.settings.tracker.name == "deepsort" and flight.settings.detector.name != "file":
         detector = _make_detector(flight, info, background, roi_mask, cal)
-        pairs = ((dets, ref) for _, dets, ref in _detect_frames(detector, video, info, transforms, first))
+        pairs: Iterator[tuple[Detections, np.ndarray | None]] = (
+            (dets, ref) for _, dets, ref in _detect_frames(detector, video, info, transforms, first)
+        )
     else:
         pairs = (
             (dets, None)
             for _, dets in _cached_detections(flight, video, info, transforms, background, roi_mask, first, cal, cache_dir)
         )
+    return _track_detections(flight, pairs, transforms, first, len(transforms), progress, cal)
+
+
+def _track_detections(
+    flight: Flight,
+    pairs: Iterator[tuple[Detections, np.ndarray | None]],
+    transforms: list[FrameTransform],
+    first: int,
+    total: int,
+    progress: Progress,
+    cal: Calibration | None,
+) -> TrackedBoxes:
+    """Track ``(detections, warped frame or None)`` of consecutive frames; boxes in reference and frame pixels.
+
+    ``transforms`` must hold every frame's transform once ``pairs`` is used up.
+    """
+    tracker = _make_tracker(flight, cal.to_ground if cal is not None else None)
+    rows: list[tuple[int, int, np.ndarray, float]] = []
     for n, (dets, image) in enumerate(pairs):
         rows.extend(tracker.update(dets, image=image))
         if (n + 1) % 25 == 0:
