@@ -44,6 +44,7 @@ from dtdata.calibrate import (
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background, modal_background
+from dtdata.detect.split import Silhouettes, reference_projection
 from dtdata.errors import InputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
@@ -616,6 +617,11 @@ def _make_detector(
             raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
     if d.name == "file":
         return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
+    silhouettes = None
+    if cal is not None and flight.view != "top-down":
+        # Oblique: blobs are sized and split by the silhouettes of vehicles seen by the camera.
+        camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
+        silhouettes = Silhouettes(reference_projection(camera, cal.lens), cal.to_ground)
     return MotionDetector(
         background,
         d.threshold,
@@ -633,6 +639,7 @@ def _make_detector(
         hold_frames=int(round(d.hold_seconds * info.fps)),
         low_threshold=d.low_threshold,
         colour_cut=flight.view == "top-down",
+        silhouettes=silhouettes,
     )
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from dtdata.detect.split import Footprint, Silhouettes
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -170,6 +171,11 @@ class MotionDetector:
             the sharpest change of colour (vehicles touching nose to tail or
             side by side). Right for top-down views; off for oblique ones,
             where a vehicle's roof and sides differ in colour.
+        silhouettes: Optional camera model of vehicle silhouettes
+            (:class:`dtdata.detect.split.Silhouettes`, for oblique views):
+            blobs are then sized by their footprint, without the height that
+            the roof and sides add in the picture, and blobs of vehicles side
+            by side are cut where the near vehicle's silhouette ends.
     """
 
     def __init__(
@@ -192,6 +198,7 @@ class MotionDetector:
         hold_ncc: float = 0.8,
         low_threshold: float | None = 12.0,
         colour_cut: bool = True,
+        silhouettes: Silhouettes | None = None,
     ) -> None:
         self.background = background.astype(np.float32)
         self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
@@ -218,6 +225,7 @@ class MotionDetector:
         self._held: list[_Held] = []
         self._frame: np.ndarray | None = None
         self.colour_cut = colour_cut
+        self.silhouettes = silhouettes
         self.gain = np.ones(3, np.float32)
 
     # -- foreground ---------------------------------------------------------------
@@ -325,6 +333,7 @@ class MotionDetector:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
         comp: list[int] = []
+        blobs: list[tuple[int, np.ndarray]] = []
         for k in range(1, n):
             area = stats[k, cv2.CC_STAT_AREA]
             if area < self.min_area_px or area > self.max_area_px:
@@ -332,8 +341,23 @@ class MotionDetector:
             x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
             w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
             ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
-            pts = np.stack([xs + x, ys + y], axis=1)
-            parts = self._split(pts) if self.to_ground is not None else [pts]
+            blobs.append((k, np.stack([xs + x, ys + y], axis=1)))
+        footprints: list[Footprint | None] = [None] * len(blobs)
+        if self.silhouettes is not None and self.to_ground is not None:
+            # Headings of the single vehicles first: they set the heading of
+            # blobs whose own shape does not tell it (two cars side by side).
+            for b, (_, pts) in enumerate(blobs):
+                footprints[b] = fp = self.silhouettes.footprint(pts)[0]
+                whole = 1.2 <= fp.width_m <= self.max_vehicle_width_m and 3.0 <= fp.length_m <= self.max_car_length_m
+                if fp.elongated and whole:
+                    self.silhouettes.note_heading(fp.heading)
+        for (k, pts), fp in zip(blobs, footprints, strict=True):
+            if self.to_ground is None:
+                parts = [pts]
+            elif self.silhouettes is not None:
+                parts = self._split_seen(pts, self.silhouettes, 0, fp)
+            else:
+                parts = self._split(pts)
             out.extend(parts)
             comp.extend([k] * len(parts))
         if self.to_ground is not None and diff is not None and len(out) > 1:
@@ -347,8 +371,8 @@ class MotionDetector:
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does not).
-        With ``colour_cut``, parts that were split from one blob are not
-        joined again.
+        With ``colour_cut`` or ``silhouettes``, parts that were split from one
+        blob are not joined again.
         """
         boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
         parent = list(range(len(blobs)))
@@ -366,7 +390,8 @@ class MotionDetector:
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
-                if j <= i or find(i) == find(int(j)) or (self.colour_cut and comp[i] == comp[j]):
+                cut_apart = (self.colour_cut or self.silhouettes is not None) and comp[i] == comp[j]
+                if j <= i or find(i) == find(int(j)) or cut_apart:
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
@@ -414,6 +439,43 @@ class MotionDetector:
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
+
+    def _split_seen(
+        self, pts: np.ndarray, sil: Silhouettes, depth: int, fp: Footprint | None = None
+    ) -> list[np.ndarray]:
+        """:meth:`_split` by the blob's footprint, with the camera's silhouettes.
+
+        The sizes are those of the footprint (the blob eroded by a vehicle's
+        height in the picture); a blob too wide for one vehicle is cut where
+        the near vehicle's silhouette ends, one too long at the thinnest
+        place or sharpest colour change along the heading.
+        """
+        c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+        mpp = self._metres_per_px(float(c[0]), float(c[1]))
+        if len(pts) * mpp * mpp < self.min_area_m2:
+            return []
+        if fp is None or not fp.elongated:
+            fp = sil.footprint(pts)[0]
+        too_wide = fp.width_m > self.max_vehicle_width_m
+        too_long = (fp.width_m < 2.2 and fp.length_m > self.max_car_length_m) or fp.length_m > 18.0
+        if depth >= 4 or not (too_wide or too_long):
+            return [pts]
+        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
+        if len(parts) < 2 and too_wide:
+            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0)
+            if cut is not None:
+                near, far, hidden = cut
+                far_parts = self._split_seen(far, sil, depth + 1)
+                if len(far_parts) == 1 and len(hidden):
+                    # One vehicle behind the near one: its box reaches down behind it.
+                    far_parts = [np.concatenate([far_parts[0], hidden])]
+                return self._split_seen(near, sil, depth + 1) + far_parts
+        if len(parts) < 2 and too_long:
+            t, _, _, px_per_m = sil.image_axes(fp)
+            parts = _cut(pts, t, 2.5 * px_per_m, self._frame)
+        if len(parts) < 2:
+            return [pts]
+        return [q for p in parts for q in self._split_seen(p, sil, depth + 1)]
 
     # -- detection -----------------------------------------------------------------
 

@@ -1,0 +1,345 @@
+"""Blob sizes and splitting that know the camera: vehicles seen obliquely.
+
+Seen obliquely, a vehicle's blob is not its footprint: the roof and the
+sides facing the camera lie above the road, so the ground homography maps
+them beyond the vehicle, and a blob's ground extent is inflated by about
+``height / tan(depression angle)`` (1.3 m for a car at 50 degrees). Two cars
+in neighbouring lanes touch in the picture although a lane lies between
+them on the road; a truck looks as wide as two cars.
+
+For a cuboid, the silhouette is the footprint swept along the image vector
+``v`` from a ground point to the point ``height`` above it (Minkowski sum),
+so eroding the blob along that segment gives back the footprint (exact for
+a convex vehicle). :class:`Silhouettes` does this with the reference camera
+recovered from the calibration (:func:`dtdata.ground.camera_from_calibration`)
+and the class-typical height of a vehicle as long as the blob
+(:data:`dtdata.ground.VEHICLE_DIMS_M`): the footprint, mapped to the ground
+pixel by pixel, gives the blob's length and width in metres without the
+height in them. A blob whose footprint is too wide for one vehicle is cut
+along the direction of travel where the silhouette of the near vehicle
+(the one nearer the camera, which nothing hides) ends, at the sharpest
+change of colour within a window around that predicted place: the far
+vehicle's bottom is hidden behind the near one's roof, so no profile of
+the blob thins there. The direction of travel is the footprint's long axis;
+for a footprint that is nearly square (two cars side by side) it is the
+direction that recent single vehicles had.
+
+Example:
+    >>> from dtdata.ground import camera_from_calibration  # doctest: +SKIP
+    >>> cam = camera_from_calibration(cal, (1920, 1080), "oblique", altitude=50.0)  # doctest: +SKIP
+    >>> sil = Silhouettes(reference_projection(cam, cal.lens), cal.to_ground)  # doctest: +SKIP
+    >>> fp = sil.footprint(blob_pixels)  # doctest: +SKIP
+    >>> fp.length_m, fp.width_m  # doctest: +SKIP
+    (4.4, 1.8)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry
+from dtdata.lens import Lens
+
+__all__ = ["Footprint", "Silhouettes", "reference_projection"]
+
+Project3d = Callable[[np.ndarray], np.ndarray]
+ToGround = Callable[[np.ndarray], np.ndarray]
+
+# A footprint is taken as elongated (its long axis is the heading) above this ratio of length to width.
+_ELONGATED = 1.9
+# Weight of a new heading in the running estimate of the usual heading.
+_HEADING_RATE = 0.05
+# Tolerance of the predicted place of the cut between two vehicles, as a
+# share of the near vehicle's footprint width in the picture.
+_CUT_WINDOW = 0.45
+# Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
+_MIN_EDGE = 12.0
+
+
+def reference_projection(camera: CameraGeometry, lens: Lens | None = None) -> Project3d:
+    """Reference pixels (N, 2) of ground points (N, 3) in metres (z up), seen by ``camera``.
+
+    With a lens model the undistorted projection is distorted again, as the
+    reference frame's pixels are.
+    """
+
+    def project(points: np.ndarray) -> np.ndarray:
+        px = camera.project(np.asarray(points, np.float64).reshape(-1, 3))
+        return px if lens is None else lens.distort(px)
+
+    return project
+
+
+def class_dims(length_m: float) -> tuple[float, float, float]:
+    """Typical (length, width, height) in metres of a vehicle whose footprint is ``length_m`` long."""
+    if length_m < 5.4:
+        return VEHICLE_DIMS_M["car"]
+    if length_m < 7.5:
+        return VEHICLE_DIMS_M["van"]
+    return VEHICLE_DIMS_M["truck"]
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A blob's footprint on the road.
+
+    Attributes:
+        length_m: Extent along the heading, m.
+        width_m: Extent across it, m.
+        area_m2: Ground area of the footprint, m².
+        heading: Unit ground vector (2,) of the heading (sign arbitrary).
+        centre: Ground centre (2,) of the footprint, m.
+        height_m: Vehicle height the blob was eroded by.
+        elongated: Whether the heading came from the footprint's own shape.
+    """
+
+    length_m: float
+    width_m: float
+    area_m2: float
+    heading: np.ndarray
+    centre: np.ndarray
+    height_m: float
+    elongated: bool
+
+
+class Silhouettes:
+    """Vehicle silhouettes in reference pixels, from the camera and the ground mapping.
+
+    Args:
+        project: Ground points (N, 3) in metres to reference pixels (N, 2)
+            (:func:`reference_projection`).
+        to_ground: Reference pixels (N, 2) to ground metres (N, 2).
+    """
+
+    def __init__(self, project: Project3d, to_ground: ToGround) -> None:
+        self.project = project
+        self.to_ground = to_ground
+        # Running mean of (cos 2a, sin 2a) of the headings of single vehicles.
+        self._usual = np.zeros(2)
+        self._noted = 0
+
+    # -- geometry ---------------------------------------------------------------
+
+    def height_vector(self, ground_xy: np.ndarray, height_m: float) -> np.ndarray:
+        """Image vector (2,) from a ground point to the point ``height_m`` above it."""
+        x, y = float(ground_xy[0]), float(ground_xy[1])
+        p = self.project(np.array([[x, y, 0.0], [x, y, height_m]]))
+        return p[1] - p[0]
+
+    def cuboid_px(self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float]) -> np.ndarray:
+        """Reference pixels (8, 2) of the corners of a vehicle cuboid standing on ``centre``."""
+        length, width, height = dims
+        d = np.asarray(heading, np.float64)
+        e = np.array([-d[1], d[0]])
+        corners = []
+        for z in (0.0, height):
+            for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1)):
+                g = centre + a * length / 2 * d + b * width / 2 * e
+                corners.append([g[0], g[1], z])
+        return self.project(np.array(corners))
+
+    @property
+    def usual_heading(self) -> np.ndarray | None:
+        """Unit ground vector of the heading single vehicles recently had (None before any)."""
+        if np.linalg.norm(self._usual) < 0.2:
+            return None
+        a = 0.5 * math.atan2(self._usual[1], self._usual[0])
+        return np.array([math.cos(a), math.sin(a)])
+
+    def note_heading(self, heading: np.ndarray) -> None:
+        """Count the heading of a blob taken for one vehicle into :attr:`usual_heading`."""
+        a = 2.0 * math.atan2(float(heading[1]), float(heading[0]))
+        self._noted += 1
+        rate = max(_HEADING_RATE, 1.0 / self._noted)  # the plain mean of the first ones
+        self._usual = (1 - rate) * self._usual + rate * np.array([math.cos(a), math.sin(a)])
+
+    # -- footprint ----------------------------------------------------------------
+
+    def erode(self, pts: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Pixels (K, 2) of a blob whose segment to ``+ v`` lies wholly in the blob."""
+        vx, vy = int(round(float(v[0]))), int(round(float(v[1])))
+        if vx == 0 and vy == 0:
+            return pts
+        x0, y0 = pts.min(axis=0)
+        w, h = pts.max(axis=0) - (x0, y0) + 1
+        pad_x, pad_y = abs(vx) + 1, abs(vy) + 1
+        img = np.zeros((h + 2 * pad_y, w + 2 * pad_x), np.uint8)
+        img[pts[:, 1] - y0 + pad_y, pts[:, 0] - x0 + pad_x] = 1
+        kernel = np.zeros((abs(vy) + 1, abs(vx) + 1), np.uint8)
+        ax, ay = (0 if vx >= 0 else -vx), (0 if vy >= 0 else -vy)
+        cv2.line(kernel, (ax, ay), (ax + vx, ay + vy), 1, 1)
+        er = cv2.erode(img, kernel, anchor=(ax, ay), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        ys, xs = np.nonzero(er)
+        return np.stack([xs + x0 - pad_x, ys + y0 - pad_y], axis=1)
+
+    def footprint(self, pts: np.ndarray) -> tuple[Footprint, np.ndarray]:
+        """The blob's footprint: its sizes and its pixels (K, 2).
+
+        The blob is eroded by the height of a car; when what remains is as
+        long as a van or a truck, again by that class's height.
+        """
+        c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+        centre = self.to_ground(c[None].astype(np.float64))[0]
+        fp, fpx = self._measure(pts, centre, VEHICLE_DIMS_M["car"][2])
+        h = class_dims(fp.length_m)[2]
+        if h != fp.height_m:
+            fp2, fpx2 = self._measure(pts, centre, h)
+            if len(fpx2) >= 0.2 * len(fpx):
+                fp, fpx = fp2, fpx2
+        return fp, fpx
+
+    def _measure(self, pts: np.ndarray, centre: np.ndarray, height_m: float) -> tuple[Footprint, np.ndarray]:
+        v = self.height_vector(centre, height_m)
+        core = self.erode(pts, v)
+        if len(core) < 0.1 * len(pts) or len(core) < 3:
+            core = pts  # thinner than a vehicle's height: only a roof or a side is seen
+        g = self.to_ground(core.astype(np.float64))
+        mean = g.mean(axis=0)
+        evals, evecs = np.linalg.eigh(np.cov((g - mean).T) + 1e-9 * np.eye(2))
+        main = evecs[:, 1]
+        elongated = bool(evals[1] > _ELONGATED**2 * max(evals[0], 1e-12))
+        usual = self.usual_heading
+        heading = main if elongated or usual is None else usual
+        across = np.array([-heading[1], heading[0]])
+        s, t = (g - mean) @ heading, (g - mean) @ across
+        # Area from the Jacobian at the centre: one pixel's ground area.
+        px_area = self._pixel_area(core.mean(axis=0))
+        fp = Footprint(
+            length_m=float(s.max() - s.min()) + math.sqrt(px_area),
+            width_m=float(t.max() - t.min()) + math.sqrt(px_area),
+            area_m2=float(len(core) * px_area),
+            heading=heading,
+            centre=mean,
+            height_m=height_m,
+            elongated=elongated,
+        )
+        return fp, core
+
+    def _pixel_area(self, at: np.ndarray) -> float:
+        x, y = float(at[0]), float(at[1])
+        g = self.to_ground(np.array([[x, y], [x + 1.0, y], [x, y + 1.0]]))
+        j = np.stack([g[1] - g[0], g[2] - g[0]], axis=1)
+        return float(abs(np.linalg.det(j)))
+
+    # -- cuts ---------------------------------------------------------------------
+
+    def image_axes(self, fp: Footprint) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Image axes at the footprint.
+
+        Returns:
+            The unit image vectors of the heading and across it (towards the
+            roof), the height vector, and pixels per metre along the heading.
+        """
+        c = fp.centre
+        p = self.project(np.array([[c[0], c[1], 0.0], [c[0] + fp.heading[0], c[1] + fp.heading[1], 0.0]]))
+        t = p[1] - p[0]
+        scale = max(float(np.linalg.norm(t)), 1e-9)
+        t = t / scale
+        n = np.array([-t[1], t[0]])
+        v = self.height_vector(c, fp.height_m)
+        if n @ v < 0:
+            n = -n
+        return t, n, v, scale
+
+    def cut_side_by_side(
+        self, pts: np.ndarray, fp: Footprint, frame: np.ndarray | None, width_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Cut a blob of vehicles side by side into the near vehicle and the rest.
+
+        The near vehicle (nearer the camera, on the side away from the roofs)
+        is whole in the picture; its silhouette ends, across the heading, at
+        its near edge plus the extent of a cuboid of its class seen there.
+        The cut is made at the sharpest change of mean colour across the
+        heading within a window around that place (``_CUT_WINDOW`` of the
+        footprint's own extent in the picture), or at the predicted place
+        when the picture shows no edge there.
+
+        Args:
+            pts: (K, 2) blob pixels.
+            fp: The blob's footprint.
+            frame: The BGR frame (for the colour edge), or None.
+            width_m: Width the far part at least has on the road (m).
+
+        Returns:
+            The near vehicle's pixels, the far part's, and the pixels of the
+            near part where the far vehicle hides behind it (its silhouette
+            reaches down by a whole vehicle, within its extent along the
+            heading); None when no cut leaves two plausible parts.
+        """
+        t, n, _, _ = self.image_axes(fp)
+        r = pts @ n
+        near = float(np.percentile(r, 1.0))
+        dims = class_dims(fp.length_m)
+        dims = (min(max(fp.length_m, 1.0), dims[0] * 1.5), dims[1], dims[2])
+        # The near vehicle's footprint centre: half a width beyond the near edge on the road.
+        sel = pts[r <= near + 1.0]
+        edge_g = self.to_ground(sel.mean(axis=0)[None].astype(np.float64))[0]
+        across_g = np.array([-fp.heading[1], fp.heading[0]])
+        # ``across_g`` must point away from the camera (towards the far side).
+        probe = self.project(np.array([[*(edge_g + across_g), 0.0], [*edge_g, 0.0]]))
+        if (probe[0] - probe[1]) @ n < 0:
+            across_g = -across_g
+        centre = edge_g + across_g * dims[1] / 2.0
+        corners = self.cuboid_px(centre, fp.heading, dims)
+        rc = corners @ n
+        predicted = float(rc.max() - rc.min())
+        ground = corners[:4] @ n
+        foot = float(ground.max() - ground.min())
+        lo = near + predicted - _CUT_WINDOW * foot
+        hi = near + predicted + _CUT_WINDOW * foot
+        top = float(np.percentile(r, 99.0))
+        # The far part must show at least ``width_m`` of road and half a
+        # silhouette (not a sliver above a taller near vehicle).
+        far_min = max(foot * width_m / dims[1], 0.5 * predicted)
+        hi = min(hi, top - far_min)
+        if hi <= lo:
+            return None
+        cut = near + predicted
+        if frame is not None:
+            found = _colour_edge(pts, r, frame, lo, hi)
+            if found is not None:
+                cut = found
+        cut = float(np.clip(cut, lo, hi))
+        near_part, far = r < cut, r >= cut
+        if near_part.sum() < 3 or far.sum() < 3:
+            return None
+        # The far vehicle's bottom is hidden behind the near one: its part
+        # reaches down by a whole silhouette, within its own extent along
+        # the heading.
+        s = pts @ t
+        s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
+        hidden = near_part & (r >= float(np.percentile(r[far], 99.0)) - predicted) & (s >= s_lo) & (s <= s_hi)
+        return pts[near_part], pts[far], pts[hidden]
+
+
+def _colour_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float) -> float | None:
+    """Place in ``[lo, hi]`` (along ``r``) of the sharpest change of the blob's mean colour, if any."""
+    r0 = float(r.min())
+    bins = np.floor(r - r0).astype(int)
+    nb = int(bins.max()) + 1
+    if nb < 6:
+        return None
+    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
+    counts = np.bincount(bins, minlength=nb)
+    ok = counts > 0
+    mean = np.stack([np.bincount(bins, colours[:, c], minlength=nb) for c in range(3)], 1)
+    mean[ok] /= counts[ok, None]
+    if not ok.all():
+        idx = np.flatnonzero(ok)
+        for c in range(3):
+            mean[:, c] = np.interp(np.arange(nb), idx, mean[idx, c])
+    jump = np.zeros(nb)
+    jump[2:-2] = np.abs(mean[4:] - mean[:-4]).max(axis=1)
+    a, b = int(math.ceil(lo - r0)), int(math.floor(hi - r0))
+    a, b = max(a, 2), min(b, nb - 3)
+    if b < a:
+        return None
+    i = a + int(np.argmax(jump[a : b + 1]))
+    if jump[i] < _MIN_EDGE:
+        return None
+    return r0 + i
