@@ -621,7 +621,7 @@ def _make_detector(
     if cal is not None and flight.view != "top-down":
         # Oblique: blobs are sized and split by the silhouettes of vehicles seen by the camera.
         camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
-        silhouettes = Silhouettes(reference_projection(camera, cal.lens), cal.to_ground)
+        silhouettes = Silhouettes(reference_projection(camera, cal.lens), cal.to_ground, d.max_vehicle_width_m)
     return MotionDetector(
         background,
         d.threshold,

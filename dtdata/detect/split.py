@@ -52,6 +52,8 @@ ToGround = Callable[[np.ndarray], np.ndarray]
 
 # A footprint is taken as elongated (its long axis is the heading) above this ratio of length to width.
 _ELONGATED = 1.9
+# Least share of its rectangle that a footprint fills to give its own heading.
+_MIN_FILL = 0.6
 # Weight of a new heading in the running estimate of the usual heading.
 _HEADING_RATE = 0.05
 # Tolerance of the predicted place of the cut between two vehicles, as a
@@ -95,7 +97,8 @@ class Footprint:
         heading: Unit ground vector (2,) of the heading (sign arbitrary).
         centre: Ground centre (2,) of the footprint, m.
         height_m: Vehicle height the blob was eroded by.
-        elongated: Whether the heading came from the footprint's own shape.
+        elongated: Whether the heading came from the footprint's own shape
+            (elongated and one vehicle wide), not from the usual heading.
     """
 
     length_m: float
@@ -114,11 +117,14 @@ class Silhouettes:
         project: Ground points (N, 3) in metres to reference pixels (N, 2)
             (:func:`reference_projection`).
         to_ground: Reference pixels (N, 2) to ground metres (N, 2).
+        max_width_m: Widest footprint of one vehicle, m: a blob wider than
+            this across its own long axis takes the usual heading instead.
     """
 
-    def __init__(self, project: Project3d, to_ground: ToGround) -> None:
+    def __init__(self, project: Project3d, to_ground: ToGround, max_width_m: float = 3.0) -> None:
         self.project = project
         self.to_ground = to_ground
+        self.max_width_m = float(max_width_m)
         # Running mean of (cos 2a, sin 2a) of the headings of single vehicles.
         self._usual = np.zeros(2)
         self._noted = 0
@@ -203,20 +209,31 @@ class Silhouettes:
         evals, evecs = np.linalg.eigh(np.cov((g - mean).T) + 1e-9 * np.eye(2))
         main = evecs[:, 1]
         elongated = bool(evals[1] > _ELONGATED**2 * max(evals[0], 1e-12))
+        px = math.sqrt(self._pixel_area(core.mean(axis=0)))
+
+        def extents(d: np.ndarray) -> tuple[float, float]:
+            s, t = (g - mean) @ d, (g - mean) @ np.array([-d[1], d[0]])
+            return float(s.max() - s.min()) + px, float(t.max() - t.min()) + px
+
+        heading = main
+        length, width = extents(main)
+        # Its own long axis is the heading of a blob that is one vehicle wide
+        # along it and fills that rectangle as a vehicle does; two vehicles
+        # side by side and offset are long diagonally, with empty corners.
+        fill = len(core) * px * px / max(length * width, 1e-9)
+        own = elongated and width <= self.max_width_m and fill >= _MIN_FILL
         usual = self.usual_heading
-        heading = main if elongated or usual is None else usual
-        across = np.array([-heading[1], heading[0]])
-        s, t = (g - mean) @ heading, (g - mean) @ across
-        # Area from the Jacobian at the centre: one pixel's ground area.
-        px_area = self._pixel_area(core.mean(axis=0))
+        if not own and usual is not None:
+            heading = usual
+            length, width = extents(usual)
         fp = Footprint(
-            length_m=float(s.max() - s.min()) + math.sqrt(px_area),
-            width_m=float(t.max() - t.min()) + math.sqrt(px_area),
-            area_m2=float(len(core) * px_area),
+            length_m=length,
+            width_m=width,
+            area_m2=float(len(core) * px * px),
             heading=heading,
             centre=mean,
             height_m=height_m,
-            elongated=elongated,
+            elongated=own,
         )
         return fp, core
 
