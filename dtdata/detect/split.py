@@ -288,25 +288,22 @@ class Silhouettes:
             reaches down by a whole vehicle, within its extent along the
             heading); None when no cut leaves two plausible parts.
         """
-        t, n, _, _ = self.image_axes(fp)
-        r = pts @ n
+        t, n, _, ppm = self.image_axes(fp)
+        r, s = pts @ n, pts @ t
         near = float(np.percentile(r, 1.0))
-        dims = class_dims(fp.length_m)
-        dims = (min(max(fp.length_m, 1.0), dims[0] * 1.5), dims[1], dims[2])
-        # The near vehicle's footprint centre: half a width beyond the near edge on the road.
-        sel = pts[r <= near + 1.0]
-        edge_g = self.to_ground(sel.mean(axis=0)[None].astype(np.float64))[0]
+        # The near vehicle's length: that of the blob's lowest edge (its footprint's near side).
+        band = r <= near + max(2.0, 0.3 * ppm)
+        near_len = float(np.ptp(np.percentile(s[band], [1.0, 99.0]))) / ppm + 1.0 / ppm
+        # The near vehicle's footprint centre: half a width beyond its near edge on the road.
+        edge_g = self.to_ground(pts[band].mean(axis=0)[None].astype(np.float64))[0]
         across_g = np.array([-fp.heading[1], fp.heading[0]])
         # ``across_g`` must point away from the camera (towards the far side).
         probe = self.project(np.array([[*(edge_g + across_g), 0.0], [*edge_g, 0.0]]))
         if (probe[0] - probe[1]) @ n < 0:
             across_g = -across_g
+        dims = _sized(near_len)
         centre = edge_g + across_g * dims[1] / 2.0
-        corners = self.cuboid_px(centre, fp.heading, dims)
-        rc = corners @ n
-        predicted = float(rc.max() - rc.min())
-        ground = corners[:4] @ n
-        foot = float(ground.max() - ground.min())
+        predicted, foot = self._extent(centre, fp.heading, dims, n)
         lo = near + predicted - _CUT_WINDOW * foot
         hi = near + predicted + _CUT_WINDOW * foot
         top = float(np.percentile(r, 99.0))
@@ -326,12 +323,30 @@ class Silhouettes:
         if near_part.sum() < 3 or far.sum() < 3:
             return None
         # The far vehicle's bottom is hidden behind the near one: its part
-        # reaches down by a whole silhouette, within its own extent along
-        # the heading.
-        s = pts @ t
+        # reaches down by a whole silhouette of its own class, within its
+        # extent along the heading.
         s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
-        hidden = near_part & (r >= float(np.percentile(r[far], 99.0)) - predicted) & (s >= s_lo) & (s <= s_hi)
+        far_dims = _sized((s_hi - s_lo + 1.0) / ppm)
+        far_centre = centre + across_g * (dims[1] + far_dims[1]) / 2.0
+        far_predicted, _ = self._extent(far_centre, fp.heading, far_dims, n)
+        reach = float(np.percentile(r[far], 99.0)) - far_predicted
+        hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
         return pts[near_part], pts[far], pts[hidden]
+
+    def _extent(
+        self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float], n: np.ndarray
+    ) -> tuple[float, float]:
+        """Extents along image direction ``n`` (px) of a cuboid's silhouette and of its footprint."""
+        corners = self.cuboid_px(centre, heading, dims)
+        rc = corners @ n
+        ground = corners[:4] @ n
+        return float(rc.max() - rc.min()), float(ground.max() - ground.min())
+
+
+def _sized(length_m: float) -> tuple[float, float, float]:
+    """Class-typical (length, width, height) of a vehicle ``length_m`` long, with that length."""
+    dims = class_dims(length_m)
+    return (min(max(length_m, 1.0), 1.5 * dims[0]), dims[1], dims[2])
 
 
 def _colour_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float) -> float | None:
