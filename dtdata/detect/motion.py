@@ -395,10 +395,15 @@ class MotionDetector:
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
-                (ux, uy), (rw, rh), _ = cv2.minAreaRect(union.astype(np.float32))
-                m = self._metres_per_px(ux, uy)
-                if min(rw, rh) * m > self.max_vehicle_width_m or max(rw, rh) * m > 18.0:
-                    continue
+                if self.silhouettes is not None:
+                    # Seen obliquely: the pieces of one vehicle fit in its silhouette.
+                    if not self.silhouettes.fits_one(union):
+                        continue
+                else:
+                    (ux, uy), (rw, rh), _ = cv2.minAreaRect(union.astype(np.float32))
+                    m = self._metres_per_px(ux, uy)
+                    if min(rw, rh) * m > self.max_vehicle_width_m or max(rw, rh) * m > 18.0:
+                        continue
                 if _gap_evidence(union, diff) < 0.75 * self.low_threshold:
                     continue
                 parent[b] = a

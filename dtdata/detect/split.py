@@ -59,6 +59,8 @@ _HEADING_RATE = 0.05
 # Tolerance of the predicted place of the cut between two vehicles, as a
 # share of the near vehicle's footprint width in the picture.
 _CUT_WINDOW = 0.45
+# How much wider than the predicted silhouette the pieces of one vehicle may be.
+_FIT_SLACK = 1.15
 # Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
 _MIN_EDGE = 12.0
 
@@ -332,6 +334,23 @@ class Silhouettes:
         reach = float(np.percentile(r[far], 99.0)) - far_predicted
         hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
         return pts[near_part], pts[far], pts[hidden]
+
+    def fits_one(self, pts: np.ndarray, max_length_m: float = 18.0) -> bool:
+        """Whether a blob fits in the silhouette of one vehicle as long as it is.
+
+        Its extent across the (usual) heading in the picture is at most
+        ``_FIT_SLACK`` times that of a cuboid of the class its length gives,
+        and it is no longer than ``max_length_m``; holes (a side taken for
+        shadow, a roof of the road's colour) do not matter.
+        """
+        fp = self.footprint(pts)[0]
+        t, n, _, ppm = self.image_axes(fp)
+        s, r = pts @ t, pts @ n
+        length = (float(np.ptp(s)) + 1.0) / ppm
+        if length > max_length_m:
+            return False
+        predicted, _ = self._extent(fp.centre, fp.heading, _sized(length), n)
+        return float(np.ptp(r)) + 1.0 <= _FIT_SLACK * predicted
 
     def _extent(
         self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float], n: np.ndarray
