@@ -295,7 +295,8 @@ class Silhouettes:
         near = float(np.percentile(r, 1.0))
         # The near vehicle's length: that of the blob's lowest edge (its footprint's near side).
         band = r <= near + max(2.0, 0.3 * ppm)
-        near_len = float(np.ptp(np.percentile(s[band], [1.0, 99.0]))) / ppm + 1.0 / ppm
+        b_lo, b_hi = np.percentile(s[band], [1.0, 99.0])
+        near_len = float(b_hi - b_lo + 1.0) / ppm
         # The near vehicle's footprint centre: half a width beyond its near edge on the road.
         edge_g = self.to_ground(pts[band].mean(axis=0)[None].astype(np.float64))[0]
         across_g = np.array([-fp.heading[1], fp.heading[0]])
@@ -317,7 +318,7 @@ class Silhouettes:
             return None
         cut = near + predicted
         if frame is not None:
-            found = _colour_edge(pts, r, frame, lo, hi)
+            found = _colour_edge(pts, r, frame, lo, hi, cut)
             if found is not None:
                 cut = found
         cut = float(np.clip(cut, lo, hi))
@@ -368,8 +369,15 @@ def _sized(length_m: float) -> tuple[float, float, float]:
     return (min(max(length_m, 1.0), 1.5 * dims[0]), dims[1], dims[2])
 
 
-def _colour_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float) -> float | None:
-    """Place in ``[lo, hi]`` (along ``r``) of the sharpest change of the blob's mean colour, if any."""
+def _colour_edge(
+    pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float, expected: float
+) -> float | None:
+    """Place in ``[lo, hi]`` (along ``r``) of the sharpest change of the blob's mean colour, if any.
+
+    Changes are weighted down with their distance from ``expected`` (to half
+    at the window's ends), so that the edge between a roof and its own side
+    near one end loses to the edge between two vehicles at the middle.
+    """
     r0 = float(r.min())
     bins = np.floor(r - r0).astype(int)
     nb = int(bins.max()) + 1
@@ -390,7 +398,10 @@ def _colour_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, h
     a, b = max(a, 2), min(b, nb - 3)
     if b < a:
         return None
-    i = a + int(np.argmax(jump[a : b + 1]))
+    places = np.arange(a, b + 1)
+    half = max(expected - lo, hi - expected, 1.0)
+    score = jump[a : b + 1] * (1.0 - 0.5 * ((r0 + places - expected) / half) ** 2)
+    i = a + int(np.argmax(score))
     if jump[i] < _MIN_EDGE:
         return None
     return r0 + i

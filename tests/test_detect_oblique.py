@@ -1,0 +1,144 @@
+"""The built-in detector in oblique views: footprints without the height, and
+vehicles whose silhouettes touch in the picture come out as separate boxes."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dtdata.calibrate import fit_homography
+from dtdata.detect.motion import MotionDetector
+from dtdata.detect.split import Silhouettes, reference_projection
+from dtdata.ground import camera_from_calibration
+from dtdata.synth.camera import Camera
+
+SIZE = (960, 540)
+ALTITUDE = 30.0
+PITCH = 50.0
+
+
+def camera() -> Camera:
+    back = ALTITUDE / math.tan(math.radians(PITCH))
+    return Camera.from_pose(SIZE, (0.0, -back, ALTITUDE), PITCH)
+
+
+def road(seed: int = 0) -> np.ndarray:
+    """Textured grey asphalt."""
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.normal(0, 25, (SIZE[1], SIZE[0])).astype(np.float32), (0, 0), 1.2)
+    grey = np.clip(110 + tex, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+
+
+def corners(x: float, y: float, dims: tuple[float, float, float]) -> np.ndarray:
+    """Ground corners (8, 3) of a cuboid heading along +x; bottom four first."""
+    length, width, height = dims
+    out = []
+    for z in (0.0, height):
+        for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1)):
+            out.append([x + a * length / 2, y + b * width / 2, z])
+    return np.array(out)
+
+
+def draw(img: np.ndarray, cam: Camera, x: float, y: float, dims, body, roof) -> np.ndarray:
+    """Draw a shaded cuboid (sides darker than the roof); return its image box."""
+    px = cam.project(corners(x, y, dims))
+    hull = cv2.convexHull(np.round(px).astype(np.int32))
+    cv2.fillConvexPoly(img, hull, tuple(float(c) * 0.6 for c in body))
+    cv2.fillConvexPoly(img, np.round(px[4:]).astype(np.int32), tuple(float(c) for c in roof))
+    return np.r_[px.min(axis=0), px.max(axis=0)]
+
+
+def detector(bg: np.ndarray, cam: Camera, oblique: bool = True) -> MotionDetector:
+    g = np.array([[-20.0, -5.0], [20.0, -5.0], [20.0, 15.0], [-20.0, 15.0], [0.0, 5.0]])
+    cal = fit_homography(cam.project(np.c_[g, np.zeros(len(g))]), g)
+    sil = None
+    if oblique:
+        geo = camera_from_calibration(cal, SIZE, "oblique", altitude=ALTITUDE)
+        sil = Silhouettes(reference_projection(geo, cal.lens), cal.to_ground)
+    return MotionDetector(
+        bg, to_ground=cal.to_ground, update_seconds=0, hold_frames=0, colour_cut=False, silhouettes=sil
+    )
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = w * h
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def two_cars_side_by_side() -> tuple[np.ndarray, np.ndarray, list[np.ndarray], Camera]:
+    """A far white car and a near blue one in the next lane whose silhouettes touch."""
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    far = draw(frame, cam, 1.0, 12.0, (4.5, 1.8, 1.5), (200, 200, 210), (235, 235, 240))
+    near = draw(frame, cam, 0.5, 9.4, (4.4, 1.8, 1.5), (150, 60, 20), (170, 70, 25))
+    return bg, frame, [far, near], cam
+
+
+def test_two_cars_side_by_side_touch_in_the_picture() -> None:
+    bg, frame, truth, cam = two_cars_side_by_side()
+    # The premise: the near car's roof reaches the far car in the picture.
+    assert truth[1][1] <= truth[0][3] + 1.0
+    merged = detector(bg, cam, oblique=False).detect(frame, 0)
+    assert len(merged) == 1
+
+
+def test_two_cars_side_by_side_come_out_as_two_boxes() -> None:
+    bg, frame, truth, cam = two_cars_side_by_side()
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 2
+    for t in truth:
+        assert max(iou(t, b) for b in d.boxes) >= 0.7
+
+
+def test_footprint_leaves_the_height_out() -> None:
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    draw(frame, cam, 0.0, 8.0, (4.5, 1.8, 1.5), (40, 40, 200), (50, 50, 230))
+    det = detector(bg, cam)
+    mask = det.foreground(frame)
+    ys, xs = np.nonzero(mask)
+    pts = np.stack([xs, ys], axis=1)
+    fp, core = det.silhouettes.footprint(pts)
+    assert fp.length_m == pytest.approx(4.5, abs=0.5)
+    assert fp.width_m == pytest.approx(1.8, abs=0.4)
+    assert abs(fp.heading[0]) > 0.99
+    # The whole blob, mapped to the ground, is far wider: roof and side lie beyond the car.
+    g = det.to_ground(pts.astype(np.float64))
+    assert np.ptp(g[:, 1]) > 2.8
+    assert len(core) < len(pts)
+
+
+def test_a_truck_stays_one_vehicle() -> None:
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    truck = draw(frame, cam, 0.0, 10.0, (12.0, 2.5, 3.5), (60, 60, 60), (220, 220, 220))
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 1
+    assert iou(truck, d.boxes[0]) >= 0.8
+
+
+def test_erode_along_the_height_vector() -> None:
+    # A 10 x 30 px bar swept 8 px up: eroding it by the same segment gives the bar back.
+    ys, xs = np.mgrid[100:118, 50:80]
+    pts = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    sil = Silhouettes(lambda p: np.asarray(p)[:, :2], lambda p: np.asarray(p, float))
+    core = sil.erode(pts, np.array([0.0, -8.0]))
+    assert core[:, 1].min() == 108 and core[:, 1].max() == 117
+    assert len(core) == 10 * 30
+
+
+def test_usual_heading_is_the_mean_of_single_vehicles() -> None:
+    sil = Silhouettes(lambda p: np.asarray(p)[:, :2], lambda p: np.asarray(p, float))
+    assert sil.usual_heading is None
+    for a in (0.02, -0.02, math.pi + 0.01):
+        sil.note_heading(np.array([math.cos(a), math.sin(a)]))
+    assert abs(sil.usual_heading[0]) == pytest.approx(1.0, abs=1e-3)
