@@ -142,3 +142,30 @@ def test_usual_heading_is_the_mean_of_single_vehicles() -> None:
     for a in (0.02, -0.02, math.pi + 0.01):
         sil.note_heading(np.array([math.cos(a), math.sin(a)]))
     assert abs(sil.usual_heading[0]) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_build_gives_oblique_flights_silhouettes(tmp_path) -> None:
+    from dtdata import pipeline
+    from dtdata.recipe import load_recipe
+    from dtdata.synth import SynthSpec, render_flight
+    from dtdata.video import probe
+
+    made = {}
+    for view in ("oblique", "top-down"):
+        out = tmp_path / view
+        render_flight(SynthSpec(altitude=40, view=view, seconds=1, fps=5, resolution=(640, 360), seed=1), out)
+        flight = load_recipe(out / "recipe.yaml").flights[0]
+        info = probe(flight.video)
+        cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
+        bg = np.zeros((info.height, info.width, 3), np.uint8)
+        made[view] = (pipeline._make_detector(flight, info, bg, None, cal), cal)
+    assert made["top-down"][0].silhouettes is None
+    det, cal = made["oblique"]
+    assert det.silhouettes is not None
+    # A car's roof lies farther up the picture than its footprint, by about
+    # its height over the ground size of a pixel and the sine of the pitch.
+    g = cal.to_ground(np.array([[320.0, 180.0]]))[0]
+    v = det.silhouettes.height_vector(g, 1.5)
+    mpp = cal.metres_per_pixel((320.0, 180.0))
+    assert v[1] < 0 and abs(v[0]) < 0.1 * abs(v[1])
+    assert abs(v[1]) == pytest.approx(1.5 * math.cos(math.radians(PITCH)) / mpp, rel=0.35)
