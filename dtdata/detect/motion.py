@@ -462,7 +462,10 @@ class MotionDetector:
         if fp is None or not fp.elongated:
             fp = sil.footprint(pts)[0]
         too_wide = fp.width_m > self.max_vehicle_width_m
-        too_long = (fp.width_m < 2.2 and fp.length_m > self.max_car_length_m) or fp.length_m > 18.0
+        # Longer than a car: a truck or bus stands taller in the picture than a row of cars.
+        too_long = fp.length_m > 18.0 or (
+            fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
+        )
         if depth >= 4 or not (too_wide or too_long):
             return [pts]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))

@@ -290,15 +290,18 @@ class Silhouettes:
             reaches down by a whole vehicle, within its extent along the
             heading); None when no cut leaves two plausible parts.
         """
-        t, n, _, ppm = self.image_axes(fp)
+        t, n, v, ppm = self.image_axes(fp)
         r, s = pts @ n, pts @ t
         near = float(np.percentile(r, 1.0))
-        # The near vehicle's length: that of the blob's lowest edge (its footprint's near side).
-        band = r <= near + max(2.0, 0.3 * ppm)
+        edge_g = self.to_ground(pts[r <= near + 2.0].mean(axis=0)[None].astype(np.float64))[0]
+        # The near vehicle's length and place along the heading: those of the
+        # blob's lowest rows, which nothing but the near vehicle reaches (its
+        # side nearest the camera, within 80 % of a car's footprint).
+        _, car_foot = self._extent(edge_g, fp.heading, VEHICLE_DIMS_M["car"], n)
+        band = r <= near + max(2.0, 0.8 * car_foot)
         b_lo, b_hi = np.percentile(s[band], [1.0, 99.0])
         near_len = float(b_hi - b_lo + 1.0) / ppm
         # The near vehicle's footprint centre: half a width beyond its near edge on the road.
-        edge_g = self.to_ground(pts[band].mean(axis=0)[None].astype(np.float64))[0]
         across_g = np.array([-fp.heading[1], fp.heading[0]])
         # ``across_g`` must point away from the camera (towards the far side).
         probe = self.project(np.array([[*(edge_g + across_g), 0.0], [*edge_g, 0.0]]))
@@ -322,7 +325,11 @@ class Silhouettes:
             if found is not None:
                 cut = found
         cut = float(np.clip(cut, lo, hi))
-        near_part, far = r < cut, r >= cut
+        # Beside the near vehicle (beyond its extent along the heading, widened
+        # by its roof's shift) the pixels below the cut are the far vehicle's.
+        shift = abs(float(v @ t)) * dims[2] / fp.height_m + 2.0
+        near_part = (r < cut) & (s >= b_lo - shift) & (s <= b_hi + shift)
+        far = ~near_part
         if near_part.sum() < 3 or far.sum() < 3:
             return None
         # The far vehicle's bottom is hidden behind the near one: its part
@@ -352,6 +359,23 @@ class Silhouettes:
             return False
         predicted, _ = self._extent(fp.centre, fp.heading, _sized(length), n)
         return float(np.ptp(r)) + 1.0 <= _FIT_SLACK * predicted
+
+    def looks_tall(self, pts: np.ndarray, fp: Footprint) -> bool:
+        """Whether a long blob stands as tall as a truck rather than a row of cars.
+
+        Its extent across the heading in the picture is compared with the
+        silhouettes of a car and of a truck as long as the blob: nearer the
+        truck's, it is one tall vehicle; nearer the car's, vehicles nose to
+        tail.
+        """
+        t, n, _, ppm = self.image_axes(fp)
+        r = pts @ n
+        length = (float(np.ptp(pts @ t)) + 1.0) / ppm
+        car = VEHICLE_DIMS_M["car"]
+        truck = VEHICLE_DIMS_M["truck"]
+        low, _ = self._extent(fp.centre, fp.heading, (length, car[1], car[2]), n)
+        high, _ = self._extent(fp.centre, fp.heading, (length, truck[1], truck[2]), n)
+        return float(np.ptp(r)) + 1.0 > 0.5 * (low + high)
 
     def _extent(
         self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float], n: np.ndarray
