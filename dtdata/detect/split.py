@@ -20,9 +20,13 @@ along the direction of travel where the silhouette of the near vehicle
 (the one nearer the camera, which nothing hides) ends, at the sharpest
 change of colour within a window around that predicted place: the far
 vehicle's bottom is hidden behind the near one's roof, so no profile of
-the blob thins there. The direction of travel is the footprint's long axis;
-for a footprint that is nearly square (two cars side by side) it is the
-direction that recent single vehicles had.
+the blob thins there. The direction of travel is the footprint's long axis
+when the footprint is one vehicle wide along it and fills its rectangle;
+otherwise (two cars side by side) it is the direction that recent single
+vehicles had. A long blob is one truck when it stands as tall in the
+picture as a truck's silhouette (:meth:`Silhouettes.looks_tall`), else a
+row of vehicles nose to tail; pieces of one vehicle are joined when they fit
+in one silhouette (:meth:`Silhouettes.fits_one`).
 
 Example:
     >>> from dtdata.ground import camera_from_calibration  # doctest: +SKIP
