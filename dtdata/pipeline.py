@@ -45,6 +45,7 @@ from dtdata.calibrate import (
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background, modal_background
+from dtdata.detect.split import Silhouettes, reference_projection
 from dtdata.errors import InputError, OutputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
@@ -932,14 +933,62 @@ def _make_detector(
     small = (background.shape[1], background.shape[0])
     if small != (info.width, info.height):
         return _ScaledDetector(flight, info, background, roi_mask, cal)
+    return _motion_detector(flight, info, background, roi_mask, cal)
+
+
+def _motion_detector(
+    flight: Flight,
+    info: VideoInfo,
+    background: np.ndarray,
+    roi_mask: np.ndarray | None,
+    cal: Calibration | None,
+    S: np.ndarray | None = None,
+) -> MotionDetector:
+    """The built-in detector of a flight on reference pixels, or on reference
+    pixels reduced by the scale matrix ``S`` (see :func:`_scale_matrix`).
+
+    At a reduced scale the pixel settings (``min_area_px``, ``morph_kernel_px``
+    to the nearest odd size, the region of interest) are scaled to match, and
+    the ground mapping and the oblique silhouettes take reduced pixels.
+    """
+    d = flight.settings.detector
+    sx, sy = (1.0, 1.0) if S is None else (float(S[0, 0]), float(S[1, 1]))
+    min_area, kernel, roi = d.min_area_px, d.morph_kernel_px, roi_mask
+    if S is not None:
+        min_area = d.min_area_px * sx * sy
+        kernel = _odd_kernel(d.morph_kernel_px * (sx + sy) / 2)
+        size = (background.shape[1], background.shape[0])
+        roi = None if roi_mask is None else cv2.resize(roi_mask, size, interpolation=cv2.INTER_NEAREST)
+    to_ground = None
+    silhouettes = None
+    if cal is not None:
+        to_ground = cal.to_ground
+        if S is not None:
+            S_inv = np.linalg.inv(S)
+
+            def to_ground(p: np.ndarray) -> np.ndarray:
+                q = np.asarray(p, np.float64).reshape(-1, 2)
+                return cal.to_ground(q * (S_inv[0, 0], S_inv[1, 1]) + (S_inv[0, 2], S_inv[1, 2]))
+
+        if flight.view != "top-down":
+            # Oblique: blobs are sized and split by the silhouettes of vehicles seen by the camera.
+            camera = camera_from_calibration(cal, (info.width, info.height), flight.view, flight.altitude, flight.pitch)
+            project = reference_projection(camera, cal.lens)
+            if S is not None:
+                full_project = project
+
+                def project(points: np.ndarray) -> np.ndarray:
+                    return full_project(points) * (sx, sy) + (S[0, 2], S[1, 2])
+
+            silhouettes = Silhouettes(project, to_ground, d.max_vehicle_width_m)
     return MotionDetector(
         background,
         d.threshold,
-        d.min_area_px,
+        min_area,
         d.max_area_fraction,
-        d.morph_kernel_px,
-        roi_mask,
-        to_ground=None if cal is None else cal.to_ground,
+        kernel,
+        roi,
+        to_ground=to_ground,
         min_area_m2=d.min_area_m2,
         max_vehicle_width_m=d.max_vehicle_width_m,
         max_car_length_m=d.max_car_length_m,
@@ -949,6 +998,7 @@ def _make_detector(
         hold_frames=int(round(d.hold_seconds * info.fps)),
         low_threshold=d.low_threshold,
         colour_cut=flight.view == "top-down",
+        silhouettes=silhouettes,
     )
 
 
@@ -975,38 +1025,10 @@ class _ScaledDetector:
         roi_mask: np.ndarray | None,
         cal: Calibration | None,
     ) -> None:
-        d = flight.settings.detector
         self.size = (background.shape[1], background.shape[0])
         self.S = _scale_matrix(self.size, (info.width, info.height))
-        sx, sy = float(self.S[0, 0]), float(self.S[1, 1])
-        self._sx, self._sy = sx, sy
-        S_inv = np.linalg.inv(self.S)
-        to_ground = None
-        if cal is not None:
-
-            def to_ground(p: np.ndarray) -> np.ndarray:
-                q = np.asarray(p, np.float64).reshape(-1, 2)
-                return cal.to_ground(q * (S_inv[0, 0], S_inv[1, 1]) + (S_inv[0, 2], S_inv[1, 2]))
-
-        roi = None if roi_mask is None else cv2.resize(roi_mask, self.size, interpolation=cv2.INTER_NEAREST)
-        self.detector = MotionDetector(
-            background,
-            d.threshold,
-            d.min_area_px * sx * sy,
-            d.max_area_fraction,
-            _odd_kernel(d.morph_kernel_px * (sx + sy) / 2),
-            roi,
-            to_ground=to_ground,
-            min_area_m2=d.min_area_m2,
-            max_vehicle_width_m=d.max_vehicle_width_m,
-            max_car_length_m=d.max_car_length_m,
-            update_seconds=d.update_seconds,
-            fps=info.fps,
-            shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
-            hold_frames=int(round(d.hold_seconds * info.fps)),
-            low_threshold=d.low_threshold,
-            colour_cut=flight.view == "top-down",
-        )
+        self._sx, self._sy = float(self.S[0, 0]), float(self.S[1, 1])
+        self.detector = _motion_detector(flight, info, background, roi_mask, cal, self.S)
 
     def detect(self, frame_ref: np.ndarray, index: int, valid: np.ndarray | None = None) -> Detections:
         """Detections of one reduced reference-aligned frame, in full-resolution reference pixels."""
