@@ -14,7 +14,10 @@ Connected blobs of foreground become vehicles. With a ground mapping
 (``to_ground``, reference pixels -> metres, from the calibration) each blob
 gets its size in metres: blobs too wide or too long for one vehicle are
 split where the foreground is thinnest, too small ones are dropped, and the
-class follows from length and width. Every detection carries an oriented
+class follows from length and width. In oblique views (``silhouettes``) the
+sizes are those of the blob's footprint, without the height of the roof and
+sides, and vehicles side by side are cut where the near one's silhouette
+ends (:mod:`dtdata.detect.split`). Every detection carries an oriented
 box (``cv2.minAreaRect``) and a confidence from its contrast and fill.
 
 A vehicle whose blob vanishes while it still looks as it did when last seen
