@@ -41,10 +41,13 @@ def _recipe(work: Path, name: str, flights: list[dict]) -> Path:
 
 
 def _flight(fid: str, resolution: str, seconds: float, seed: int, altitude: float = 50) -> dict:
+    # The processing scale is chosen from the calibration (detector.scale: auto), as a user who
+    # wants speed sets it; the default is the full resolution.
     return {
         "id": fid,
         "synthetic": {"altitude": altitude, "view": "top-down", "resolution": resolution, "seconds": seconds,
                       "density": "moderate", "seed": seed},
+        "detector": {"scale": "auto"},
     }
 
 

@@ -57,7 +57,7 @@ class DetectorSettings:
     """Built-in motion detector settings (see docs/recipe.md)."""
 
     name: str = "motion"
-    scale: str | float = "auto"
+    scale: str | float = 1.0
     background_frames: int = 41
     threshold: float = 30.0
     min_area_px: float = 60.0

@@ -32,6 +32,7 @@ def flight_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _flight(folder: Path, **detector: object) -> Flight:
+    detector.setdefault("scale", "auto")
     flight = load_recipe(folder / "recipe.yaml").flights[0]
     det = dataclasses.replace(flight.settings.detector, **detector)
     return dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
