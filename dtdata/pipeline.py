@@ -42,6 +42,7 @@ from dtdata.calibrate import (
     CLASS_HEIGHT_M,
     Calibration,
     box_anchor,
+    metres_per_px,
     top_down_footprint,
 )
 from dtdata.detect.motion import MotionDetector, median_background, modal_background
@@ -288,17 +289,19 @@ def resolve_flight(
     return flight, video, probe(video)
 
 
-def reference_image(flight: Flight, video: Path) -> np.ndarray:
-    """The flight's reference frame, BGR.
+def reference_image(flight: Flight, video: Path, grey_size: tuple[int, int] | None = None) -> np.ndarray:
+    """The flight's reference frame, BGR; or grey at ``grey_size`` (scaled while decoding).
 
     Raises:
         InputError: The frame cannot be decoded.
     """
-    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
+    i = flight.reference_frame
+    if grey_size is None:
+        ref = next(iter_frames(video, i, i + 1), None)
+    else:
+        ref = next(((k, v[0]) for k, v in iter_frame_views(video, [View(*grey_size, "gray")], i, i + 1)), None)
     if ref is None:
-        raise InputError(
-            f"{video}: cannot decode reference frame {flight.reference_frame} of {flight.field_path}"
-        )
+        raise InputError(f"{video}: cannot decode reference frame {i} of {flight.field_path}")
     return ref[1]
 
 
@@ -411,8 +414,9 @@ def _track_flight(
     """Registration, background, detection and tracking of one flight (or its imported tracks)."""
     t0 = time.perf_counter()
     has_video = flight.video is not None or flight.synthetic is not None
-    if has_video and imported is None and detection_scale(flight, info, cal) < 1.0:
-        return _reduced_track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer, folder)
+    scale = detection_scale(flight, info, cal) if has_video and imported is None else 1.0
+    if scale < 1.0:
+        return _reduced_track_flight(flight, video, info, first, stop, roi_mask, cal, progress, timer, folder, scale)
     if not has_video:
         transforms = [identity_transform(i) for i in range(first, stop)]
     else:
@@ -448,8 +452,9 @@ def _reduced_track_flight(
     progress: Progress,
     timer: _Timer,
     folder: BuildFolder,
+    scale: float,
 ) -> tuple[list[FrameTransform], TrackedBoxes]:
-    """:func:`_track_flight` for the built-in detector at a processing scale below 1.
+    """:func:`_track_flight` for the built-in detector at a processing ``scale`` below 1.
 
     The background comes from a sparse first pass
     (:func:`_background_samples`); then one pass decodes every frame,
@@ -459,18 +464,18 @@ def _reduced_track_flight(
     (they overlap in wall time, and decoding is in neither).
     """
     t0 = time.perf_counter()
-    scale = detection_scale(flight, info, cal)
     size = (info.width, info.height)
     det_size = _scaled_size(info, scale)
-    samples = _background_samples(flight, video, info, first, stop, det_size)
+    st = flight.settings.stabilization
+    reg_size = _registration_size(flight, info)
+    ref = reference_image(flight, video, reg_size) if st.enabled else None
+    samples = _background_samples(flight, video, info, first, stop, det_size, ref)
     background = (
         median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
     )
     del samples
     timer.add("background", t0)
-    st = flight.settings.stabilization
-    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
-    registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+    registrar = None if ref is None else _registrar(flight, info, ref, reduced=True)
     cache, key, settings = _detection_cache(flight, video, first, stop, folder.cache)
     hit = cache.load(key) if cache is not None else None
     if hit is not None and len(hit) != stop - first:
@@ -519,25 +524,32 @@ def _reduced_track_flight(
     return transforms, tracked
 
 
-def _reduced_registrar(flight: Flight, video: Path, info: VideoInfo, reg_size: tuple[int, int]) -> Registrar:
-    """A registrar that takes grey frames scaled to ``reg_size`` while decoding."""
+def _registration_size(flight: Flight, info: VideoInfo) -> tuple[int, int]:
+    """Size of the grey pictures that registration works on (``stabilization.max_width_px`` wide at most)."""
+    return _scaled_size(info, min(1.0, flight.settings.stabilization.max_width_px / float(info.width)))
+
+
+def _registrar(flight: Flight, info: VideoInfo, reference: np.ndarray, reduced: bool = False) -> Registrar:
+    """The flight's registrar, from its reference frame: full-resolution BGR, or
+    (``reduced``) grey at :func:`_registration_size`, as the frames it will be given."""
     st = flight.settings.stabilization
-    ref = next(
-        iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame, flight.reference_frame + 1), None
-    )
-    if ref is None:
-        raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
     mask = _roi_mask(flight, info) if st.features_in_roi else None
     limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
     return Registrar(
-        ref[1][0], st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
+        reference, st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
         reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
-        full_size=(info.width, info.height),
+        full_size=(info.width, info.height) if reduced else None,
     )
 
 
 def _background_samples(
-    flight: Flight, video: Path, info: VideoInfo, first: int, stop: int, det_size: tuple[int, int]
+    flight: Flight,
+    video: Path,
+    info: VideoInfo,
+    first: int,
+    stop: int,
+    det_size: tuple[int, int],
+    reference: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """``background_frames`` frames spread over the flight, warped into the reference frame reduced to ``det_size``.
 
@@ -547,13 +559,17 @@ def _background_samples(
     too sparse for ``background_frames`` distinct samples (a short clip),
     a denser level is decoded. The samples are registered to the
     reference in order with their own registrar (at the registration's
-    resolution); a sample whose registration fails is left out.
+    resolution, from ``reference``, the grey reference frame at
+    :func:`_registration_size`, decoded here when not given); a sample whose
+    registration fails is left out.
     """
     st = flight.settings.stabilization
     total = stop - first
     n = min(flight.settings.detector.background_frames, max(total, 1))
     wanted = np.linspace(first, first + max(total, 1) - 1, n).round().astype(int)
-    reg_size = _scaled_size(info, min(1.0, st.max_width_px / float(info.width)))
+    reg_size = _registration_size(flight, info)
+    if st.enabled and reference is None:
+        reference = reference_image(flight, video, reg_size)
     S = _scale_matrix(det_size, (info.width, info.height))
     colour, grey = View(*det_size, "bgr24"), View(*reg_size, "gray")
     samples: list[np.ndarray] = []
@@ -561,7 +577,7 @@ def _background_samples(
     # H.264 is tried only where that leaves enough frames, with a margin.
     levels = [lv for lv, every in zip(SKIP_LEVELS, (4, 2, 1), strict=True) if every == 1 or total / every >= 1.25 * n]
     for skip in levels:
-        registrar = _reduced_registrar(flight, video, info, reg_size) if st.enabled else None
+        registrar = _registrar(flight, info, reference, reduced=True) if st.enabled else None
         samples, picked, k = [], 0, 0
         for i, frame in iter_sparse_frames(video, first, stop, skip):
             if k >= n or i < wanted[k]:
@@ -770,12 +786,8 @@ def _coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -
         roi = np.array(flight.roi, np.float32).reshape(-1, 1, 2)
         inside = np.array([cv2.pointPolygonTest(roi, (float(x), float(y)), False) >= 0 for x, y in p])
         p = p[inside] if inside.any() else p
-    g0, gx, gy = (cal.to_ground(p + d) for d in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))
-    a, b = gx - g0, gy - g0
-    area = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-    if not np.all(np.isfinite(area)):
-        return float("inf")
-    return float(np.sqrt(area.max()))
+    mpp = metres_per_px(cal.to_ground, p)
+    return float(mpp.max()) if np.all(np.isfinite(mpp)) else float("inf")
 
 
 def _scaled_size(info: VideoInfo, scale: float) -> tuple[int, int]:
@@ -813,41 +825,19 @@ def _register(
     size = (info.width, info.height)
     scale = detection_scale(flight, info, cal)
     reduced = scale < 1.0
-    reg_size = size
-    if reduced:
-        r = min(1.0, st.max_width_px / float(info.width))
-        reg_size = _scaled_size(info, r)
-    registrar = None
-    if st.enabled:
-        if reduced:
-            ref = next(iter_frame_views(video, [View(*reg_size, "gray")], flight.reference_frame,
-                                        flight.reference_frame + 1), None)
-            ref_img = None if ref is None else ref[1][0]
-        else:
-            ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
-            ref_img = None if ref is None else ref[1]
-        if ref_img is None:
-            raise InputError(f"{video}: cannot decode reference frame {flight.reference_frame}")
-        mask = _roi_mask(flight, info) if st.features_in_roi else None
-        limits = RegistrationLimits(st.min_inliers, st.max_error_px, st.min_coverage)
-        registrar = Registrar(
-            ref_img, st.max_width_px, st.max_features, st.ransac_px, mask=mask, limits=limits,
-            reference_index=flight.reference_frame, label=f"{flight.field_path} ({flight.id})",
-            full_size=size if reduced else None,
-        )
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
+    frames: Iterator[tuple[int, Any]]
     if reduced:
+        reg_size = _registration_size(flight, info)
+        ref = reference_image(flight, video, reg_size) if st.enabled else None
+        registrar = None if ref is None else _registrar(flight, info, ref, reduced=True)
         # The background samples exactly as the build takes them (a sparse pass).
-        samples = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale))
-        frames: Iterator[tuple[int, Any]] = (
-            (i, v[0] if v else None)
-            for i, v in prefetch(
-                iter_frame_views(video, [View(*reg_size, "gray")] if registrar is not None else [], first, stop),
-                _PREFETCH,
-            )
-        )
+        samples = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale), ref)
+        views = [View(*reg_size, "gray")] if registrar is not None else []
+        frames = ((i, v[0] if v else None) for i, v in prefetch(iter_frame_views(video, views, first, stop), _PREFETCH))
     else:
+        registrar = _registrar(flight, info, reference_image(flight, video)) if st.enabled else None
         frames = prefetch(iter_frames(video, first, stop), _PREFETCH)
     for i, img in frames:
         t = registrar.register(img, i) if registrar else identity_transform(i)

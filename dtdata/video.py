@@ -70,6 +70,23 @@ def _open(path: Path) -> av.container.InputContainer:
     return container
 
 
+def _stream_info(path: Path, stream: av.video.stream.VideoStream) -> VideoInfo:
+    """Size, rate and frame count of an open video stream.
+
+    Raises:
+        InputError: The stream has no usable frame rate or size.
+    """
+    rate = stream.average_rate or stream.guessed_rate or Fraction(0)
+    fps = float(rate)
+    num = int(stream.frames or 0)
+    if num == 0 and stream.duration and stream.time_base and fps:
+        num = int(round(float(stream.duration * stream.time_base) * fps))
+    width, height = stream.codec_context.width, stream.codec_context.height
+    if fps <= 0 or width <= 0 or height <= 0:
+        raise InputError(f"{path}: video has no usable frame rate or size")
+    return VideoInfo(path=path, width=width, height=height, fps=fps, num_frames=num, codec=stream.codec_context.name)
+
+
 def probe(path: str | Path) -> VideoInfo:
     """Read a video's size, rate and frame count without decoding it all.
 
@@ -80,13 +97,7 @@ def probe(path: str | Path) -> VideoInfo:
     container = _open(path)
     try:
         stream = container.streams.video[0]
-        rate = stream.average_rate or stream.guessed_rate or Fraction(0)
-        fps = float(rate)
-        num = int(stream.frames or 0)
-        if num == 0 and stream.duration and stream.time_base and fps:
-            num = int(round(float(stream.duration * stream.time_base) * fps))
-        width, height = stream.codec_context.width, stream.codec_context.height
-        codec = stream.codec_context.name
+        info = _stream_info(path, stream)
         # Decode one frame so that a truncated or corrupt file fails here.
         try:
             next(container.decode(stream))
@@ -94,18 +105,13 @@ def probe(path: str | Path) -> VideoInfo:
             raise InputError(f"{path}: video holds no decodable frame ({exc})") from None
     finally:
         container.close()
-    if fps <= 0 or width <= 0 or height <= 0:
-        raise InputError(f"{path}: video has no usable frame rate or size")
-    return VideoInfo(path=path, width=width, height=height, fps=fps, num_frames=num, codec=codec)
+    return info
 
 
-def iter_frames(
-    path: str | Path, start: int = 0, stop: int | None = None, threads: bool = True
-) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield ``(frame index, BGR uint8 array)`` for frames ``start <= i < stop``.
-
-    Frame indices count decoded frames from the start of the file, so they
-    are exact whatever the container's timestamps say.
+def _decoded(
+    path: str | Path, start: int, stop: int | None, threads: bool = True
+) -> Iterator[tuple[int, av.VideoFrame]]:
+    """Yield ``(frame index, decoded frame)`` for frames ``start <= i < stop``, indices counting decoded frames.
 
     Raises:
         InputError: The file cannot be opened, or decoding fails part way.
@@ -124,11 +130,26 @@ def iter_frames(
                     continue
                 if stop is not None and index >= stop:
                     break
-                yield index, frame.to_ndarray(format="bgr24")
+                yield index, frame
         except av.error.FFmpegError as exc:
             raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
     finally:
         container.close()
+
+
+def iter_frames(
+    path: str | Path, start: int = 0, stop: int | None = None, threads: bool = True
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(frame index, BGR uint8 array)`` for frames ``start <= i < stop``.
+
+    Frame indices count decoded frames from the start of the file, so they
+    are exact whatever the container's timestamps say.
+
+    Raises:
+        InputError: The file cannot be opened, or decoding fails part way.
+    """
+    for index, frame in _decoded(path, start, stop, threads):
+        yield index, frame.to_ndarray(format="bgr24")
 
 
 @dataclass(frozen=True)
@@ -160,35 +181,8 @@ def iter_frame_views(
     Raises:
         InputError: The file cannot be opened, or decoding fails part way.
     """
-    path = Path(path)
-    container = _open(path)
-    try:
-        stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        full = (stream.codec_context.width, stream.codec_context.height)
-        index = -1
-        try:
-            for frame in container.decode(stream):
-                index += 1
-                if index < start:
-                    continue
-                if stop is not None and index >= stop:
-                    break
-                out: list[np.ndarray | None] = []
-                for v in views:
-                    if v.when is not None and not v.when(index):
-                        out.append(None)
-                    elif (v.width, v.height) == full:
-                        out.append(frame.to_ndarray(format=v.format))
-                    else:
-                        out.append(
-                            frame.to_ndarray(width=v.width, height=v.height, format=v.format, interpolation="AREA")
-                        )
-                yield index, out
-        except av.error.FFmpegError as exc:
-            raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
-    finally:
-        container.close()
+    for index, frame in _decoded(path, start, stop):
+        yield index, [None if v.when is not None and not v.when(index) else to_view(frame, v) for v in views]
 
 
 def to_view(frame: av.VideoFrame, view: View) -> np.ndarray:

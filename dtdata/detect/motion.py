@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from dtdata.calibrate import metres_per_px
 from dtdata.detect.split import Footprint, Silhouettes
 from dtdata.types import Detections
 
@@ -326,10 +327,7 @@ class MotionDetector:
 
     def _metres_per_px(self, x: float, y: float) -> float:
         assert self.to_ground is not None
-        p = np.array([[x, y], [x + 1.0, y], [x, y + 1.0]])
-        g = self.to_ground(p)
-        j = np.stack([g[1] - g[0], g[2] - g[0]], axis=1)
-        return float(np.sqrt(abs(np.linalg.det(j))))
+        return float(metres_per_px(self.to_ground, np.array([[x, y]]))[0])
 
     def _blobs(self, mask: np.ndarray, diff: np.ndarray | None = None) -> list[np.ndarray]:
         """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from dtdata.calibrate import metres_per_px
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry
 from dtdata.lens import Lens
 
@@ -215,7 +216,7 @@ class Silhouettes:
         evals, evecs = np.linalg.eigh(np.cov((g - mean).T) + 1e-9 * np.eye(2))
         main = evecs[:, 1]
         elongated = bool(evals[1] > _ELONGATED**2 * max(evals[0], 1e-12))
-        px = math.sqrt(self._pixel_area(core.mean(axis=0)))
+        px = float(metres_per_px(self.to_ground, core.mean(axis=0)[None])[0])
 
         def extents(d: np.ndarray) -> tuple[float, float]:
             s, t = (g - mean) @ d, (g - mean) @ np.array([-d[1], d[0]])
@@ -242,12 +243,6 @@ class Silhouettes:
             elongated=own,
         )
         return fp, core
-
-    def _pixel_area(self, at: np.ndarray) -> float:
-        x, y = float(at[0]), float(at[1])
-        g = self.to_ground(np.array([[x, y], [x + 1.0, y], [x, y + 1.0]]))
-        j = np.stack([g[1] - g[0], g[2] - g[0]], axis=1)
-        return float(abs(np.linalg.det(j)))
 
     # -- cuts ---------------------------------------------------------------------
 

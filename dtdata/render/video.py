@@ -46,7 +46,7 @@ from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.render.canvas import YuvCanvas
 from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
 from dtdata.render.recording import Recording, open_recording
-from dtdata.video import VideoInfo, _open
+from dtdata.video import VideoInfo, _open, _stream_info, prefetch
 
 __all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "DEFAULT_MAX_WIDTH", "output_size", "parse_layers"]
 
@@ -275,16 +275,11 @@ def _open_video(path: Path) -> tuple[av.container.InputContainer, VideoInfo]:
         InputError: The file is missing or unreadable, or has no usable size or rate.
     """
     inp = _open(path)
-    stream = inp.streams.video[0]
-    rate = stream.average_rate or stream.guessed_rate or Fraction(0)
-    num = int(stream.frames or 0)
-    if num == 0 and stream.duration and stream.time_base and rate:
-        num = int(round(float(stream.duration * stream.time_base) * float(rate)))
-    width, height = stream.codec_context.width, stream.codec_context.height
-    if rate <= 0 or width <= 0 or height <= 0:
+    try:
+        return inp, _stream_info(path, inp.streams.video[0])
+    except InputError:
         inp.close()
-        raise InputError(f"{path}: video has no usable frame rate or size")
-    return inp, VideoInfo(path, width, height, float(rate), num, stream.codec_context.name)
+        raise
 
 
 def _render(
@@ -386,61 +381,6 @@ def _frames(
         yield out
 
 
-class _Prefetch:
-    """Runs an iterator in a background thread, ``depth`` items ahead (bounded memory).
-
-    Decoding and scaling (FFmpeg, OpenCV) release the GIL, so the next
-    frames are decoded while this one is drawn and encoded.
-    """
-
-    _END = object()
-
-    def __init__(self, it: Iterator[Any], depth: int = 3) -> None:
-        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
-        self._stop = threading.Event()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, args=(it,), daemon=True)
-        self._thread.start()
-
-    def _run(self, it: Iterator[Any]) -> None:
-        try:
-            for item in it:
-                while not self._stop.is_set():
-                    try:
-                        self._q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if self._stop.is_set():
-                    break
-        except BaseException as exc:  # handed to the consumer
-            self._error = exc
-        finally:
-            close = getattr(it, "close", None)
-            if close is not None:
-                close()
-            while True:
-                try:
-                    self._q.put(self._END, timeout=0.1)
-                    break
-                except queue.Full:
-                    if self._stop.is_set():
-                        break
-
-    def __iter__(self) -> Iterator[Any]:
-        try:
-            while True:
-                item = self._q.get()
-                if item is self._END:
-                    break
-                yield item
-            if self._error is not None:
-                raise self._error
-        finally:
-            self._stop.set()
-            self._thread.join()
-
-
 class _Writer:
     """Encodes frames and writes the packets in a background thread, ``depth`` frames behind.
 
@@ -540,7 +480,7 @@ def _stream(
         writer = _Writer(outp, ost)
         done = 0
         try:
-            for frame in _Prefetch(_frames(inp, video_first, video_stop, w, h)):
+            for frame in prefetch(_frames(inp, video_first, video_stop, w, h)):
                 _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
                 frame.pts = done
                 frame.time_base = Fraction(1) / rate
