@@ -135,12 +135,13 @@ def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / (area(a) + area(b) - inter)
 
 
-def tracked(spec: SynthSpec, folder: Path, anchor: str, root: Path) -> dict:
+def tracked(spec: SynthSpec, folder: Path, anchor: str, root: Path, scale: str = "1") -> dict:
     rec = yaml.safe_load((folder / "recipe.yaml").read_text())
-    rec["dataset"]["output"] = str(root / f"build-{folder.name}-{anchor}")
+    rec["dataset"]["output"] = str(root / f"build-{folder.name}-{anchor}-scale{scale}")
     f = rec["flights"][0]
     f.update(anchor=anchor, video=str(folder / "video.mp4"), truth=str(folder / "truth.parquet"))
-    path = root / f"{folder.name}-{anchor}.yaml"
+    f.setdefault("detector", {})["scale"] = scale if scale == "auto" else float(scale)
+    path = root / f"{folder.name}-{anchor}-scale{scale}.yaml"
     path.write_text(yaml.safe_dump(rec))
     res = dtdata.build(path)
     tracks, _, _ = dtdata.load(res.recordings[0].folder)
@@ -289,6 +290,7 @@ def main() -> None:
     ap.add_argument("--resolution", default="1920x1080")
     ap.add_argument("--sections", nargs="*", default=["registration", "anchors", "tracked", "gcp", "lens", "drift"])
     ap.add_argument("--drift-frames", type=int, default=167)
+    ap.add_argument("--detector-scale", default="1", help="detector.scale of the tracked builds: 1 (default), auto or a number.")
     ap.add_argument("--work", type=Path, default=None, help="Folder for renders and builds (default: a temp folder).")
     args = ap.parse_args()
     res = tuple(int(x) for x in args.resolution.lower().split("x"))
@@ -323,7 +325,7 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|---|---|")
         for (a, v), (spec, folder) in flights.items():
             for anchor in ("auto", "bottom-center") if v == "oblique" else ("auto", "center"):
-                r = tracked(spec, folder, anchor, root)
+                r = tracked(spec, folder, anchor, root, args.detector_scale)
                 print(
                     f"| {a} m | {v} | {anchor} | {r['rows']} | {r['rmse']:.3f} | {r['rmse_whole']:.3f} | "
                     f"{r['whole']:.0%} | {r['median']:.3f} | {r['bias']:.3f} |"
