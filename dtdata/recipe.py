@@ -421,7 +421,24 @@ def _format_error(err: jsonschema.ValidationError) -> str:
         return f"{where}: {err.instance!r} does not have the expected form ({err.validator_value})"
     if v == "minLength":
         return f"{where}: expected a non-empty string"
+    if v in ("oneOf", "anyOf"):
+        alternatives = " or ".join(_expected(sub) for sub in err.validator_value)
+        return f"{where}: expected {alternatives}, got {_describe(err.instance)}"
     return f"{where}: {err.message}"
+
+
+def _expected(schema: Mapping[str, Any]) -> str:
+    """What one alternative of a ``oneOf``/``anyOf`` accepts, in words: ``'auto'``, ``a number > 0 and <= 1``."""
+    if "const" in schema:
+        return repr(schema["const"])
+    if "enum" in schema:
+        return "one of " + ", ".join(repr(c) for c in schema["enum"])
+    bounds = [
+        f"{word} {schema[key]}"
+        for key, word in (("minimum", ">="), ("exclusiveMinimum", ">"), ("maximum", "<="), ("exclusiveMaximum", "<"))
+        if key in schema
+    ]
+    return f"a {schema.get('type', 'value')}" + (" " + " and ".join(bounds) if bounds else "")
 
 
 def _describe(value: Any) -> str:

@@ -133,6 +133,12 @@ def test_bad_enum_lists_choices(tmp_path: Path, video_recipe_dict: dict) -> None
     assert "flights[0].view" in msg and "'top-down'" in msg and "'oblique'" in msg
 
 
+def test_value_of_either_form_says_both(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["detector"] = {"scale": 1.5}
+    msg = _error(tmp_path, video_recipe_dict)
+    assert "flights[0].detector.scale: expected 'auto' or a number > 0 and <= 1, got number 1.5" in msg, msg
+
+
 def _schema_fields(node: dict, defs: dict, seen: set[str]) -> set[str]:
     names: set[str] = set()
     if "$ref" in node:
