@@ -83,6 +83,7 @@ def smooth_track(
     jerk_std: float = 0.1,
     window: int = 5,
     outlier_m: float = 0.0,
+    noise_m: np.ndarray | None = None,
 ) -> Kinematics:
     """Smooth one track's ground positions into positions, velocities, accelerations.
 
@@ -102,6 +103,9 @@ def smooth_track(
             unseen border, two vehicles merged into one blob, or a fragment
             would otherwise bend the whole track: with a smooth motion model
             one such position shifts the speed for a second or more.
+        noise_m: Optional (N,) standard deviation of each measured position
+            (rts), in place of ``position_noise_m``: a measurement known to
+            be less certain then bends the track less.
 
     Returns:
         Kinematics on every frame from ``frames[0]`` to ``frames[-1]``.
@@ -115,11 +119,12 @@ def smooth_track(
     if method not in ("rts", "moving-average"):
         raise ValueError(f"smoothing method: expected 'rts' or 'moving-average', got {method!r}")
     full = np.arange(frames[0], frames[-1] + 1)
+    sigmas = np.full(len(frames), float(position_noise_m)) if noise_m is None else np.asarray(noise_m, np.float64)
     keep = np.ones(len(frames), dtype=bool)
     for _ in range(3):
         f, p = frames[keep], xy[keep]
         if method == "rts":
-            states = _rts(full, f, p, 1.0 / fps, position_noise_m, jerk_std)
+            states = _rts(full, f, p, 1.0 / fps, sigmas[keep], jerk_std)
         else:
             states = _moving_average(full, f, p, 1.0 / fps, window)
         if outlier_m <= 0 or len(frames) < 10:
@@ -141,13 +146,14 @@ def smooth_track(
 
 
 def _rts(
-    full: np.ndarray, frames: np.ndarray, xy: np.ndarray, dt: float, sigma: float, jerk: float
+    full: np.ndarray, frames: np.ndarray, xy: np.ndarray, dt: float, sigmas: np.ndarray, jerk: float
 ) -> tuple[np.ndarray, ...]:
     kf = KalmanFilter(dim_x=6, dim_z=2)
     f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     kf.F = np.kron(np.eye(2), f1)
     kf.H = np.zeros((2, 6))
     kf.H[0, 0] = kf.H[1, 3] = 1.0
+    sigma = float(sigmas[0])
     kf.R = np.eye(2) * sigma**2
     kf.Q = Q_discrete_white_noise(dim=3, dt=dt, var=jerk**2, block_size=2)
     v0 = np.zeros(2)
@@ -157,9 +163,11 @@ def _rts(
     kf.x = np.array([[xy[0, 0]], [v0[0]], [0.0], [xy[0, 1]], [v0[1]], [0.0]])
     kf.P = np.diag([sigma**2, 25.0, 25.0, sigma**2, 25.0, 25.0])
     zs: list[np.ndarray | None] = [None] * len(full)
-    for f, p in zip(frames, xy, strict=True):
+    Rs = [kf.R] * len(full)
+    for f, p, sd in zip(frames, xy, sigmas, strict=True):
         zs[f - full[0]] = p.reshape(2, 1)
-    means, covs, _, _ = kf.batch_filter(zs)
+        Rs[f - full[0]] = np.eye(2) * sd**2
+    means, covs, _, _ = kf.batch_filter(zs, Rs=Rs)
     xs, _, _, _ = kf.rts_smoother(means, covs)
     s = xs[:, :, 0]
     return s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]

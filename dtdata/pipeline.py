@@ -94,6 +94,10 @@ _BORDER_MARGIN_PX = 8
 _BORDER_MARGIN_FRACTION = 0.012
 # Consecutive whole boxes that mark a vehicle as fully in view (see _settled).
 _SETTLED_RUN = 5
+# The noise of a measured position grows by this multiple of how far the
+# box's fitted size is from the vehicle's (the fit pulls sizes towards the
+# class prior, so the box itself differs by more).
+_SIZE_NOISE_SHARE = 2.0
 # Imported boxes are cut when they reach the outermost pixel (boxes clipped to
 # [0, w-1] x [0, h-1] or to [0, w] x [0, h]).
 _EXACT_BORDER_PX = 0.01
@@ -1284,9 +1288,16 @@ def _kinematics(
         if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
-        ground, boxes_ref, fitted = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
+        ground, boxes_ref, fitted, dims = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
+        noise = None
+        if dims is not None and len(dims) >= 3:
+            # A box whose fitted size differs from the vehicle's (a piece missing
+            # or a neighbour joined) has its centre off by part of that: it
+            # counts as a less certain measurement.
+            dev = np.abs(dims[:, :2] - np.median(dims[:, :2], axis=0)).max(axis=1)
+            noise = np.hypot(sm.position_noise_m, _SIZE_NOISE_SHARE * dev)
         kin = smooth_track(
-            frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m
+            frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
         )
         n = len(kin.frames)
         pos = frames - kin.frames[0]
@@ -1337,8 +1348,9 @@ def _ground_points(
     """Ground positions of one track's boxes by the flight's anchor rule.
 
     Returns the ground points (N, 2), the boxes to measure the size from
-    (footprints of the cuboid parallax for a top-down ``center``), and the fitted (length,
-    width) for ``footprint`` (None otherwise).
+    (footprints of the cuboid parallax for a top-down ``center``), and for
+    ``footprint`` the fitted (length, width) and the (N, 3) sizes fitted to
+    each box (None otherwise).
     """
     anchor = _resolved_anchor(flight)
     if anchor == "footprint" and camera is not None:
@@ -1357,7 +1369,7 @@ def _ground_points(
         prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
         xy, dims = footprint_centres(camera, boxes_u, heading, prior, xy)
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        return xy, boxes_ref, (length, width)
+        return xy, boxes_ref, (length, width), dims
     plain = "center" if anchor == "footprint" else anchor
     anchors = box_anchor(boxes_ref, plain, flight.view)
     if flight.view == "top-down" and plain == "center":
@@ -1367,7 +1379,7 @@ def _ground_points(
         height = CLASS_HEIGHT_M[classify_size(length, width)]
         boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
         anchors = box_anchor(boxes_ref, "center", flight.view)
-    return cal.to_ground(anchors), boxes_ref, None
+    return cal.to_ground(anchors), boxes_ref, None, None
 
 
 def _settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:

@@ -56,6 +56,9 @@ _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 _UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
+# Pieces at most this far apart (m) are joined without evidence between
+# them: a band of a roof as grey as the road, not the gap between two cars.
+_TOUCH_M = 0.3
 
 ToGround = Callable[[np.ndarray], np.ndarray]
 
@@ -352,8 +355,12 @@ class MotionDetector:
                 whole = 1.2 <= fp.width_m <= self.max_vehicle_width_m and 3.0 <= fp.length_m <= self.max_car_length_m
                 if fp.elongated and whole:
                     self.silhouettes.note_heading(fp.heading)
+        merging = self.to_ground is not None and diff is not None
         for (k, pts), fp in zip(blobs, footprints, strict=True):
             if self.to_ground is None:
+                parts = [pts]
+            elif merging and self._too_small(pts):
+                # Too small for a vehicle, but maybe a piece of one: kept for the joining.
                 parts = [pts]
             elif self.silhouettes is not None:
                 parts = self._split_seen(pts, self.silhouettes, 0, fp)
@@ -361,9 +368,17 @@ class MotionDetector:
                 parts = self._split(pts)
             out.extend(parts)
             comp.extend([k] * len(parts))
-        if self.to_ground is not None and diff is not None and len(out) > 1:
-            out = self._merge_fragments(out, comp, diff)
+        if merging:
+            if len(out) > 1:
+                out = self._merge_fragments(out, comp, diff)
+            out = [p for p in out if not self._too_small(p)]
         return out
+
+    def _too_small(self, pts: np.ndarray) -> bool:
+        """Fewer pixels than ``min_area_m2`` covers at the blob's place."""
+        c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+        mpp = self._metres_per_px(float(c[0]), float(c[1]))
+        return len(pts) * mpp * mpp < self.min_area_m2
 
     def _merge_fragments(self, blobs: list[np.ndarray], comp: list[int], diff: np.ndarray) -> list[np.ndarray]:
         """Join pieces of one vehicle whose roof is close to the road's colour.
@@ -371,7 +386,9 @@ class MotionDetector:
         Two blobs are joined when they lie within 1 m of each other, their
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
-        ``low_threshold`` on average (road between two queued cars does not).
+        ``low_threshold`` on average (road between two queued cars does
+        not). Blobs no more than ``_TOUCH_M`` apart need no such evidence,
+        and may be up to 1 m wider than ``max_vehicle_width_m`` together.
         With ``colour_cut`` or ``silhouettes``, parts that were split from one
         blob are not joined again.
         """
@@ -396,6 +413,11 @@ class MotionDetector:
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
+                # A gap of a few centimetres is a low-contrast band of one roof
+                # (queued vehicles stand a metre or more apart): no evidence
+                # is needed across it, and the union may be as wide as a
+                # truck seen with its side (as a blob may be before a split).
+                touching = max(gx[j], gy[j]) * mpp <= _TOUCH_M
                 if self.silhouettes is not None:
                     # Seen obliquely: the pieces of one vehicle fit in its silhouette.
                     if not self.silhouettes.fits_one(union):
@@ -403,9 +425,10 @@ class MotionDetector:
                 else:
                     (ux, uy), (rw, rh), _ = cv2.minAreaRect(union.astype(np.float32))
                     m = self._metres_per_px(ux, uy)
-                    if min(rw, rh) * m > self.max_vehicle_width_m or max(rw, rh) * m > 18.0:
+                    widest = self.max_vehicle_width_m + (1.0 if touching else 0.0)
+                    if min(rw, rh) * m > widest or max(rw, rh) * m > 18.0:
                         continue
-                if _gap_evidence(union, diff) < 0.75 * self.low_threshold:
+                if not touching and _gap_evidence(union, diff) < 0.75 * self.low_threshold:
                     continue
                 parent[b] = a
         groups: dict[int, list[np.ndarray]] = {}
@@ -429,10 +452,18 @@ class MotionDetector:
         if depth >= 4 or not (too_wide or too_long):
             return [pts]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
+        if len(parts) >= 2 and too_wide != too_long:
+            # Only too wide: the vehicles lie side by side, so the parts must
+            # be a metre apart across the largest part's long axis (a truck's
+            # cab joins its trailer by a thin place in line with it, and a
+            # top-down truck often looks too wide by its side); only too
+            # long: a metre apart along it.
+            main = _long_axis(max(parts, key=len))
+            axis = np.array([-main[1], main[0]]) if too_wide else main
+            if np.ptp([p.mean(axis=0) @ axis for p in parts]) * mpp < 1.0:
+                parts = [pts]
         if len(parts) < 2:
-            # The blob's long axis: the principal direction of its pixels.
-            evals, evecs = np.linalg.eigh(np.cov(pts.T.astype(np.float64)))
-            along = evecs[:, int(np.argmax(evals))]
+            along = _long_axis(pts)
             across = np.array([-along[1], along[0]])
             colour = self._frame if self.colour_cut else None
             if too_wide:
@@ -603,6 +634,12 @@ def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> n
     if ang <= -90.0:
         ang += 180.0
     return np.array([cx, cy, w, h, ang], np.float64)
+
+
+def _long_axis(pts: np.ndarray) -> np.ndarray:
+    """Unit vector of a blob's long axis: the principal direction of its pixels."""
+    evals, evecs = np.linalg.eigh(np.cov(pts.T.astype(np.float64)))
+    return evecs[:, int(np.argmax(evals))]
 
 
 def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
