@@ -252,17 +252,10 @@ def footprint_centres(
     the four box edges, with the class-typical size as a prior. A detector
     sometimes misses one side of a vehicle (a side the colour of the road)
     or adds a shadow to it, so the fit is also made without the top and
-    without the bottom edge, and a fit without an edge pays a fixed penalty
-    (one edge off by 2 px). The boxes are those of one vehicle (a track):
-    where leaving out the top or the bottom edge explains a box about as
-    well (within the penalty), the edge that the track's other boxes
-    clearly favour is left out. The result is the fit with all four edges
-    and the one without that edge, weighted by exp(-misfit / penalty): one
-    that is better by several penalties wins outright, and near a tie the
-    estimate lies between them instead of jumping by a part of the vehicle
-    from frame to frame. The left and right edges are always kept: without
-    one of them the position along a long vehicle rests on the length prior
-    alone.
+    without the bottom edge; a variant without an edge wins when leaving that
+    edge out lowers the misfit by more than a fixed penalty (one edge off by
+    2 px). The left and right edges are always kept: without one of them the
+    position along a long vehicle rests on the length prior alone.
 
     Args:
         cam: The reference camera.
@@ -281,24 +274,14 @@ def footprint_centres(
     n = len(boxes)
     if n == 0:
         return np.zeros((0, 2)), np.zeros((0, 3))
-    thetas, costs = [], []
+    best_cost = np.full(n, np.inf)
+    best = np.zeros((n, 5))
     for drop in (None, 1, 3):
         theta, cost = _fit(cam, boxes, heading_deg, prior_dims, start_xy, iterations, drop, prior_sd or _PRIOR_SD)
-        thetas.append(theta)
-        costs.append(cost if drop is None else cost + _DROP_PENALTY)
-    c = np.stack(costs)
-    th = np.stack(thetas)
-    # Which edge to leave out: per box where one choice is clearly better (by
-    # the penalty), elsewhere the one the track's clear choices favour (a
-    # toss-up would jump between them from frame to frame).
-    k = 1 + np.argmin(c[1:], axis=0)
-    clear = np.abs(c[1] - c[2]) >= _DROP_PENALTY
-    k = np.where(clear, k, int(np.argmax(np.bincount(k[clear] if clear.any() else k, minlength=3))))
-    # Then the fit with all four edges and the one without that edge, weighted
-    # by exp(-misfit / penalty): near a tie the estimate lies between them.
-    idx = np.arange(n)
-    w_all = 1.0 / (1.0 + np.exp((c[0] - c[k, idx]) / _DROP_PENALTY))[:, None]
-    best = w_all * th[0] + (1.0 - w_all) * th[k, idx]
+        if drop is not None:
+            cost = cost + _DROP_PENALTY
+        better = cost < best_cost
+        best[better], best_cost[better] = theta[better], cost[better]
     return best[:, :2], best[:, 2:]
 
 

@@ -72,6 +72,40 @@ def test_a_queue_nose_to_tail_is_split_along() -> None:
     assert len(d) == 2 and sorted(round(b[0]) for b in d.boxes) == pytest.approx([60, 105], abs=2)
 
 
+def test_a_truck_whose_roof_has_a_band_of_road_colour_stays_one_box() -> None:
+    """Seen from above, pieces 0.3 m apart are one vehicle, even one wider than max_vehicle_width_m by its side."""
+    bg = road(7)
+    frame = car(bg, 60, 100, length=20, width=32, colour=(40, 40, 200))  # cab, 3.2 m wide with its side
+    frame = car(frame, 83, 100, length=77, width=32, colour=(200, 200, 60))  # trailer, 3 px behind
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(d) == 1
+    np.testing.assert_allclose(d.boxes[0], [60, 100, 160, 132], atol=1)
+
+
+def test_a_truck_too_wide_by_its_side_is_not_cut_at_its_coupling() -> None:
+    """A too-wide blob splits into side-by-side vehicles only: a cab joined to its trailer in line stays whole."""
+    bg = road(8)
+    frame = car(bg, 60, 100, length=20, width=32, colour=(40, 40, 200))
+    frame = car(frame, 84, 100, length=76, width=32, colour=(40, 40, 200))
+    frame[112:120, 80:84] = (40, 40, 200)  # the coupling: 0.8 m wide, thinner than the 1 m erosion
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(d) == 1
+    np.testing.assert_allclose(d.boxes[0], [60, 100, 160, 132], atol=1)
+
+
+def test_a_piece_too_small_for_a_vehicle_joins_its_car() -> None:
+    """A 0.9 m² piece (below min_area_m2) 0.3 m behind a car is part of its box, not dropped."""
+    bg = road(9)
+    frame = car(bg, 100, 100, length=40, width=18)
+    frame = car(frame, 143, 100, length=5, width=18, colour=(40, 40, 200))
+    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
+    assert len(d) == 1
+    np.testing.assert_allclose(d.boxes[0], [100, 100, 148, 118], atol=1)
+    # Alone, such a piece is no vehicle.
+    alone = car(bg, 143, 100, length=5, width=18, colour=(40, 40, 200))
+    assert len(MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(alone, 0)) == 0
+
+
 def test_a_stopped_car_absorbed_by_the_background_is_held_until_it_leaves() -> None:
     bg = road(4)
     det = MotionDetector(bg, to_ground=to_ground, update_seconds=0)

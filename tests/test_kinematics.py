@@ -40,6 +40,21 @@ def test_rts_beats_moving_average_on_acceleration() -> None:
     assert err["rts"] < 0.5
 
 
+def test_a_less_certain_position_bends_the_track_less() -> None:
+    """Per-row noise (noise_m): ten boxes half a metre off, marked as uncertain, barely move the track."""
+    fps = 30.0
+    f = np.arange(90)
+    xy = np.c_[20.0 * f / fps, np.zeros(90)]
+    xy[40:50, 1] += 0.5  # a neighbour joined to the box for a third of a second
+    plain = smooth_track(f, xy, fps, outlier_m=0.0)
+    noise = np.full(90, 0.15)
+    noise[40:50] = 1.5
+    weighted = smooth_track(f, xy, fps, outlier_m=0.0, noise_m=noise)
+    assert np.abs(weighted.y).max() < 0.5 * np.abs(plain.y).max()
+    assert np.abs(weighted.ay).max() < 0.5 * np.abs(plain.ay).max()
+    np.testing.assert_allclose(weighted.vx[30:60], 20.0, atol=0.05)
+
+
 def test_gaps_are_filled_and_flagged() -> None:
     f, xy, t, fps = _accelerating_track(noise=0.02)
     keep = np.ones(len(f), bool)

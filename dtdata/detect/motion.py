@@ -56,9 +56,10 @@ _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 _UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
-# Pieces at most this far apart (m) are joined without evidence between
-# them: a band of a roof as grey as the road, not the gap between two cars.
-_TOUCH_M = 0.3
+# Pieces at most this far apart (m) in a top-down view are joined without
+# evidence between them: a band of a roof as grey as the road, not the gap
+# between two queued vehicles (a metre or more).
+_TOUCH_M = 0.4
 
 ToGround = Callable[[np.ndarray], np.ndarray]
 
@@ -387,8 +388,10 @@ class MotionDetector:
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does
-        not). Blobs no more than ``_TOUCH_M`` apart need no such evidence,
-        and may be up to 1 m wider than ``max_vehicle_width_m`` together.
+        not). In top-down views blobs no more than ``_TOUCH_M`` apart need no
+        such evidence, and may be up to 1 m wider than ``max_vehicle_width_m``
+        together. Blobs too small for a vehicle take part too, and are
+        dropped when still too small after the joining.
         With ``colour_cut`` or ``silhouettes``, parts that were split from one
         blob are not joined again.
         """
@@ -413,11 +416,13 @@ class MotionDetector:
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
-                # A gap of a few centimetres is a low-contrast band of one roof
-                # (queued vehicles stand a metre or more apart): no evidence
-                # is needed across it, and the union may be as wide as a
-                # truck seen with its side (as a blob may be before a split).
-                touching = max(gx[j], gy[j]) * mpp <= _TOUCH_M
+                # Seen from above, a gap of less than half a metre is a
+                # low-contrast band of one roof (queued vehicles stand a metre
+                # or more apart): no evidence is needed across it, and the union may be
+                # as wide as a truck seen with its side (as a blob may be before
+                # a split). Seen obliquely, vehicles in neighbouring lanes touch
+                # in the picture, so there touching is no sign of one vehicle.
+                touching = self.silhouettes is None and max(gx[j], gy[j]) * mpp <= _TOUCH_M
                 if self.silhouettes is not None:
                     # Seen obliquely: the pieces of one vehicle fit in its silhouette.
                     if not self.silhouettes.fits_one(union):
