@@ -43,11 +43,19 @@ def main() -> None:
         "--jerk-std", type=float, nargs="+", default=None,
         help="Also build with these smoothing.jerk_std values (rts), to compare them.",
     )
+    ap.add_argument(
+        "--detector-scale", default=None,
+        help="detector.scale of every build (default: the recipe default, 1); e.g. auto",
+    )
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="dtdata-kin-"))
     root.mkdir(parents=True, exist_ok=True)
     print("| flight | smoothing | rows | speed RMSE (km/h) | accel. RMSE (m/s²) | position err. median (m) | lane id correct | preceding id correct |")
     print("|---|---|---|---|---|---|---|---|")
+    scale: dict = {}
+    if args.detector_scale is not None:
+        value = args.detector_scale if args.detector_scale == "auto" else float(args.detector_scale)
+        scale = {"detector": {"scale": value}}
     for altitude, view, density, seed in CASES:
         fid = f"{altitude}m-{view}-{density}"
         if args.only and args.only not in fid:
@@ -60,7 +68,7 @@ def main() -> None:
                 yaml.safe_dump(
                     {
                         "dataset": {"name": "kinematics", "output": "out"},
-                        "defaults": {"smoothing": smoothing},
+                        "defaults": {"smoothing": smoothing, **scale},
                         "flights": [
                             {
                                 "id": fid,
