@@ -106,6 +106,21 @@ def test_a_piece_too_small_for_a_vehicle_joins_its_car() -> None:
     assert len(MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(alone, 0)) == 0
 
 
+def test_a_blob_cut_by_the_picture_border_is_not_split() -> None:
+    """Seen from above, a long two-colour blob is cut in two, but not where the picture cuts it."""
+    bg = road(10)
+
+    def long_vehicle(x: int) -> np.ndarray:
+        frame = car(bg, x, 100, length=35, width=20, colour=(40, 40, 200))
+        return car(frame, x + 35, 100, length=55, width=20, colour=(200, 60, 40))  # 9 m by 2 m in all
+
+    inside = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(long_vehicle(100), 0)
+    assert len(inside) == 2
+    at_border = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(long_vehicle(0), 0)
+    assert len(at_border) == 1
+    np.testing.assert_allclose(at_border.boxes[0], [0, 100, 90, 120], atol=1)
+
+
 def test_a_stopped_car_absorbed_by_the_background_is_held_until_it_leaves() -> None:
     bg = road(4)
     det = MotionDetector(bg, to_ground=to_ground, update_seconds=0)

@@ -232,6 +232,7 @@ class MotionDetector:
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
         self._frame: np.ndarray | None = None
+        self._edge: np.ndarray | None = None
         self.colour_cut = colour_cut
         self.silhouettes = silhouettes
         self.gain = np.ones(3, np.float32)
@@ -362,6 +363,12 @@ class MotionDetector:
                 parts = [pts]
             elif merging and self._too_small(pts):
                 # Too small for a vehicle, but maybe a piece of one: kept for the joining.
+                parts = [pts]
+            elif self.silhouettes is None and self._edge is not None and self._edge[pts[:, 1], pts[:, 0]].any():
+                # Seen from above, a blob cut by the end of the picture is mostly one
+                # cut vehicle (vehicles rarely touch in the picture): its size says
+                # nothing about how many it holds, and it is not split into pieces.
+                # (Seen obliquely, such a blob often holds a neighbour too.)
                 parts = [pts]
             elif self.silhouettes is not None:
                 parts = self._split_seen(pts, self.silhouettes, 0, fp)
@@ -545,6 +552,12 @@ class MotionDetector:
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref
+        # Where the picture ends (its border, or the edge of what a warped frame covers).
+        edge = np.zeros(mask.shape, np.uint8)
+        edge[:2], edge[-2:], edge[:, :2], edge[:, -2:] = 1, 1, 1, 1
+        if valid is not None:
+            edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
+        self._edge = edge
         boxes, obbs, scores, labels = [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
