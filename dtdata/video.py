@@ -15,12 +15,14 @@ Example:
 
 from __future__ import annotations
 
+import itertools
 import queue
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import av
 import numpy as np
@@ -109,9 +111,13 @@ def probe(path: str | Path) -> VideoInfo:
 
 
 def _decoded(
-    path: str | Path, start: int, stop: int | None, threads: bool = True
+    path: str | Path, start: int, stop: int | None, threads: bool = True, skip: str | None = None
 ) -> Iterator[tuple[int, av.VideoFrame]]:
-    """Yield ``(frame index, decoded frame)`` for frames ``start <= i < stop``, indices counting decoded frames.
+    """Yield ``(frame index, decoded frame)`` for frames ``start <= i < stop``.
+
+    Indices count decoded frames; with ``skip`` (the codec's ``skip_frame``,
+    see :func:`iter_sparse_frames`) they come from each frame's timestamp
+    instead, and frames without one are left out.
 
     Raises:
         InputError: The file cannot be opened, or decoding fails part way.
@@ -122,10 +128,14 @@ def _decoded(
         stream = container.streams.video[0]
         if threads:
             stream.thread_type = "AUTO"
+        index_of = _counted() if skip is None else _timed(stream, skip)
         index = -1
         try:
             for frame in container.decode(stream):
-                index += 1
+                i = index_of(frame)
+                if i is None:
+                    continue
+                index = i
                 if index < start:
                     continue
                 if stop is not None and index >= stop:
@@ -135,6 +145,30 @@ def _decoded(
             raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
     finally:
         container.close()
+
+
+def _counted() -> Callable[[av.VideoFrame], int | None]:
+    """Frame indices that count the decoded frames."""
+    count = itertools.count()
+    return lambda frame: next(count)
+
+
+def _timed(stream: Any, skip: str) -> Callable[[av.VideoFrame], int | None]:
+    """Frame indices from timestamps and the frame rate, for a stream that skips frames (``skip_frame``)."""
+    stream.codec_context.skip_frame = skip
+    rate = stream.average_rate or stream.guessed_rate
+    tb = stream.time_base
+    t0 = stream.start_time
+
+    def index_of(frame: av.VideoFrame) -> int | None:
+        nonlocal t0
+        if frame.pts is None or not rate or tb is None:
+            return None
+        if t0 is None:
+            t0 = frame.pts
+        return int(round(float((frame.pts - t0) * tb * rate)))
+
+    return index_of
 
 
 def iter_frames(
@@ -212,32 +246,7 @@ def iter_sparse_frames(
     Raises:
         InputError: The file cannot be opened, or decoding fails part way.
     """
-    path = Path(path)
-    container = _open(path)
-    try:
-        stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        stream.codec_context.skip_frame = skip
-        rate = stream.average_rate or stream.guessed_rate
-        tb = stream.time_base
-        t0 = stream.start_time
-        index = -1
-        try:
-            for frame in container.decode(stream):
-                if frame.pts is None or not rate or tb is None:
-                    continue
-                if t0 is None:
-                    t0 = frame.pts
-                index = int(round(float((frame.pts - t0) * tb * rate)))
-                if index < start:
-                    continue
-                if stop is not None and index >= stop:
-                    break
-                yield index, frame
-        except av.error.FFmpegError as exc:
-            raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
-    finally:
-        container.close()
+    yield from _decoded(path, start, stop, skip=skip)
 
 
 _DONE = object()
