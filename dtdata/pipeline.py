@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import functools
 import hashlib
 import json
 import logging
@@ -895,11 +896,18 @@ def _valid_mask_scaled(t: FrameTransform, S: np.ndarray, size: tuple[int, int]) 
     return _valid_mask(FrameTransform(t.frame, S @ t.H @ np.linalg.inv(S), t.inliers, t.error_px, t.ok), size)
 
 
+@functools.lru_cache(maxsize=4)
+def _ones(size: tuple[int, int]) -> np.ndarray:
+    """A read-only all-255 uint8 picture of ``size`` (width, height), made once per size."""
+    ones = np.full((size[1], size[0]), 255, np.uint8)
+    ones.flags.writeable = False
+    return ones
+
+
 def _valid_mask(t: FrameTransform, size: tuple[int, int]) -> np.ndarray | None:
     if np.allclose(t.H, np.eye(3)):
         return None
-    ones = np.full((size[1], size[0]), 255, np.uint8)
-    m = cv2.warpPerspective(ones, t.H, size, flags=cv2.INTER_NEAREST, borderValue=0)
+    m = cv2.warpPerspective(_ones(size), t.H, size, flags=cv2.INTER_NEAREST, borderValue=0)
     return cv2.erode(m, np.ones((5, 5), np.uint8))
 
 

@@ -364,7 +364,7 @@ class MotionDetector:
             elif merging and self._too_small(pts):
                 # Too small for a vehicle, but maybe a piece of one: kept for the joining.
                 parts = [pts]
-            elif self.silhouettes is None and self._edge is not None and self._edge[pts[:, 1], pts[:, 0]].any():
+            elif self._edge is not None and self._edge[pts[:, 1], pts[:, 0]].any():
                 # Seen from above, a blob cut by the end of the picture is mostly one
                 # cut vehicle (vehicles rarely touch in the picture): its size says
                 # nothing about how many it holds, and it is not split into pieces.
@@ -552,12 +552,15 @@ class MotionDetector:
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref
-        # Where the picture ends (its border, or the edge of what a warped frame covers).
-        edge = np.zeros(mask.shape, np.uint8)
-        edge[:2], edge[-2:], edge[:, :2], edge[:, -2:] = 1, 1, 1, 1
-        if valid is not None:
-            edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
-        self._edge = edge
+        self._edge = None
+        if self.silhouettes is None and self.to_ground is not None:
+            # Where the picture ends (its border, or the edge of what a warped
+            # frame covers): top-down blobs that reach it are not split.
+            edge = np.zeros(mask.shape, np.uint8)
+            edge[:2], edge[-2:], edge[:, :2], edge[:, -2:] = 1, 1, 1, 1
+            if valid is not None:
+                edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
+            self._edge = edge
         boxes, obbs, scores, labels = [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
