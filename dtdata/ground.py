@@ -45,6 +45,8 @@ __all__ = [
     "camera_from_calibration",
     "camera_height_from_gcps",
     "cuboid_boxes",
+    "FootprintFits",
+    "footprint_candidates",
     "footprint_centres",
 ]
 
@@ -251,11 +253,13 @@ def footprint_centres(
     A damped Gauss-Newton fit per box of (x, y, length, width, height) to
     the four box edges, with the class-typical size as a prior. A detector
     sometimes misses one side of a vehicle (a side the colour of the road)
-    or adds a shadow to it, so the fit is also made without the top and
-    without the bottom edge; a variant without an edge wins when leaving that
-    edge out lowers the misfit by more than a fixed penalty (one edge off by
-    2 px). The left and right edges are always kept: without one of them the
-    position along a long vehicle rests on the length prior alone.
+    or adds a shadow or a neighbour's piece to it, so the fit is also made
+    without the top and without the bottom edge
+    (:func:`footprint_candidates`); a variant without an edge wins when
+    leaving that edge out lowers the misfit by more than a fixed penalty
+    (one edge off by 2 px). The left and right edges are always kept:
+    without one of them the position along a long vehicle rests on the
+    length prior alone.
 
     Args:
         cam: The reference camera.
@@ -271,18 +275,60 @@ def footprint_centres(
     Returns:
         (N, 2) footprint centres in metres and (N, 3) fitted sizes.
     """
+    fits = footprint_candidates(cam, boxes, heading_deg, prior_dims, start_xy, iterations, prior_sd)
+    rows = np.arange(len(fits.best))
+    return fits.xy[rows, fits.best], fits.dims[rows, fits.best]
+
+
+@dataclass(frozen=True, eq=False)
+class FootprintFits:
+    """The footprint fits of each box: with all four edges, without the top, without the bottom.
+
+    Attributes:
+        xy: (N, 3, 2) footprint centres (m) of the three fits, in that order.
+        dims: (N, 3, 3) fitted length, width, height (m).
+        cost: (N, 3) misfit, with the penalty for a left-out edge included.
+        best: (N,) index of the fit of lowest misfit.
+    """
+
+    xy: np.ndarray
+    dims: np.ndarray
+    cost: np.ndarray
+    best: np.ndarray
+
+
+#: Box edge left out by each fit of :class:`FootprintFits` (index into x1, y1, x2, y2).
+FIT_DROPS = (None, 1, 3)
+
+
+def footprint_candidates(
+    cam: CameraGeometry,
+    boxes: np.ndarray,
+    heading_deg: np.ndarray,
+    prior_dims: np.ndarray,
+    start_xy: np.ndarray,
+    iterations: int = 8,
+    prior_sd: tuple[float, float, float] | None = None,
+) -> FootprintFits:
+    """The three footprint fits of each box (:func:`footprint_centres` picks the lowest misfit).
+
+    A box one edge of which is off (a strip of a neighbour joined below or
+    above it, a side lost) is explained about equally well without its top
+    and without its bottom edge, by positions about a vehicle's height
+    apart on the ground: one box alone cannot tell which edge is off, the
+    motion of the track can (see ``dtdata.pipeline``).
+    """
     n = len(boxes)
-    if n == 0:
-        return np.zeros((0, 2)), np.zeros((0, 3))
-    best_cost = np.full(n, np.inf)
-    best = np.zeros((n, 5))
-    for drop in (None, 1, 3):
-        theta, cost = _fit(cam, boxes, heading_deg, prior_dims, start_xy, iterations, drop, prior_sd or _PRIOR_SD)
-        if drop is not None:
-            cost = cost + _DROP_PENALTY
-        better = cost < best_cost
-        best[better], best_cost[better] = theta[better], cost[better]
-    return best[:, :2], best[:, 2:]
+    xy, dims, cost = np.zeros((n, 3, 2)), np.zeros((n, 3, 3)), np.zeros((n, 3))
+    for k, drop in enumerate(FIT_DROPS):
+        if n == 0:
+            break
+        theta, c = _fit(cam, boxes, heading_deg, prior_dims, start_xy, iterations, drop, prior_sd or _PRIOR_SD)
+        xy[:, k], dims[:, k] = theta[:, :2], theta[:, 2:]
+        cost[:, k] = c if drop is None else c + _DROP_PENALTY
+    # The first of equal misfits wins: all four edges before a left-out one.
+    best = np.argmin(cost, axis=1) if n else np.zeros(0, np.int64)
+    return FootprintFits(xy, dims, cost, best)
 
 
 def _fit(

@@ -50,7 +50,15 @@ from dtdata.detect.motion import MotionDetector, median_background, modal_backgr
 from dtdata.detect.split import Silhouettes, reference_projection
 from dtdata.errors import InputError, OutputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
-from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry, camera_from_calibration, footprint_centres
+from dtdata.ground import (
+    VEHICLE_DIMS_M,
+    CameraGeometry,
+    FIT_DROPS,
+    FootprintFits,
+    camera_from_calibration,
+    footprint_candidates,
+    footprint_centres,
+)
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
     HYSTERESIS_SECONDS,
@@ -1296,14 +1304,11 @@ def _kinematics(
         if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
-        ground, boxes_ref, fitted, dims = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
+        ground, boxes_ref, fitted, fits = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
         noise = None
-        if dims is not None and len(dims) >= 3:
-            # A box whose fitted size differs from the vehicle's (a piece missing
-            # or a neighbour joined) has its centre off by part of that: it
-            # counts as a less certain measurement.
-            dev = np.abs(dims[:, :2] - np.median(dims[:, :2], axis=0)).max(axis=1)
-            noise = np.hypot(sm.position_noise_m, _SIZE_NOISE_SHARE * dev)
+        if fits is not None:
+            top_hit, bottom_hit = _edge_overlaps(tracked, sel)
+            ground, noise = _resolve_edges(fits, top_hit, bottom_hit, sm.position_noise_m)
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
         )
@@ -1352,13 +1357,13 @@ def _ground_points(
     camera: CameraGeometry | None,
     nadir: np.ndarray,
     fps: float,
-) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None, FootprintFits | None]:
     """Ground positions of one track's boxes by the flight's anchor rule.
 
     Returns the ground points (N, 2), the boxes to measure the size from
     (footprints of the cuboid parallax for a top-down ``center``), and for
-    ``footprint`` the fitted (length, width) and the (N, 3) sizes fitted to
-    each box (None otherwise).
+    ``footprint`` the fitted (length, width) and each box's footprint fits
+    (None otherwise).
     """
     anchor = _resolved_anchor(flight)
     if anchor == "footprint" and camera is not None:
@@ -1375,9 +1380,10 @@ def _ground_points(
         xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
         prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
-        xy, dims = footprint_centres(camera, boxes_u, heading, prior, xy)
-        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        return xy, boxes_ref, (length, width), dims
+        fits = footprint_candidates(camera, boxes_u, heading, prior, xy)
+        rows = np.arange(len(frames))
+        length, width = (float(v) for v in np.median(fits.dims[rows, fits.best, :2], axis=0))
+        return fits.xy[rows, fits.best], boxes_ref, (length, width), fits
     plain = "center" if anchor == "footprint" else anchor
     anchors = box_anchor(boxes_ref, plain, flight.view)
     if flight.view == "top-down" and plain == "center":
@@ -1388,6 +1394,71 @@ def _ground_points(
         boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
         anchors = box_anchor(boxes_ref, "center", flight.view)
     return cal.to_ground(anchors), boxes_ref, None, None
+
+
+def _size_noise(dims: np.ndarray, base: float) -> np.ndarray:
+    """Noise of each measured position from how far its box's fitted size is from the track's.
+
+    A box whose fitted size differs from the vehicle's (a piece missing or a
+    neighbour joined) has its centre off by part of that: it counts as a
+    less certain measurement.
+    """
+    if len(dims) < 3:
+        return np.full(len(dims), float(base))
+    dev = np.abs(dims[:, :2] - np.median(dims[:, :2], axis=0)).max(axis=1)
+    return np.hypot(base, _SIZE_NOISE_SHARE * dev)
+
+
+def _edge_overlaps(tracked: TrackedBoxes, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per selected box: does its top (bottom) edge reach into another box of the same frame?
+
+    A box's top edge reaches into another when the other box ends inside the
+    box's upper half and starts above it, the two overlapping across at
+    least half the narrower width; the bottom edge likewise. In an oblique
+    view this is the mark of a strip of a neighbour in the next lane joined
+    to the box: the edge that reaches into the neighbour is the wrong one.
+    """
+    rows = np.flatnonzero(sel)
+    top = np.zeros(len(rows), bool)
+    bottom = np.zeros(len(rows), bool)
+    order = np.argsort(tracked.frame, kind="stable")
+    frames_sorted = tracked.frame[order]
+    lo = np.searchsorted(frames_sorted, tracked.frame[rows], "left")
+    hi = np.searchsorted(frames_sorted, tracked.frame[rows], "right")
+    boxes = tracked.boxes_ref
+    for k, (r, a, b) in enumerate(zip(rows, lo, hi, strict=True)):
+        others = order[a:b]
+        others = others[tracked.track_id[others] != tracked.track_id[r]]
+        if not len(others):
+            continue
+        bx, o = boxes[r], boxes[others]
+        across = np.minimum(bx[2], o[:, 2]) - np.maximum(bx[0], o[:, 0])
+        wide = across >= 0.5 * np.minimum(bx[2] - bx[0], o[:, 2] - o[:, 0])
+        mid = 0.5 * (bx[1] + bx[3])
+        top[k] = bool(np.any(wide & (o[:, 1] < bx[1]) & (o[:, 3] > bx[1]) & (o[:, 3] < mid)))
+        bottom[k] = bool(np.any(wide & (o[:, 3] > bx[3]) & (o[:, 1] < bx[3]) & (o[:, 1] > mid)))
+    return top, bottom
+
+
+def _resolve_edges(
+    fits: FootprintFits, top_hit: np.ndarray, bottom_hit: np.ndarray, base_noise: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One footprint fit per box; positions and their noise.
+
+    Where a box is best explained with one of its edges left out, one box
+    alone cannot tell which: without the top or without the bottom edge fit
+    about equally well, a vehicle's height apart on the ground. When exactly
+    one of its horizontal edges reaches into another vehicle's box, that
+    edge is left out; otherwise all four edges are kept (their fit lies
+    between the two; picking the lower misfit of the two would pick at
+    random, a vehicle's height off half the time).
+    """
+    rows = np.arange(len(fits.best))
+    doubtful = fits.best != 0
+    choice = np.zeros(len(rows), np.int64)
+    choice[doubtful & top_hit & ~bottom_hit] = FIT_DROPS.index(1)
+    choice[doubtful & bottom_hit & ~top_hit] = FIT_DROPS.index(3)
+    return fits.xy[rows, choice], _size_noise(fits.dims[rows, choice], base_noise)
 
 
 def _settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:

@@ -7,7 +7,13 @@ import pandas as pd
 import pytest
 
 from dtdata.calibrate import box_anchor, fit_homography
-from dtdata.ground import VEHICLE_DIMS_M, camera_from_calibration, cuboid_boxes, footprint_centres
+from dtdata.ground import (
+    VEHICLE_DIMS_M,
+    camera_from_calibration,
+    cuboid_boxes,
+    footprint_candidates,
+    footprint_centres,
+)
 from dtdata.synth import SynthResult, SynthSpec, render_flight
 from dtdata.synth.camera import Camera
 
@@ -101,3 +107,51 @@ def test_footprint_matches_the_truth_of_a_rendered_flight(oblique_flight: SynthR
     assert len(t) > 20
     assert bias_fit < 0.5 * bias_bottom
     assert np.sqrt(np.mean(np.sum((fit - truth) ** 2, 1))) < 0.2
+
+
+def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() -> None:
+    """Oblique view, two cars in neighbouring lanes: the far car's box takes a strip
+    of the near car's roof. The edge that reaches into the near car's box is left
+    out; without such evidence all four edges are kept."""
+    from dtdata.pipeline import _edge_overlaps, _resolve_edges
+    from dtdata.types import TrackedBoxes
+
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    n = 30
+    x = np.linspace(-20.0, 20.0, n)
+    far = np.c_[x, np.full(n, 1.75)]
+    near = np.c_[x + 0.5, np.full(n, -1.75)]
+    heading = np.zeros(n)
+    dims = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
+    far_boxes = cuboid_boxes(geo, far, heading, dims)
+    near_boxes = cuboid_boxes(geo, near, heading, dims)
+    assert np.all(far_boxes[:, 3] < near_boxes[:, 1] + 3)  # they meet in the picture
+    joined = far_boxes.copy()
+    joined[:, 3] = near_boxes[:, 1] + 8.0  # 8 px of the near car's roof
+    frames = np.arange(n)
+    tracked = TrackedBoxes(
+        frame=np.r_[frames, frames],
+        track_id=np.r_[np.ones(n, int), np.full(n, 2)],
+        boxes_ref=np.r_[joined, near_boxes],
+        boxes_frame=np.r_[joined, near_boxes],
+    )
+    sel = tracked.track_id == 1
+    top, bottom = _edge_overlaps(tracked, sel)
+    assert bottom.all() and not top.any()
+    top2, bottom2 = _edge_overlaps(tracked, ~sel)
+    assert top2.all() and not bottom2.any()
+    prior = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
+    start = cal.to_ground(box_anchor(joined, "center", "oblique"))
+    fits = footprint_candidates(geo, joined, heading, prior, start)
+    assert np.all(fits.best != 0)  # one edge is off: a variant without an edge wins
+    xy, noise = _resolve_edges(fits, top, bottom, 0.15)
+    assert np.max(np.linalg.norm(xy - far, axis=1)) < 0.15
+    # Without the neighbour's box there is no telling which edge is off: all four count,
+    # never the wrong edge's fit (a vehicle's height away).
+    alone, _ = _resolve_edges(fits, np.zeros(n, bool), np.zeros(n, bool), 0.15)
+    np.testing.assert_allclose(alone, fits.xy[:, 0])
+    wrong = np.linalg.norm(fits.xy[:, 1] - far, axis=1)
+    assert np.all(np.linalg.norm(alone - far, axis=1) < wrong)
+    assert noise.shape == (n,)
