@@ -1307,8 +1307,8 @@ def _kinematics(
         ground, boxes_ref, fitted, fits = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
         noise = None
         if fits is not None:
-            top_hit, bottom_hit = _edge_overlaps(tracked, sel)
-            ground, noise = _resolve_edges(fits, top_hit, bottom_hit, sm.position_noise_m)
+            below = _reaches_below(tracked, sel) if flight.view == "oblique" else np.zeros(int(sel.sum()), bool)
+            ground, noise = _resolve_edges(fits, below, sm.position_noise_m)
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
         )
@@ -1409,18 +1409,15 @@ def _size_noise(dims: np.ndarray, base: float) -> np.ndarray:
     return np.hypot(base, _SIZE_NOISE_SHARE * dev)
 
 
-def _edge_overlaps(tracked: TrackedBoxes, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per selected box: does its top (bottom) edge reach into another box of the same frame?
+def _reaches_below(tracked: TrackedBoxes, sel: np.ndarray) -> np.ndarray:
+    """Per selected box: does its bottom edge reach into the box of another vehicle below it?
 
-    A box's top edge reaches into another when the other box ends inside the
-    box's upper half and starts above it, the two overlapping across at
-    least half the narrower width; the bottom edge likewise. In an oblique
-    view this is the mark of a strip of a neighbour in the next lane joined
-    to the box: the edge that reaches into the neighbour is the wrong one.
+    True when another box of the same frame starts inside the box's lower
+    half and ends below it, the two overlapping across at least half the
+    narrower width.
     """
     rows = np.flatnonzero(sel)
-    top = np.zeros(len(rows), bool)
-    bottom = np.zeros(len(rows), bool)
+    hit = np.zeros(len(rows), bool)
     order = np.argsort(tracked.frame, kind="stable")
     frames_sorted = tracked.frame[order]
     lo = np.searchsorted(frames_sorted, tracked.frame[rows], "left")
@@ -1435,29 +1432,26 @@ def _edge_overlaps(tracked: TrackedBoxes, sel: np.ndarray) -> tuple[np.ndarray, 
         across = np.minimum(bx[2], o[:, 2]) - np.maximum(bx[0], o[:, 0])
         wide = across >= 0.5 * np.minimum(bx[2] - bx[0], o[:, 2] - o[:, 0])
         mid = 0.5 * (bx[1] + bx[3])
-        top[k] = bool(np.any(wide & (o[:, 1] < bx[1]) & (o[:, 3] > bx[1]) & (o[:, 3] < mid)))
-        bottom[k] = bool(np.any(wide & (o[:, 3] > bx[3]) & (o[:, 1] < bx[3]) & (o[:, 1] > mid)))
-    return top, bottom
+        hit[k] = bool(np.any(wide & (o[:, 3] > bx[3]) & (o[:, 1] < bx[3]) & (o[:, 1] > mid)))
+    return hit
 
 
-def _resolve_edges(
-    fits: FootprintFits, top_hit: np.ndarray, bottom_hit: np.ndarray, base_noise: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _resolve_edges(fits: FootprintFits, reaches_below: np.ndarray, base_noise: float) -> tuple[np.ndarray, np.ndarray]:
     """One footprint fit per box; positions and their noise.
 
     Where a box is best explained with one of its edges left out, one box
     alone cannot tell which: without the top or without the bottom edge fit
-    about equally well, a vehicle's height apart on the ground. When exactly
-    one of its horizontal edges reaches into another vehicle's box, that
-    edge is left out; otherwise all four edges are kept (their fit lies
-    between the two; picking the lower misfit of the two would pick at
-    random, a vehicle's height off half the time).
+    about equally well, a vehicle's height apart on the ground, and the
+    lower misfit of the two picks at random. Such a box keeps all four edges
+    (its fit lies between the two), unless, seen obliquely, its bottom edge
+    reaches into the box of a vehicle below it in the picture: that vehicle
+    is nearer the camera and hides what lies behind it, so the strip they
+    share is its roof, joined to the blob of the vehicle behind, and the
+    bottom edge is left out.
     """
     rows = np.arange(len(fits.best))
-    doubtful = fits.best != 0
     choice = np.zeros(len(rows), np.int64)
-    choice[doubtful & top_hit & ~bottom_hit] = FIT_DROPS.index(1)
-    choice[doubtful & bottom_hit & ~top_hit] = FIT_DROPS.index(3)
+    choice[(fits.best != 0) & reaches_below] = FIT_DROPS.index(3)
     return fits.xy[rows, choice], _size_noise(fits.dims[rows, choice], base_noise)
 
 

@@ -111,9 +111,9 @@ def test_footprint_matches_the_truth_of_a_rendered_flight(oblique_flight: SynthR
 
 def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() -> None:
     """Oblique view, two cars in neighbouring lanes: the far car's box takes a strip
-    of the near car's roof. The edge that reaches into the near car's box is left
-    out; without such evidence all four edges are kept."""
-    from dtdata.pipeline import _edge_overlaps, _resolve_edges
+    of the near car's roof. Its bottom edge, which reaches into the near car's box,
+    is left out; without such evidence all four edges are kept."""
+    from dtdata.pipeline import _reaches_below, _resolve_edges
     from dtdata.types import TrackedBoxes
 
     cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
@@ -138,20 +138,19 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
         boxes_frame=np.r_[joined, near_boxes],
     )
     sel = tracked.track_id == 1
-    top, bottom = _edge_overlaps(tracked, sel)
-    assert bottom.all() and not top.any()
-    top2, bottom2 = _edge_overlaps(tracked, ~sel)
-    assert top2.all() and not bottom2.any()
+    below = _reaches_below(tracked, sel)
+    assert below.all()
+    assert not _reaches_below(tracked, ~sel).any()  # the near car's box is not suspect
     prior = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
     start = cal.to_ground(box_anchor(joined, "center", "oblique"))
     fits = footprint_candidates(geo, joined, heading, prior, start)
     assert np.all(fits.best != 0)  # one edge is off: a variant without an edge wins
-    xy, noise = _resolve_edges(fits, top, bottom, 0.15)
+    xy, noise = _resolve_edges(fits, below, 0.15)
     assert np.max(np.linalg.norm(xy - far, axis=1)) < 0.15
-    # Without the neighbour's box there is no telling which edge is off: all four count,
-    # never the wrong edge's fit (a vehicle's height away).
-    alone, _ = _resolve_edges(fits, np.zeros(n, bool), np.zeros(n, bool), 0.15)
+    assert noise.shape == (n,)
+    # Without the near car's box there is no telling which edge is off: all four
+    # count, never the wrong edge's fit (a vehicle's height away).
+    alone, _ = _resolve_edges(fits, np.zeros(n, bool), 0.15)
     np.testing.assert_allclose(alone, fits.xy[:, 0])
     wrong = np.linalg.norm(fits.xy[:, 1] - far, axis=1)
     assert np.all(np.linalg.norm(alone - far, axis=1) < wrong)
-    assert noise.shape == (n,)
