@@ -1304,11 +1304,11 @@ def _kinematics(
         if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
-        ground, boxes_ref, fitted, fits = _ground_points(flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps)
-        noise = None
-        if fits is not None:
-            below = _reaches_below(tracked, sel) if flight.view == "oblique" else np.zeros(int(sel.sum()), bool)
-            ground, noise = _resolve_edges(fits, below, sm.position_noise_m)
+        # Seen obliquely, a box whose bottom edge reaches into a nearer vehicle's box holds a strip of it.
+        below = _reaches_below(tracked, sel) if flight.view == "oblique" else np.zeros(int(sel.sum()), bool)
+        ground, boxes_ref, fitted, noise = _ground_points(
+            flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below
+        )
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
         )
@@ -1357,13 +1357,15 @@ def _ground_points(
     camera: CameraGeometry | None,
     nadir: np.ndarray,
     fps: float,
-) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None, FootprintFits | None]:
+    reaches_below: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None, np.ndarray | None]:
     """Ground positions of one track's boxes by the flight's anchor rule.
 
-    Returns the ground points (N, 2), the boxes to measure the size from
-    (footprints of the cuboid parallax for a top-down ``center``), and for
-    ``footprint`` the fitted (length, width) and each box's footprint fits
-    (None otherwise).
+    ``reaches_below`` marks the boxes whose bottom edge reaches into a
+    nearer vehicle's box (see :func:`_resolve_edges`). Returns the ground
+    points (N, 2), the boxes to measure the size from (footprints of the
+    cuboid parallax for a top-down ``center``), and for ``footprint`` the
+    fitted (length, width) and each position's noise (None otherwise).
     """
     anchor = _resolved_anchor(flight)
     if anchor == "footprint" and camera is not None:
@@ -1381,9 +1383,9 @@ def _ground_points(
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
         prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
         fits = footprint_candidates(camera, boxes_u, heading, prior, xy)
-        rows = np.arange(len(frames))
-        length, width = (float(v) for v in np.median(fits.dims[rows, fits.best, :2], axis=0))
-        return fits.xy[rows, fits.best], boxes_ref, (length, width), fits
+        xy, dims = _resolve_edges(fits, reaches_below)
+        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+        return xy, boxes_ref, (length, width), _size_noise(dims, sm.position_noise_m)
     plain = "center" if anchor == "footprint" else anchor
     anchors = box_anchor(boxes_ref, plain, flight.view)
     if flight.view == "top-down" and plain == "center":
@@ -1436,8 +1438,8 @@ def _reaches_below(tracked: TrackedBoxes, sel: np.ndarray) -> np.ndarray:
     return hit
 
 
-def _resolve_edges(fits: FootprintFits, reaches_below: np.ndarray, base_noise: float) -> tuple[np.ndarray, np.ndarray]:
-    """One footprint fit per box; positions and their noise.
+def _resolve_edges(fits: FootprintFits, reaches_below: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One footprint fit per box: the footprint centres (N, 2) and fitted sizes (N, 3).
 
     Where a box is best explained with one of its edges left out, one box
     alone cannot tell which: without the top or without the bottom edge fit
@@ -1452,7 +1454,7 @@ def _resolve_edges(fits: FootprintFits, reaches_below: np.ndarray, base_noise: f
     rows = np.arange(len(fits.best))
     choice = np.zeros(len(rows), np.int64)
     choice[(fits.best != 0) & reaches_below] = FIT_DROPS.index(3)
-    return fits.xy[rows, choice], _size_noise(fits.dims[rows, choice], base_noise)
+    return fits.xy[rows, choice], fits.dims[rows, choice]
 
 
 def _settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:

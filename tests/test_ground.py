@@ -145,12 +145,12 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
     start = cal.to_ground(box_anchor(joined, "center", "oblique"))
     fits = footprint_candidates(geo, joined, heading, prior, start)
     assert np.all(fits.best != 0)  # one edge is off: a variant without an edge wins
-    xy, noise = _resolve_edges(fits, below, 0.15)
+    xy, sizes = _resolve_edges(fits, below)
     assert np.max(np.linalg.norm(xy - far, axis=1)) < 0.15
-    assert noise.shape == (n,)
+    assert np.max(np.abs(sizes[:, 0] - dims[:, 0])) < 0.3
     # Without the near car's box there is no telling which edge is off: all four
     # count, never the wrong edge's fit (a vehicle's height away).
-    alone, _ = _resolve_edges(fits, np.zeros(n, bool), 0.15)
+    alone, _ = _resolve_edges(fits, np.zeros(n, bool))
     np.testing.assert_allclose(alone, fits.xy[:, 0])
     wrong = np.linalg.norm(fits.xy[:, 1] - far, axis=1)
     assert np.all(np.linalg.norm(alone - far, axis=1) < wrong)
