@@ -276,8 +276,8 @@ def footprint_centres(
         (N, 2) footprint centres in metres and (N, 3) fitted sizes.
     """
     fits = footprint_candidates(cam, boxes, heading_deg, prior_dims, start_xy, iterations, prior_sd)
-    rows = np.arange(len(fits.best))
-    return fits.xy[rows, fits.best], fits.dims[rows, fits.best]
+    rows, best = np.arange(len(boxes)), fits.best
+    return fits.xy[rows, best], fits.dims[rows, best]
 
 
 @dataclass(frozen=True, eq=False)
@@ -288,13 +288,16 @@ class FootprintFits:
         xy: (N, 3, 2) footprint centres (m) of the three fits, in that order.
         dims: (N, 3, 3) fitted length, width, height (m).
         cost: (N, 3) misfit, with the penalty for a left-out edge included.
-        best: (N,) index of the fit of lowest misfit.
     """
 
     xy: np.ndarray
     dims: np.ndarray
     cost: np.ndarray
-    best: np.ndarray
+
+    @property
+    def best(self) -> np.ndarray:
+        """(N,) index of the fit of lowest misfit; of equal ones, all four edges first."""
+        return np.argmin(self.cost, axis=1)
 
 
 #: Box edge left out by each fit of :class:`FootprintFits` (index into x1, y1, x2, y2).
@@ -315,20 +318,19 @@ def footprint_candidates(
     A box one edge of which is off (a strip of a neighbour joined below or
     above it, a side lost) is explained about equally well without its top
     and without its bottom edge, by positions about a vehicle's height
-    apart on the ground: one box alone cannot tell which edge is off, the
-    motion of the track can (see ``dtdata.pipeline``).
+    apart on the ground: one box alone cannot tell which edge is off (the
+    build decides with the boxes of neighbouring vehicles, see
+    ``dtdata.pipeline``).
     """
     n = len(boxes)
     xy, dims, cost = np.zeros((n, 3, 2)), np.zeros((n, 3, 3)), np.zeros((n, 3))
+    if n == 0:
+        return FootprintFits(xy, dims, cost)
     for k, drop in enumerate(FIT_DROPS):
-        if n == 0:
-            break
         theta, c = _fit(cam, boxes, heading_deg, prior_dims, start_xy, iterations, drop, prior_sd or _PRIOR_SD)
         xy[:, k], dims[:, k] = theta[:, :2], theta[:, 2:]
         cost[:, k] = c if drop is None else c + _DROP_PENALTY
-    # The first of equal misfits wins: all four edges before a left-out one.
-    best = np.argmin(cost, axis=1) if n else np.zeros(0, np.int64)
-    return FootprintFits(xy, dims, cost, best)
+    return FootprintFits(xy, dims, cost)
 
 
 def _fit(

@@ -1292,6 +1292,8 @@ def _kinematics(
     whole = ~cut
     degraded_frames = np.array([not t.ok for t in transforms])
     nadir = np.array([(info.width - 1) / 2.0, (info.height - 1) / 2.0])
+    # Seen obliquely, a box whose bottom edge reaches into a nearer vehicle's box holds a strip of it.
+    below = _reaches_below(tracked) if flight.view == "oblique" else np.zeros(len(tracked.frame), bool)
     out: list[TrackInput] = []
     ids = np.unique(tracked.track_id)
     # Final ids follow the order in which tracks first appear.
@@ -1304,10 +1306,8 @@ def _kinematics(
         if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
-        # Seen obliquely, a box whose bottom edge reaches into a nearer vehicle's box holds a strip of it.
-        below = _reaches_below(tracked, sel) if flight.view == "oblique" else np.zeros(int(sel.sum()), bool)
         ground, boxes_ref, fitted, noise = _ground_points(
-            flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below
+            flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below[sel]
         )
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
@@ -1411,30 +1411,27 @@ def _size_noise(dims: np.ndarray, base: float) -> np.ndarray:
     return np.hypot(base, _SIZE_NOISE_SHARE * dev)
 
 
-def _reaches_below(tracked: TrackedBoxes, sel: np.ndarray) -> np.ndarray:
-    """Per selected box: does its bottom edge reach into the box of another vehicle below it?
+def _reaches_below(tracked: TrackedBoxes) -> np.ndarray:
+    """Per box: does its bottom edge reach into the box of another vehicle below it?
 
-    True when another box of the same frame starts inside the box's lower
-    half and ends below it, the two overlapping across at least half the
-    narrower width.
+    True when another track's box of the same frame starts inside the box's
+    lower half and ends below it, the two overlapping across at least half
+    the narrower width.
     """
-    rows = np.flatnonzero(sel)
-    hit = np.zeros(len(rows), bool)
+    hit = np.zeros(len(tracked.frame), bool)
     order = np.argsort(tracked.frame, kind="stable")
-    frames_sorted = tracked.frame[order]
-    lo = np.searchsorted(frames_sorted, tracked.frame[rows], "left")
-    hi = np.searchsorted(frames_sorted, tracked.frame[rows], "right")
-    boxes = tracked.boxes_ref
-    for k, (r, a, b) in enumerate(zip(rows, lo, hi, strict=True)):
-        others = order[a:b]
-        others = others[tracked.track_id[others] != tracked.track_id[r]]
-        if not len(others):
+    starts = np.flatnonzero(np.diff(tracked.frame[order], prepend=-1))
+    for rows in np.split(order, starts[1:]):
+        if len(rows) < 2:
             continue
-        bx, o = boxes[r], boxes[others]
-        across = np.minimum(bx[2], o[:, 2]) - np.maximum(bx[0], o[:, 0])
-        wide = across >= 0.5 * np.minimum(bx[2] - bx[0], o[:, 2] - o[:, 0])
-        mid = 0.5 * (bx[1] + bx[3])
-        hit[k] = bool(np.any(wide & (o[:, 3] > bx[3]) & (o[:, 1] < bx[3]) & (o[:, 1] > mid)))
+        b, tid = tracked.boxes_ref[rows], tracked.track_id[rows]
+        # Pairs (box i, other box j) of the frame.
+        across = np.minimum(b[:, None, 2], b[None, :, 2]) - np.maximum(b[:, None, 0], b[None, :, 0])
+        width = b[:, 2] - b[:, 0]
+        wide = across >= 0.5 * np.minimum(width[:, None], width[None, :])
+        mid = 0.5 * (b[:, 1] + b[:, 3])
+        reach = (b[None, :, 3] > b[:, None, 3]) & (b[None, :, 1] < b[:, None, 3]) & (b[None, :, 1] > mid[:, None])
+        hit[rows] = np.any(wide & reach & (tid[:, None] != tid[None, :]), axis=1)
     return hit
 
 

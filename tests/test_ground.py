@@ -138,9 +138,10 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
         boxes_frame=np.r_[joined, near_boxes],
     )
     sel = tracked.track_id == 1
-    below = _reaches_below(tracked, sel)
+    reaches = _reaches_below(tracked)
+    below = reaches[sel]
     assert below.all()
-    assert not _reaches_below(tracked, ~sel).any()  # the near car's box is not suspect
+    assert not reaches[~sel].any()  # the near car's box is not suspect
     prior = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
     start = cal.to_ground(box_anchor(joined, "center", "oblique"))
     fits = footprint_candidates(geo, joined, heading, prior, start)
