@@ -1047,7 +1047,7 @@ class _ScaledDetector:
             return dets
         sx, sy = self._sx, self._sy
         # Box edges scale as they are; pixel centres keep the half-pixel offset.
-        boxes = dets.boxes / (sx, sy, sx, sy)
+        boxes = (dets.boxes + 0.5) / (sx, sy, sx, sy) - 0.5
         oriented = None
         if dets.oriented is not None:
             o = dets.oriented.copy()

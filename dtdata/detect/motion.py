@@ -592,7 +592,7 @@ class MotionDetector:
             return Detections.empty(index, space="reference")
         return Detections(
             frame=index,
-            boxes=np.array(boxes, np.float64),
+            boxes=np.array(boxes, np.float64) - 0.5,
             scores=np.array(scores),
             space="reference",
             oriented=np.array(obbs, np.float64),
