@@ -34,7 +34,8 @@ class Detections:
 
     Attributes:
         frame: 0-based frame index in the video.
-        boxes: (N, 4) axis-aligned boxes ``x1, y1, x2, y2`` in pixels.
+        boxes: (N, 4) axis-aligned boxes ``x1, y1, x2, y2`` in pixels, pixel centres at
+            integers (as in OpenCV): a box holding exactly pixels 10 to 19 spans 9.5 to 19.5.
         scores: (N,) confidence in [0, 1].
         space: ``"frame"`` (the video frame's own pixels) or ``"reference"``
             (pixels of the flight's reference frame, after stabilisation).

@@ -61,7 +61,8 @@ def test_side_by_side_vehicles_are_split_by_their_metric_size() -> None:
     assert len(merged) == 1
     split = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
     assert len(split) == 2
-    assert sorted(round(b[1]) for b in split.boxes) == pytest.approx([100, 124], abs=3)
+    # Pixel centres at integers: a car drawn from pixel row 100 has its edge at 99.5.
+    assert sorted(b[1] for b in split.boxes) == pytest.approx([99.5, 123.5], abs=3)
     assert list(split.labels) == ["car", "car"]
 
 
@@ -69,7 +70,7 @@ def test_a_queue_nose_to_tail_is_split_along() -> None:
     bg = road(3)
     frame = car(car(bg, 60, 100, colour=(40, 40, 200)), 105, 100, colour=(200, 60, 40))  # 9 m long, 1.8 m wide
     d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
-    assert len(d) == 2 and sorted(round(b[0]) for b in d.boxes) == pytest.approx([60, 105], abs=2)
+    assert len(d) == 2 and sorted(b[0] for b in d.boxes) == pytest.approx([59.5, 104.5], abs=2)
 
 
 def test_a_truck_whose_roof_has_a_band_of_road_colour_stays_one_box() -> None:
@@ -165,3 +166,42 @@ def test_classes_from_metric_size() -> None:
     assert classify_metric_size(12.0, 2.5) == "bus"
     assert classify_metric_size(15.0, 2.5) == "truck"
     assert classify_metric_size(float("nan"), 2.0) == "unknown"
+
+
+def _blurred_rectangle(x1: float, y1: float, x2: float, y2: float, contrast: float = 120.0) -> np.ndarray:
+    """Difference picture of a rectangle with sub-pixel edges (pixel centres at integers), blurred."""
+    ss = 10
+    big = np.zeros((60 * ss, 80 * ss), np.float32)
+    big[round((y1 + 0.5) * ss) : round((y2 + 0.5) * ss), round((x1 + 0.5) * ss) : round((x2 + 0.5) * ss)] = contrast
+    img = cv2.resize(big, (80, 60), interpolation=cv2.INTER_AREA)
+    return cv2.GaussianBlur(img, (0, 0), 1.0).astype(np.uint8)
+
+
+def test_box_edges_sit_at_half_contrast_not_at_the_blur_margin() -> None:
+    from dtdata.detect.motion import _half_contrast_edges
+
+    truth = (20.3, 15.2, 50.7, 35.9)
+    diff = _blurred_rectangle(*truth)
+    ys, xs = np.nonzero(diff > 12)
+    pts = np.stack([xs, ys], 1)
+    blob = np.array([xs.min() - 0.5, ys.min() - 0.5, xs.max() + 0.5, ys.max() + 0.5])
+    # The thresholded blob reaches beyond the rectangle on every side ...
+    assert np.all(np.abs(blob - truth) > 0.7)
+    # ... its half-contrast edges do not.
+    np.testing.assert_allclose(_half_contrast_edges(pts, diff), truth, atol=0.15)
+    # A low-contrast vehicle (threshold at a third of its contrast) gives the same edges.
+    dim = _blurred_rectangle(*truth, contrast=36.0)
+    ys, xs = np.nonzero(dim > 12)
+    np.testing.assert_allclose(_half_contrast_edges(np.stack([xs, ys], 1), dim), truth, atol=0.2)
+
+
+def test_an_edge_against_a_neighbour_keeps_the_blob_boundary() -> None:
+    from dtdata.detect.motion import _half_contrast_edges
+
+    diff = _blurred_rectangle(20.3, 15.2, 50.7, 35.9)
+    diff[:, 51:60] = 120  # a neighbour touching the right edge
+    ys, xs = np.nonzero(diff[:, :51] > 12)
+    pts = np.stack([xs, ys], 1)
+    box = _half_contrast_edges(pts, diff)
+    assert box[2] == xs.max() + 0.5
+    assert box[0] == pytest.approx(20.3, abs=0.15)

@@ -136,13 +136,14 @@ def classify_metric_size(length_m: float, width_m: float) -> str:
 class _Held:
     """A vehicle remembered from an earlier frame."""
 
-    box: np.ndarray  # x1, y1, x2, y2 (int)
+    box: np.ndarray  # x1, y1, x2, y2 (int): the blob's pixels are [x1, x2) x [y1, y2)
     template: np.ndarray  # grey patch when last seen as foreground
     oriented: np.ndarray
     label: str
     score: float
     still: bool = False  # nearly the same box as in the frame before
     held_frames: int = 0
+    edges: np.ndarray | None = None  # the box as detected (pixel centres at integers)
 
 
 class MotionDetector:
@@ -561,7 +562,7 @@ class MotionDetector:
             if valid is not None:
                 edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
             self._edge = edge
-        boxes, obbs, scores, labels = [], [], [], []
+        boxes, obbs, scores, labels, edges = [], [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
             x2, y2 = pts.max(axis=0) + 1
@@ -576,6 +577,12 @@ class MotionDetector:
                 mpp = self._metres_per_px(obb[0], obb[1])
                 label = classify_metric_size(obb[2] * mpp, obb[3] * mpp)
             boxes.append([x1, y1, x2, y2])
+            if self.silhouettes is not None:
+                # Seen obliquely, the footprint fit reads each edge on its own.
+                edges.append(_half_contrast_edges(pts, diff))
+            else:
+                # From above only the box's centre is used, which a blur margin does not move.
+                edges.append(np.array([x1 - 0.5, y1 - 0.5, x2 - 0.5, y2 - 0.5], np.float64))
             obbs.append(obb)
             scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
             labels.append(label)
@@ -583,16 +590,17 @@ class MotionDetector:
         held = self._hold(grey, fresh, index)
         for h in held:
             boxes.append(h.box.astype(np.float64))
+            edges.append(h.box - 0.5 if h.edges is None else h.edges)
             obbs.append(h.oriented)
             scores.append(h.score)
             labels.append(h.label)
-        self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held)
+        self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
         self._update_background(frame_ref, mask, valid)
         if not boxes:
             return Detections.empty(index, space="reference")
         return Detections(
             frame=index,
-            boxes=np.array(boxes, np.float64) - 0.5,
+            boxes=np.array(edges, np.float64),
             scores=np.array(scores),
             space="reference",
             oriented=np.array(obbs, np.float64),
@@ -624,6 +632,7 @@ class MotionDetector:
         scores: list[float],
         labels: list[str],
         held: list[_Held],
+        edges: list[np.ndarray],
     ) -> None:
         if self.hold_frames <= 0:
             return
@@ -635,7 +644,7 @@ class MotionDetector:
             # Only a vehicle that has come to rest, whole in the picture, is held later.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
             still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
-            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still))
+            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still, edges=edges[k]))
         self._held = mem
 
 
@@ -762,3 +771,54 @@ def _ncc(a: np.ndarray, b: np.ndarray) -> float:
     a, b = a - a.mean(), b - b.mean()
     d = float(np.sqrt((a * a).sum() * (b * b).sum()))
     return float((a * b).sum() / d) if d > 1e-6 else 0.0
+
+
+def _half_contrast_edges(pts: np.ndarray, diff: np.ndarray, reach: int = 3) -> np.ndarray:
+    """A blob's box with each edge where the difference falls to half the vehicle's contrast.
+
+    The blob holds every pixel whose difference from the background passes
+    the low threshold, which under the camera's blur reaches a pixel or two
+    beyond the vehicle. Across each edge, on the pixel lines where the blob
+    reaches farthest, the profile of ``diff`` is followed from outside the
+    blob inward to where it first reaches half the largest difference within
+    ``reach`` pixels inside (interpolated between pixel centres); the edge
+    is the median over those lines. An edge whose outside is itself above
+    half (a neighbour, the border) keeps the blob's outer pixel boundary.
+
+    Returns ``x1, y1, x2, y2`` in pixel coordinates with pixel centres at
+    integers.
+    """
+    h, w = diff.shape
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    out = np.array([lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5])
+    k = np.arange(-2, reach + 1)
+    for axis in (0, 1):
+        along, line = pts[:, axis], pts[:, 1 - axis]
+        n_lines = int(line.max() - line.min() + 1)
+        for o, slot in ((-1, axis), (1, axis + 2)):
+            ext = np.full(n_lines, np.iinfo(np.int64).max if o < 0 else np.iinfo(np.int64).min, np.int64)
+            (np.minimum if o < 0 else np.maximum).at(ext, line - line.min(), along)
+            lines = np.flatnonzero(np.abs(ext) < np.iinfo(np.int64).max)
+            e = ext[lines]
+            far = e.min() if o < 0 else e.max()
+            keep = np.abs(e - far) <= 1
+            lines, e = lines[keep] + line.min(), e[keep]
+            pos = e[:, None] - o * k[None, :]  # outside (k < 0) to inside
+            size = w if axis == 0 else h
+            if pos.min() < 0 or pos.max() >= size:
+                continue
+            v = (diff[lines[:, None], pos] if axis == 0 else diff[pos, lines[:, None]]).astype(np.float64)
+            half = 0.5 * v[:, 2:].max(axis=1)
+            above = v >= half[:, None]
+            ok = ~above[:, 0]
+            j = np.argmax(above, axis=1)
+            ok &= j > 0
+            if not ok.any():
+                continue
+            j, v, half, e = j[ok], v[ok], half[ok], e[ok]
+            r = np.arange(len(j))
+            a, b = v[r, j - 1], v[r, j]
+            frac = np.where(b > a, (half - a) / np.maximum(b - a, 1e-9), 0.0)
+            cross = k[j - 1] + frac
+            out[slot] = float(np.median(e - o * cross))
+    return out

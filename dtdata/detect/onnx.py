@@ -366,8 +366,9 @@ class OnnxDetector:
             ok = valid[cy, cx] > 0
             boxes, scores, classes = boxes[ok], scores[ok], classes[ok]
         labels = np.array([self.class_of[int(c)] for c in classes], dtype=object)
+        # YOLO boxes span the picture as [0, width]; dtdata's pixel centres are at integers.
         return Detections(
-            frame=index, boxes=boxes.reshape(-1, 4), scores=scores, space=space, labels=labels
+            frame=index, boxes=boxes.reshape(-1, 4) - 0.5, scores=scores, space=space, labels=labels
         )
 
 
