@@ -69,7 +69,8 @@ def test_letterbox_and_decode_map_boxes_back_to_frame_pixels(tmp_path: Path) -> 
     det = OnnxDetector(make_model(tmp_path / "m.onnx", head), tile_size=0)
     d = det.detect(np.zeros((360, 640, 3), np.uint8), index=5)
     assert d.frame == 5 and len(d) == 1
-    np.testing.assert_allclose(d.boxes[0], [300, 170, 340, 190])
+    # Pixel centres at integers: YOLO's box edges, which span the picture as [0, width], less half a pixel.
+    np.testing.assert_allclose(d.boxes[0], np.array([300, 170, 340, 190]) - 0.5)
     assert d.labels.tolist() == ["car"] and d.scores[0] == pytest.approx(0.9)
 
 
@@ -93,7 +94,7 @@ def test_class_aware_nms_and_default_class_map(tmp_path: Path) -> None:
     det = OnnxDetector(make_model(tmp_path / "m.onnx", head, size=(320, 320)), tile_size=0)
     d = det.detect(np.zeros((320, 320, 3), np.uint8), index=0)
     assert d.labels.tolist() == ["car", "bus", "person"]
-    np.testing.assert_allclose(d.boxes[0], [80, 80, 120, 120])
+    np.testing.assert_allclose(d.boxes[0] + 0.5, [80, 80, 120, 120])
 
 
 def test_class_map_from_recipe_and_unknown_classes(tmp_path: Path) -> None:
@@ -121,11 +122,12 @@ def test_sliced_inference_shifts_and_merges(tmp_path: Path) -> None:
     head = head_of([(100, 100, 20, 20, 1, 0.9), (490, 300, 20, 20, 1, 0.8)])
     det = OnnxDetector(make_model(tmp_path / "m.onnx", head, size=(500, 500)), tile_size=500, tile_overlap=0.2)
     d = det.detect(np.zeros((500, 1000, 3), np.uint8), 0)
-    whole = sorted(b[0] for b in d.boxes if b[1] == 90)
+    yolo = d.boxes + 0.5  # YOLO's own convention
+    whole = sorted(b[0] for b in yolo if b[1] == 90)
     assert whole == [90, 340, 590]  # tiles start at x = 0, 250, 500
     # The edge pieces at x = 480..500 and 730..750 lie inside no whole box; the
     # last tile's box at 980..1000 touches the frame edge, not a tile edge.
-    pieces = sorted(b[0] for b in d.boxes if b[1] == 290)
+    pieces = sorted(b[0] for b in yolo if b[1] == 290)
     assert pieces == [480, 730, 980]
 
 
@@ -134,7 +136,7 @@ def test_tile_piece_inside_a_whole_box_is_dropped(tmp_path: Path) -> None:
     head = head_of([(495, 100, 10, 20, 1, 0.95), (245, 100, 40, 20, 1, 0.9)])
     det = OnnxDetector(make_model(tmp_path / "m.onnx", head, size=(500, 500)), tile_size=500, tile_overlap=0.2)
     d = det.detect(np.zeros((500, 750, 3), np.uint8), 0)
-    boxes = sorted(d.boxes.tolist())
+    boxes = sorted((d.boxes + 0.5).tolist())  # YOLO's own convention
     # Tile 0: whole box 225..265 and a piece 490..500 that lies in tile 1's whole box 475..515.
     assert [490.0, 90.0, 500.0, 110.0] not in boxes
     assert [475.0, 90.0, 515.0, 110.0] in boxes
