@@ -1383,7 +1383,7 @@ def _ground_points(
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
         prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
         fits = footprint_candidates(camera, boxes_u, heading, prior, xy)
-        xy, dims = _resolve_edges(fits, reaches_below)
+        xy, dims = _resolve_edges(fits, reaches_below, boxes_ref, frames)
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
         return xy, boxes_ref, (length, width), _size_noise(dims, sm.position_noise_m)
     plain = "center" if anchor == "footprint" else anchor
@@ -1396,6 +1396,12 @@ def _ground_points(
         boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
         anchors = box_anchor(boxes_ref, "center", flight.view)
     return cal.to_ground(anchors), boxes_ref, None, None
+
+
+# A doubtful box's edge is left out when this far (px) from where the track's whole boxes put it.
+_EDGE_OFF_PX = 2.0
+# Whole boxes of the track nearest in time that say where its edges are.
+_EDGE_REFERENCE_BOXES = 10
 
 
 def _size_noise(dims: np.ndarray, base: float) -> np.ndarray:
@@ -1435,22 +1441,54 @@ def _reaches_below(tracked: TrackedBoxes) -> np.ndarray:
     return hit
 
 
-def _resolve_edges(fits: FootprintFits, reaches_below: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _resolve_edges(
+    fits: FootprintFits,
+    reaches_below: np.ndarray,
+    boxes: np.ndarray | None = None,
+    frames: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """One footprint fit per box: the footprint centres (N, 2) and fitted sizes (N, 3).
 
     Where a box is best explained with one of its edges left out, one box
     alone cannot tell which: without the top or without the bottom edge fit
     about equally well, a vehicle's height apart on the ground, and the
-    lower misfit of the two picks at random. Such a box keeps all four edges
-    (its fit lies between the two), unless, seen obliquely, its bottom edge
-    reaches into the box of a vehicle below it in the picture: that vehicle
-    is nearer the camera and hides what lies behind it, so the strip they
-    share is its roof, joined to the blob of the vehicle behind, and the
-    bottom edge is left out.
+    lower misfit of the two picks at random. Seen obliquely, its bottom
+    edge may reach into the box of a vehicle below it in the picture: that
+    vehicle is nearer the camera and hides what lies behind it, so the
+    strip they share is its roof, joined to the blob of the vehicle behind,
+    and the bottom edge is left out. Otherwise the track tells: with
+    ``boxes`` and ``frames``, the top and bottom edges of the box are
+    compared with where the track's whole boxes (those best explained by
+    all four edges) put them at that frame, and an edge that is off by
+    more than ``_EDGE_OFF_PX`` and by more than twice the other is left
+    out. A box that neither rule settles keeps all four edges (its fit
+    lies between the two).
     """
     rows = np.arange(len(fits.best))
     choice = np.zeros(len(rows), np.int64)
-    choice[(fits.best != 0) & reaches_below] = FIT_DROPS.index(3)
+    doubtful = fits.best != 0
+    choice[doubtful & reaches_below] = FIT_DROPS.index(3)
+    if boxes is not None and frames is not None:
+        whole = ~doubtful
+        open_ = np.flatnonzero(doubtful & ~reaches_below)
+        if len(open_) and whole.sum() >= _EDGE_REFERENCE_BOXES:
+            wf, wb = frames[whole].astype(np.float64), boxes[whole]
+            for i in open_:
+                near = np.argsort(np.abs(wf - frames[i]), kind="stable")[:_EDGE_REFERENCE_BOXES]
+                f = wf[near]
+                off = []
+                for col in (1, 3):
+                    if np.ptp(f) > 0:
+                        slope, icpt = np.polyfit(f, wb[near, col], 1)
+                        pred = slope * frames[i] + icpt
+                    else:
+                        pred = float(np.mean(wb[near, col]))
+                    off.append(abs(boxes[i, col] - pred))
+                top, bottom = off
+                if top > _EDGE_OFF_PX and top > 2 * bottom:
+                    choice[i] = FIT_DROPS.index(1)
+                elif bottom > _EDGE_OFF_PX and bottom > 2 * top:
+                    choice[i] = FIT_DROPS.index(3)
     return fits.xy[rows, choice], fits.dims[rows, choice]
 
 

@@ -155,3 +155,35 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
     np.testing.assert_allclose(alone, fits.xy[:, 0])
     wrong = np.linalg.norm(fits.xy[:, 1] - far, axis=1)
     assert np.all(np.linalg.norm(alone - far, axis=1) < wrong)
+
+
+def test_a_box_that_loses_its_bottom_is_fitted_without_it_by_the_tracks_whole_boxes() -> None:
+    """Oblique view, one car: for part of the track its box loses its lower third
+    (the car's side as grey as the road). Its top edge stays where the track's whole
+    boxes put it, its bottom does not: the fit without the bottom edge is used."""
+    from dtdata.pipeline import _resolve_edges
+
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    n = 40
+    truth = np.c_[np.linspace(-20.0, 20.0, n), np.full(n, 1.75)]
+    heading = np.zeros(n)
+    dims = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
+    boxes = cuboid_boxes(geo, truth, heading, dims)
+    cut = np.zeros(n, bool)
+    cut[5:15] = cut[25:] = True
+    boxes[cut, 3] -= 0.35 * (boxes[cut, 3] - boxes[cut, 1])
+    start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+    fits = footprint_candidates(geo, boxes, heading, dims, start)
+    assert np.all(fits.best[cut] != 0) and np.all(fits.best[~cut] == 0)
+    frames = np.arange(n)
+    xy, _ = _resolve_edges(fits, np.zeros(n, bool), boxes, frames)
+    err = np.linalg.norm(xy - truth, axis=1)
+    four = np.linalg.norm(fits.xy[:, 0] - truth, axis=1)
+    top = np.linalg.norm(fits.xy[:, 1] - truth, axis=1)
+    assert np.all(err[cut] < four[cut]) and np.all(err[cut] < top[cut])
+    np.testing.assert_allclose(xy[~cut], fits.xy[~cut, 0])
+    # Without the track's boxes nothing tells which edge is off: all four count.
+    alone, _ = _resolve_edges(fits, np.zeros(n, bool))
+    np.testing.assert_allclose(alone, fits.xy[:, 0])
