@@ -1469,27 +1469,32 @@ def _resolve_edges(
     doubtful = fits.best != 0
     choice[doubtful & reaches_below] = FIT_DROPS.index(3)
     if boxes is not None and frames is not None:
-        whole = ~doubtful
-        open_ = np.flatnonzero(doubtful & ~reaches_below)
-        if len(open_) and whole.sum() >= _EDGE_REFERENCE_BOXES:
-            wf, wb = frames[whole].astype(np.float64), boxes[whole]
-            for i in open_:
-                near = np.argsort(np.abs(wf - frames[i]), kind="stable")[:_EDGE_REFERENCE_BOXES]
-                f = wf[near]
-                off = []
-                for col in (1, 3):
-                    if np.ptp(f) > 0:
-                        slope, icpt = np.polyfit(f, wb[near, col], 1)
-                        pred = slope * frames[i] + icpt
-                    else:
-                        pred = float(np.mean(wb[near, col]))
-                    off.append(abs(boxes[i, col] - pred))
-                top, bottom = off
-                if top > _EDGE_OFF_PX and top > 2 * bottom:
-                    choice[i] = FIT_DROPS.index(1)
-                elif bottom > _EDGE_OFF_PX and bottom > 2 * top:
-                    choice[i] = FIT_DROPS.index(3)
+        pred = _edges_from_whole_boxes(boxes, frames, ~doubtful)
+        top, bottom = np.abs(boxes[:, 1] - pred[:, 1]), np.abs(boxes[:, 3] - pred[:, 3])
+        open_ = doubtful & ~reaches_below & np.isfinite(pred[:, 1])
+        choice[open_ & (top > _EDGE_OFF_PX) & (top > 2 * bottom)] = FIT_DROPS.index(1)
+        choice[open_ & (bottom > _EDGE_OFF_PX) & (bottom > 2 * top)] = FIT_DROPS.index(3)
     return fits.xy[rows, choice], fits.dims[rows, choice]
+
+
+def _edges_from_whole_boxes(boxes: np.ndarray, frames: np.ndarray, whole: np.ndarray) -> np.ndarray:
+    """Where a track's whole boxes put each box's four edges at its frame (N, 4).
+
+    A straight line through each edge of the ``_EDGE_REFERENCE_BOXES``
+    whole boxes nearest in time; NaN when the track has fewer whole boxes.
+    """
+    out = np.full(boxes.shape, np.nan)
+    if whole.sum() < _EDGE_REFERENCE_BOXES:
+        return out
+    wf, wb = frames[whole].astype(np.float64), boxes[whole]
+    for i, f in enumerate(frames):
+        near = np.argsort(np.abs(wf - f), kind="stable")[:_EDGE_REFERENCE_BOXES]
+        if np.ptp(wf[near]) > 0:
+            slope, icpt = np.polyfit(wf[near], wb[near], 1)
+            out[i] = slope * f + icpt
+        else:
+            out[i] = wb[near].mean(axis=0)
+    return out
 
 
 def _settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:
