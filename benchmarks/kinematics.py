@@ -47,6 +47,10 @@ def main() -> None:
         "--detector-scale", default=None,
         help="detector.scale of every build (default: the recipe default, 1); e.g. auto",
     )
+    ap.add_argument(
+        "--seed", type=int, default=None,
+        help="Traffic seed of every flight, in place of each case's own (to see how much a flight's draw matters).",
+    )
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="dtdata-kin-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -57,6 +61,7 @@ def main() -> None:
         value = args.detector_scale if args.detector_scale == "auto" else float(args.detector_scale)
         scale = {"detector": {"scale": value}}
     for altitude, view, density, seed in CASES:
+        seed = seed if args.seed is None else args.seed
         fid = f"{altitude}m-{view}-{density}"
         if args.only and args.only not in fid:
             continue
