@@ -1046,7 +1046,7 @@ class _ScaledDetector:
         if len(dets) == 0:
             return dets
         sx, sy = self._sx, self._sy
-        # Box edges scale as they are; pixel centres keep the half-pixel offset.
+        # Pixel centres sit at integers in both pictures: x_full = (x_small + 0.5) / s - 0.5.
         boxes = (dets.boxes + 0.5) / (sx, sy, sx, sy) - 0.5
         oriented = None
         if dets.oriented is not None:
@@ -1469,31 +1469,36 @@ def _resolve_edges(
     doubtful = fits.best != 0
     choice[doubtful & reaches_below] = FIT_DROPS.index(3)
     if boxes is not None and frames is not None:
-        pred = _edges_from_whole_boxes(boxes, frames, ~doubtful)
-        top, bottom = np.abs(boxes[:, 1] - pred[:, 1]), np.abs(boxes[:, 3] - pred[:, 3])
-        open_ = doubtful & ~reaches_below & np.isfinite(pred[:, 1])
-        choice[open_ & (top > _EDGE_OFF_PX) & (top > 2 * bottom)] = FIT_DROPS.index(1)
-        choice[open_ & (bottom > _EDGE_OFF_PX) & (bottom > 2 * top)] = FIT_DROPS.index(3)
+        ask = np.flatnonzero(doubtful & ~reaches_below)
+        pred = _edges_from_whole_boxes(boxes, frames, ~doubtful, ask)
+        top, bottom = np.abs(boxes[ask, 1] - pred[:, 1]), np.abs(boxes[ask, 3] - pred[:, 3])
+        known = np.isfinite(pred[:, 1])
+        choice[ask[known & (top > _EDGE_OFF_PX) & (top > 2 * bottom)]] = FIT_DROPS.index(1)
+        choice[ask[known & (bottom > _EDGE_OFF_PX) & (bottom > 2 * top)]] = FIT_DROPS.index(3)
     return fits.xy[rows, choice], fits.dims[rows, choice]
 
 
-def _edges_from_whole_boxes(boxes: np.ndarray, frames: np.ndarray, whole: np.ndarray) -> np.ndarray:
-    """Where a track's whole boxes put each box's four edges at its frame (N, 4).
+def _edges_from_whole_boxes(boxes: np.ndarray, frames: np.ndarray, whole: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Where a track's whole boxes put the four edges of boxes ``rows`` at their frames (len(rows), 4).
 
     A straight line through each edge of the ``_EDGE_REFERENCE_BOXES``
     whole boxes nearest in time; NaN when the track has fewer whole boxes.
     """
-    out = np.full(boxes.shape, np.nan)
-    if whole.sum() < _EDGE_REFERENCE_BOXES:
+    k = _EDGE_REFERENCE_BOXES
+    out = np.full((len(rows), 4), np.nan)
+    if whole.sum() < k:
         return out
-    wf, wb = frames[whole].astype(np.float64), boxes[whole]
-    for i, f in enumerate(frames):
-        near = np.argsort(np.abs(wf - f), kind="stable")[:_EDGE_REFERENCE_BOXES]
+    wf, wb = frames[whole].astype(np.float64), boxes[whole]  # frames increase along a track
+    for n, f in enumerate(frames[rows]):
+        # The k nearest in time lie among the k on either side of the frame.
+        at = int(np.searchsorted(wf, f))
+        lo = max(0, at - k)
+        near = lo + np.argsort(np.abs(wf[lo : at + k] - f), kind="stable")[:k]
         if np.ptp(wf[near]) > 0:
             slope, icpt = np.polyfit(wf[near], wb[near], 1)
-            out[i] = slope * f + icpt
+            out[n] = slope * f + icpt
         else:
-            out[i] = wb[near].mean(axis=0)
+            out[n] = wb[near].mean(axis=0)
     return out
 
 

@@ -137,13 +137,13 @@ class _Held:
     """A vehicle remembered from an earlier frame."""
 
     box: np.ndarray  # x1, y1, x2, y2 (int): the blob's pixels are [x1, x2) x [y1, y2)
+    edges: np.ndarray  # the box as detected (float, pixel centres at integers)
     template: np.ndarray  # grey patch when last seen as foreground
     oriented: np.ndarray
     label: str
     score: float
     still: bool = False  # nearly the same box as in the frame before
     held_frames: int = 0
-    edges: np.ndarray | None = None  # the box as detected (pixel centres at integers)
 
 
 class MotionDetector:
@@ -562,6 +562,8 @@ class MotionDetector:
             if valid is not None:
                 edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
             self._edge = edge
+        # boxes: each blob's whole-pixel box [x1, x2) x [y1, y2) (patches, matching held
+        # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
         boxes, obbs, scores, labels, edges = [], [], [], [], []
         for pts in self._blobs(mask, diff):
             x1, y1 = pts.min(axis=0)
@@ -589,14 +591,13 @@ class MotionDetector:
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
         held = self._hold(grey, fresh, index)
         for h in held:
-            boxes.append(h.box.astype(np.float64))
-            edges.append(h.box - 0.5 if h.edges is None else h.edges)
+            edges.append(h.edges)
             obbs.append(h.oriented)
             scores.append(h.score)
             labels.append(h.label)
         self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
         self._update_background(frame_ref, mask, valid)
-        if not boxes:
+        if not edges:
             return Detections.empty(index, space="reference")
         return Detections(
             frame=index,
@@ -644,7 +645,7 @@ class MotionDetector:
             # Only a vehicle that has come to rest, whole in the picture, is held later.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
             still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
-            mem.append(_Held(b, grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still, edges=edges[k]))
+            mem.append(_Held(b, edges[k], grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still))
         self._held = mem
 
 
