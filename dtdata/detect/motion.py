@@ -583,7 +583,7 @@ class MotionDetector:
                 # Seen obliquely, the footprint fit reads each edge on its own.
                 edges.append(_half_contrast_edges(pts, diff))
             else:
-                # From above only the box's centre is used, which a blur margin does not move.
+                # From above the sides lie evenly around the footprint: a blur margin hardly moves its centre.
                 edges.append(np.array([x1 - 0.5, y1 - 0.5, x2 - 0.5, y2 - 0.5], np.float64))
             obbs.append(obb)
             scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
