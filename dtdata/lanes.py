@@ -19,9 +19,14 @@ crossed into the new lane for good.
 Inferred lanes assume a straight road section: the road axis is the main
 direction of travel, and each direction's lanes are a regular lattice of
 lateral positions fitted to its vehicles (lanes of one carriageway share a
-width). An outer lane that no vehicle used cannot be seen and is left out,
-which shifts the numbering; declare lanes (centre lines or markings) when
-numbers must be stable across recordings, and for curved roads.
+width). A lane that no vehicle used is found from the picture when the
+build gives one (the reference frame): beyond the outermost used lane of a
+carriageway, a dashed line one half lane width out marks another lane, and
+a solid line or none ends the carriageway (:func:`complete_from_markings`).
+Without a picture, or on a road whose lane lines are not dashed, an unused
+lane at the edge of a carriageway is left out, which shifts the numbering;
+declare lanes (centre lines or markings) when numbers must be stable across
+recordings, and for curved roads.
 
 Example:
     >>> import numpy as np
@@ -33,19 +38,33 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from dtdata.errors import RecipeError
 
-__all__ = ["Lane", "LaneMap", "infer_lanes", "lanes_from_markings", "lane_sequence"]
+__all__ = ["Lane", "LaneMap", "complete_from_markings", "infer_lanes", "lanes_from_markings", "lane_sequence"]
+
+#: Grey level of the reference picture at ground points (N, 2) in metres: (N,) values, NaN outside it.
+PictureSampler = Callable[[np.ndarray], np.ndarray]
 
 # A lane must hold at least this share of its direction's steady rows (and 5 rows) to count.
 _MIN_LANE_SHARE = 0.01
 # Rows moving sideways slower than this (m/s) count as holding their lane.
 _STEADY_LATERAL_SPEED = 0.2
+# Lane lines in the picture: sampled every _MARK_STEP_M along the road, the
+# brightest grey within _MARK_REACH_M of where a line should be; a line is
+# solid when at least _SOLID_SHARE of the samples are marked, dashed from
+# _DASHED_SHARE; markings must stand _MIN_MARK_CONTRAST grey levels above
+# the road; at most _MAX_ADDED_LANES unused lanes are added on each side.
+_MARK_STEP_M = 0.25
+_MARK_REACH_M = 0.3
+_SOLID_SHARE = 0.6
+_DASHED_SHARE = 0.12
+_MIN_MARK_CONTRAST = 40.0
+_MAX_ADDED_LANES = 3
 
 
 @dataclass(frozen=True)
@@ -251,12 +270,15 @@ def _resample(line: np.ndarray, n: int, where: str) -> np.ndarray:
     return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], 1)
 
 
-def infer_lanes(xy: np.ndarray, vxy: np.ndarray) -> LaneMap:
+def infer_lanes(xy: np.ndarray, vxy: np.ndarray, picture: PictureSampler | None = None) -> LaneMap:
     """Lanes of a straight road section from the trajectories on it.
 
     Args:
         xy: (N, 2) ground positions of all rows (m).
         vxy: (N, 2) their velocities (m/s).
+        picture: Grey levels of the reference picture at ground points; with
+            it, unused lanes at the edges of a carriageway are found from
+            their lane lines (:func:`complete_from_markings`).
 
     Returns:
         A map of straight lanes, numbered in order of increasing lateral
@@ -285,7 +307,7 @@ def infer_lanes(xy: np.ndarray, vxy: np.ndarray) -> LaneMap:
     d = xy @ normal
     sign = np.sign(vxy @ axis)
     smin, smax = float(s.min()) - 5.0, float(s.max()) + 5.0
-    found: list[tuple[float, float, int]] = []  # (lateral centre, width, direction)
+    carriageways: list[tuple[np.ndarray, float, int]] = []  # (lateral centres, width, direction)
     warnings: list[str] = []
     for direction in (+1, -1):
         sel = moving & (sign == direction)
@@ -294,9 +316,14 @@ def infer_lanes(xy: np.ndarray, vxy: np.ndarray) -> LaneMap:
         # Rows of vehicles holding their lane; lane changes blur the clusters.
         steady = sel & (np.abs(vxy @ normal) < _STEADY_LATERAL_SPEED)
         centres, width = _lane_lattice(d[steady] if steady.sum() >= 10 else d[sel], d[sel])
-        for c in centres:
-            found.append((float(c), width, direction))
-    found.sort()
+        if len(centres):
+            carriageways.append((centres, width, direction))
+    if picture is not None and carriageways:
+        carriageways, notes = complete_from_markings(
+            carriageways, axis, normal, (float(s.min()), float(s.max())), picture
+        )
+        warnings.extend(notes)
+    found = sorted((float(c), w, direction) for centres, w, direction in carriageways for c in centres)
     lanes = []
     for i, (c, width, direction) in enumerate(found, start=1):
         p0 = axis * smin + normal * c
@@ -306,6 +333,95 @@ def infer_lanes(xy: np.ndarray, vxy: np.ndarray) -> LaneMap:
     if not lanes:
         warnings.append("no lanes could be inferred from the trajectories")
     return LaneMap(lanes, "inferred", warnings)
+
+
+def complete_from_markings(
+    carriageways: list[tuple[np.ndarray, float, int]],
+    axis: np.ndarray,
+    normal: np.ndarray,
+    span: tuple[float, float],
+    picture: PictureSampler,
+) -> tuple[list[tuple[np.ndarray, float, int]], list[str]]:
+    """Add the lanes no vehicle used at the edges of each carriageway, from the lane lines.
+
+    Lane centres are lateral offsets along ``normal`` (ground metres from the
+    origin); ``span`` is the stretch along ``axis`` that the trajectories
+    cover. Along each line where a lane boundary should be, the picture is
+    sampled every ``_MARK_STEP_M`` and the brightest grey within
+    ``_MARK_REACH_M`` across is kept; a sample is marked when it is brighter
+    than halfway between the road (the grey at the used lanes' centres) and
+    the lines of the used lanes (the 95th percentile along their
+    boundaries). Beyond the outermost used lane on either side of a
+    carriageway, a dashed boundary (marked on ``_DASHED_SHARE`` to
+    ``_SOLID_SHARE`` of the samples) means another lane, which is added when
+    its own centre is unmarked road in the picture and no other lane is
+    within 0.75 lane widths; a solid line, no line, or the picture's edge
+    ends the carriageway. Nothing is added when the used lanes' lines stand
+    less than ``_MIN_MARK_CONTRAST`` above the road (no lane lines to read).
+
+    Returns:
+        The carriageways with their added lanes, and one note per added
+        lane (lateral offset and direction) for the lane map's messages.
+    """
+    s = np.arange(span[0], span[1] + 1e-9, _MARK_STEP_M)
+    across = np.arange(-_MARK_REACH_M, _MARK_REACH_M + 1e-9, 0.05)
+    if len(s) < 4:
+        return carriageways, []
+
+    def grey(offsets: np.ndarray) -> np.ndarray:
+        pts = axis[None, None, :] * s[None, :, None] + normal[None, None, :] * offsets[:, None, None]
+        return np.asarray(picture(pts.reshape(-1, 2)), np.float64).reshape(len(offsets), len(s))
+
+    def line(d: float) -> np.ndarray:
+        """Brightest grey across the line at lateral offset ``d``, per sample along it (NaN off the picture)."""
+        g = grey(d + across)
+        out = np.full(len(s), np.nan)
+        seen = np.isfinite(g).all(axis=0)
+        out[seen] = g[:, seen].max(axis=0)
+        return out
+
+    centres_all = np.concatenate([c for c, _, _ in carriageways])
+    at_centres = grey(centres_all)
+    bounds = np.concatenate([np.r_[c - w / 2, c + w / 2] for c, w, _ in carriageways])
+    lines = np.concatenate([line(float(b)) for b in np.unique(np.round(bounds, 3))])
+    if not np.isfinite(at_centres).any() or not np.isfinite(lines).any():
+        return carriageways, []
+    road = float(np.nanmedian(at_centres))
+    bright = float(np.nanpercentile(lines, 95))
+    if bright - road < _MIN_MARK_CONTRAST:
+        return carriageways, []
+    level = road + 0.5 * (bright - road)
+
+    def marked_share(values: np.ndarray) -> float:
+        seen = np.isfinite(values)
+        return float(np.mean(values[seen] > level)) if seen.mean() >= 0.5 else np.nan
+
+    out: list[tuple[np.ndarray, float, int]] = []
+    notes: list[str] = []
+    taken = list(centres_all)
+    for centres, w, direction in carriageways:
+        lo, hi = float(centres.min()), float(centres.max())
+        added: list[float] = []
+        for side in (-1.0, 1.0):
+            edge = lo if side < 0 else hi
+            for _ in range(_MAX_ADDED_LANES):
+                share = marked_share(line(edge + side * w / 2))
+                if not (_DASHED_SHARE <= share < _SOLID_SHARE):
+                    break  # a solid line, no line, or off the picture: the carriageway ends
+                cand = edge + side * w
+                centre = marked_share(grey(np.array([cand]))[0])
+                if not centre < _DASHED_SHARE or min(abs(cand - t) for t in taken) < 0.75 * w:
+                    break
+                added.append(cand)
+                taken.append(cand)
+                edge = cand
+        for c in sorted(added):
+            notes.append(
+                f"lane at lateral offset {c:.2f} m (direction {'+' if direction > 0 else '-'}) added from the "
+                "lane lines in the picture: no vehicle used it"
+            )
+        out.append((np.sort(np.r_[centres, added]), w, direction))
+    return out, notes
 
 
 def _lane_lattice(d: np.ndarray, d_all: np.ndarray) -> tuple[np.ndarray, float]:
@@ -380,7 +496,9 @@ def lane_sequence(
     return out, changes
 
 
-def lane_map_for(spec, to_ground, xy: np.ndarray, vxy: np.ndarray, where: str = "lanes") -> LaneMap:  # noqa: ANN001
+def lane_map_for(  # noqa: ANN001
+    spec, to_ground, xy: np.ndarray, vxy: np.ndarray, where: str = "lanes", picture: PictureSampler | None = None
+) -> LaneMap:
     """The lanes of a recording: declared ones mapped to the ground, else inferred.
 
     Args:
@@ -388,9 +506,11 @@ def lane_map_for(spec, to_ground, xy: np.ndarray, vxy: np.ndarray, where: str = 
         to_ground: Maps (N, 2) reference pixels to ground metres.
         xy, vxy: Ground positions and velocities of all rows, for inference.
         where: Field path for error messages.
+        picture: Grey levels of the reference picture at ground points, for
+            inference (see :func:`infer_lanes`).
     """
     if spec is None:
-        return infer_lanes(xy, vxy)
+        return infer_lanes(xy, vxy, picture)
 
     def ground(points) -> np.ndarray:  # noqa: ANN001
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)

@@ -51,9 +51,9 @@ from dtdata.detect.split import Silhouettes, reference_projection
 from dtdata.errors import InputError, OutputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import (
+    FIT_DROPS,
     VEHICLE_DIMS_M,
     CameraGeometry,
-    FIT_DROPS,
     FootprintFits,
     camera_from_calibration,
     footprint_candidates,
@@ -66,7 +66,7 @@ from dtdata.interactions import (
     overlapping_tracks,
 )
 from dtdata.kinematics import smooth_track
-from dtdata.lanes import LaneMap, lane_map_for
+from dtdata.lanes import LaneMap, PictureSampler, lane_map_for
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
 from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
@@ -383,7 +383,10 @@ def _build_flight(
         meta["meanPositionStd"] = meta["trackId"].map(tracks.groupby("trackId")["positionStd"].mean())
     timer.add("tables", t0)
     t0 = time.perf_counter()
-    tracks, meta, lane_map = _interactions(flight, cal, inputs, tracks, meta, info.fps)
+    # Imported tracks without a video have no picture to draw on or read lane lines from.
+    ref_image = None if flight.video is None and flight.synthetic is None else reference_image(flight, video)
+    picture = None if ref_image is None else _picture_sampler(ref_image, cal)
+    tracks, meta, lane_map = _interactions(flight, cal, inputs, tracks, meta, info.fps, picture)
     timer.add("lanes+neighbours", t0)
     t0 = time.perf_counter()
     rec = _recording_meta(recipe, flight, info, cal, meta, tracks, transforms, first)
@@ -393,7 +396,7 @@ def _build_flight(
             pq.write_table(schema.to_arrow(name, df), staging / f"{name}.parquet")
         frames = pd.DataFrame(transforms_table(transforms, info.fps, first))
         pq.write_table(schema.to_arrow("frames", frames), staging / "frames.parquet")
-        _write_calibration(flight, video, cal, cal_report, staging)
+        _write_calibration(cal, cal_report, staging, ref_image, flight.roi)
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")
@@ -631,15 +634,29 @@ def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
 
 
 def _write_calibration(
-    flight: Flight, video: Path, cal: Calibration, report: dict[str, Any], folder: Path
+    cal: Calibration, report: dict[str, Any], folder: Path, ref_image: np.ndarray | None, roi: Any
 ) -> None:
-    """calibration.json and calibration.png (reference frame, GCPs, residual arrows)."""
+    """calibration.json and, with a reference picture, calibration.png (GCPs, residual arrows)."""
     write_json_atomic(folder / "calibration.json", report)
-    if flight.video is None and flight.synthetic is None:
-        return  # imported tracks without a video: no picture to draw on
-    ref = next(iter_frames(video, flight.reference_frame, flight.reference_frame + 1), None)
-    if ref is not None:
-        write_report_png(folder / "calibration.png", ref[1], report, cal, flight.roi)
+    if ref_image is not None:
+        write_report_png(folder / "calibration.png", ref_image, report, cal, roi)
+
+
+def _picture_sampler(image: np.ndarray, cal: Calibration) -> PictureSampler:
+    """Grey levels of the reference picture at ground points (bilinear; NaN outside the picture)."""
+    from scipy.ndimage import map_coordinates
+
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY).astype(np.float32) if image.ndim == 3 else image.astype(np.float32)
+    h, w = grey.shape
+
+    def sample(points_m: np.ndarray) -> np.ndarray:
+        px = cal.to_image(points_m)
+        out = np.full(len(px), np.nan)
+        inside = np.isfinite(px).all(axis=1) & (px[:, 0] >= 0) & (px[:, 0] <= w - 1) & (px[:, 1] >= 0) & (px[:, 1] <= h - 1)
+        out[inside] = map_coordinates(grey, [px[inside, 1], px[inside, 0]], order=1)
+        return out
+
+    return sample
 
 
 def _add_geo(tracks: pd.DataFrame, flight: Flight) -> pd.DataFrame:
@@ -1586,12 +1603,18 @@ def _track_suspicions(
 
 
 def _interactions(
-    flight: Flight, cal: Calibration, inputs: list[TrackInput], tracks: pd.DataFrame, meta: pd.DataFrame, fps: float
+    flight: Flight,
+    cal: Calibration,
+    inputs: list[TrackInput],
+    tracks: pd.DataFrame,
+    meta: pd.DataFrame,
+    fps: float,
+    picture: PictureSampler | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, LaneMap]:
     """Lanes, neighbours, headways and overlaps; their per-track summaries in tracksMeta."""
     xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)
     vxy = tracks[["xVelocity", "yVelocity"]].to_numpy(np.float64)
-    lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes")
+    lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes", picture)
     for w in lane_map.warnings:
         log.warning("%s: %s", flight.id, w)
     lengths = {t.track_id: t.length for t in inputs}

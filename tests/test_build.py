@@ -64,6 +64,27 @@ def test_lanes_and_preceding_vehicles_match_the_truth(built: Path) -> None:
     assert manifest["lanes"]["source"] == "inferred" and len(manifest["lanes"]["lanes"]) == 6
 
 
+def test_an_unused_lane_is_read_from_the_lane_lines_of_the_reference_frame(built: Path) -> None:
+    from dtdata.calibrate import Calibration
+    from dtdata.lanes import infer_lanes
+    from dtdata.pipeline import _picture_sampler
+    from dtdata.video import iter_frames
+
+    manifest = json.loads((built / "f1" / "manifest.json").read_text())
+    H = np.array(json.loads((built / "f1" / "calibration.json").read_text())["homography"])
+    cal = Calibration(H, np.zeros((4, 2)), np.zeros((4, 2)), np.zeros(4))
+    picture = _picture_sampler(next(iter_frames(manifest["inputs"]["video"]["path"], 0, 1))[1], cal)
+    tracks = dtdata.load(built / "f1").tracks
+    # As if nobody had driven in lane 4, the inner lane of the -x carriageway.
+    rest = tracks[tracks["laneId"] != 4]
+    xy, vxy = rest[["xCenter", "yCenter"]].to_numpy(), rest[["xVelocity", "yVelocity"]].to_numpy()
+    assert len(infer_lanes(xy, vxy).lanes) == 5
+    lanes = infer_lanes(xy, vxy, picture)
+    built_centres = [np.mean(np.array(ln["centerline"])[:, 1]) for ln in manifest["lanes"]["lanes"]]
+    assert [np.mean(ln.centerline[:, 1]) for ln in lanes.lanes] == pytest.approx(built_centres, abs=0.15)
+    assert len(lanes.warnings) == 1 and "no vehicle used it" in lanes.warnings[0]
+
+
 def test_output_validates_and_loads(built: Path) -> None:
     res = CliRunner().invoke(main, ["validate", str(built)])
     assert res.exit_code == 0, res.output

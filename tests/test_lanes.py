@@ -60,6 +60,66 @@ def test_inferred_lanes_keep_an_empty_middle_lane_and_number_by_y() -> None:
     assert lanes.direction_x(1) > 0.99 and lanes.direction_x(6) < -0.99
 
 
+def _painted_road(
+    solid: tuple[float, ...], dashed: tuple[float, ...], road: float = 90.0, paint: float = 220.0, edge: float = 14.0
+):
+    """A picture sampler of a road along x: solid and dashed (6 m on, 12 m off) lines 0.15 m wide at these y.
+
+    The picture ends at ``|y| = edge``.
+    """
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        x, y = points[:, 0], points[:, 1]
+        out = np.full(len(points), road)
+        for y0 in solid:
+            out[np.abs(y - y0) <= 0.075] = paint
+        for y0 in dashed:
+            out[(np.abs(y - y0) <= 0.075) & ((x % 18.0) < 6.0)] = paint
+        out[np.abs(y) > edge] = np.nan
+        return out
+
+    return sample
+
+
+# The two-way road of the synthetic flights: 3 lanes of 3.5 m each way, a 3 m median.
+_EDGES, _DIVIDERS = (-12.0, -1.5, 1.5, 12.0), (-8.5, -5.0, 5.0, 8.5)
+
+
+def test_an_unused_inner_lane_is_found_from_the_dashed_line_beside_it() -> None:
+    rng = np.random.default_rng(1)
+    # -x traffic used only 6.75 and 10.25: its inner lane at 3.25 is empty.
+    xy, v = _road_rows(rng, {-10.25: 1, -6.75: 1, -3.25: 1, 6.75: -1, 10.25: -1})
+    plain = infer_lanes(xy, v)
+    assert [float(ln.centerline[:, 1].mean()) for ln in plain.lanes][3:] == pytest.approx([6.75, 10.25], abs=0.1)
+    lanes = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS))
+    centres = [float(ln.centerline[:, 1].mean()) for ln in lanes.lanes]
+    assert centres == pytest.approx([-10.25, -6.75, -3.25, 3.25, 6.75, 10.25], abs=0.1)
+    assert [ln.id for ln in lanes.lanes] == [1, 2, 3, 4, 5, 6]
+    assert lanes.direction_x(4) < -0.99  # the added lane runs with its carriageway
+    assert len(lanes.warnings) == 1 and "lateral offset 3.2" in lanes.warnings[0] and "no vehicle" in lanes.warnings[0]
+    # An unused outer lane is found the same way (numbering is unchanged by it).
+    xy, v = _road_rows(rng, {-6.75: 1, -3.25: 1, 3.25: -1, 6.75: -1, 10.25: -1})
+    lanes = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS))
+    assert len(lanes.lanes) == 6 and float(lanes.lanes[0].centerline[:, 1].mean()) == pytest.approx(-10.25, abs=0.1)
+
+
+def test_lanes_are_not_added_past_a_solid_line_or_without_lane_lines() -> None:
+    rng = np.random.default_rng(2)
+    xy, v = _road_rows(rng, {-10.25: 1, -6.75: 1, -3.25: 1, 6.75: -1, 10.25: -1})
+    # The line beside the empty lane is solid (e.g. a lane closed off): it ends the carriageway.
+    solid = infer_lanes(xy, v, _painted_road((*_EDGES, 5.0), (-8.5, -5.0, 8.5)))
+    # A road without lane lines, and a picture without contrast, add nothing.
+    bare = infer_lanes(xy, v, _painted_road((), ()))
+    faint = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS, paint=110.0))
+    for lanes in (solid, bare, faint):
+        assert len(lanes.lanes) == 5 and not lanes.warnings
+    # The picture's edge ends the search too: past dashed outer lines, no lane is guessed beyond it.
+    xy, v = _road_rows(rng, {-10.25: 1, -6.75: 1, -3.25: 1, 3.25: -1, 6.75: -1, 10.25: -1})
+    cut = infer_lanes(xy, v, _painted_road((-1.5, 1.5), (*_DIVIDERS, -12.0, 12.0), edge=12.5))
+    wide = infer_lanes(xy, v, _painted_road((-1.5, 1.5), (*_DIVIDERS, -12.0, 12.0), edge=16.0))
+    assert len(cut.lanes) == 6 and len(wide.lanes) == 8
+
+
 def test_inference_without_moving_vehicles_gives_no_lanes() -> None:
     lanes = infer_lanes(np.zeros((5, 2)), np.zeros((5, 2)))
     assert lanes.lanes == [] and lanes.warnings
