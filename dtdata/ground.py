@@ -48,6 +48,7 @@ __all__ = [
     "FootprintFits",
     "footprint_candidates",
     "footprint_centres",
+    "fit_class",
 ]
 
 #: Typical (length, width, height) in metres by class: the priors of the footprint fit.
@@ -65,6 +66,10 @@ _PRIOR_SD = (0.2, 0.15, 0.2)
 _EDGE_SD_PX = 1.0
 # Misfit added to a fit that leaves a box edge out: one edge off by 2 px.
 _DROP_PENALTY = 4.0
+# Classes whose priors are tried against a track's class by size (its neighbours in size),
+# and the most one box's misfit counts towards a class (one edge off by 5 px).
+_RIVAL_CLASSES = {"car": ("van",), "van": ("car", "truck"), "truck": ("van",)}
+_CLASS_COST_CAP = 25.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -331,6 +336,39 @@ def footprint_candidates(
         xy[:, k], dims[:, k] = theta[:, :2], theta[:, 2:]
         cost[:, k] = c if drop is None else c + _DROP_PENALTY
     return FootprintFits(xy, dims, cost)
+
+
+def fit_class(
+    cam: CameraGeometry,
+    boxes: np.ndarray,
+    heading_deg: np.ndarray,
+    start_xy: np.ndarray,
+    by_size: str,
+) -> tuple[str, FootprintFits]:
+    """The class whose typical size best explains all boxes of one track, and its footprint fits.
+
+    Size alone does not tell a long car from a short van, or a van from a
+    short truck: their lengths overlap, and a van's extra 0.7 m of height
+    moves an oblique box's footprint by about as much when the fit assumes
+    a car's. Height shows in how the boxes change as the vehicle crosses the
+    view, which one box cannot tell but the whole track can. The priors of
+    ``by_size`` and of its neighbours in size are each fitted to every box
+    (:func:`footprint_candidates`); the class of least total misfit wins,
+    each box counting for at most ``_CLASS_COST_CAP`` so that a few boxes
+    with a neighbour joined do not decide.
+
+    Args:
+        cam, boxes, heading_deg, start_xy: As for :func:`footprint_candidates`.
+        by_size: The class from the measured size (:func:`dtdata.tables.classify_size`).
+    """
+    best_cls, best_fits, best_cost = by_size, None, np.inf
+    for cls in (by_size, *_RIVAL_CLASSES.get(by_size, ())):
+        prior = np.tile(VEHICLE_DIMS_M[cls], (len(boxes), 1))
+        fits = footprint_candidates(cam, boxes, heading_deg, prior, start_xy)
+        cost = float(np.minimum(fits.cost.min(axis=1), _CLASS_COST_CAP).sum())
+        if best_fits is None or cost < best_cost:
+            best_cls, best_fits, best_cost = cls, fits, cost
+    return best_cls, best_fits
 
 
 def _fit(

@@ -51,11 +51,12 @@ from dtdata.detect.split import Silhouettes, reference_projection
 from dtdata.errors import InputError, OutputError, RecipeError, SchemaError
 from dtdata.executor import default_jobs, file_sha256, flight_key, recorded_key, run_tasks
 from dtdata.ground import (
+    FIT_DROPS,
     VEHICLE_DIMS_M,
     CameraGeometry,
-    FIT_DROPS,
     FootprintFits,
     camera_from_calibration,
+    fit_class,
     footprint_candidates,
     footprint_centres,
 )
@@ -1326,9 +1327,10 @@ def _kinematics(
         anchor_ref = cal.to_image(np.stack([kin.x, kin.y], 1))
         along, across = _box_sizes(boxes_ref, cal, kin.heading[pos])
         if fitted is not None:
-            length, width = fitted
+            length, width, fitted_class = fitted
         else:
             length, width = float(max(np.median(along), np.median(across))), float(min(np.median(along), np.median(across)))
+            fitted_class = None
         degraded = degraded_frames[kin.frames]
         switch, unstable = _track_suspicions(
             ground, np.stack([kin.x[pos], kin.y[pos]], 1), along, across, classify_size(length, width)
@@ -1336,7 +1338,7 @@ def _kinematics(
         out.append(
             TrackInput(
                 next_id, kin, boxes, anchor_ref, length, width, at_border, degraded,
-                id_switch=switch, class_unstable=unstable,
+                id_switch=switch, class_unstable=unstable, vehicle_class=fitted_class,
             )
         )
         next_id += 1
@@ -1358,14 +1360,15 @@ def _ground_points(
     nadir: np.ndarray,
     fps: float,
     reaches_below: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, str | None] | None, np.ndarray | None]:
     """Ground positions of one track's boxes by the flight's anchor rule.
 
     ``reaches_below`` marks the boxes whose bottom edge reaches into a
     nearer vehicle's box (see :func:`_resolve_edges`). Returns the ground
     points (N, 2), the boxes to measure the size from (footprints of the
     cuboid parallax for a top-down ``center``), and for ``footprint`` the
-    fitted (length, width) and each position's noise (None otherwise).
+    fitted (length, width, class: None to class by that size) and each
+    position's noise (None otherwise).
     """
     anchor = _resolved_anchor(flight)
     if anchor == "footprint" and camera is not None:
@@ -1381,11 +1384,18 @@ def _ground_points(
         # First measure the size with a loose prior, then fit with the class's.
         xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        prior = np.tile(VEHICLE_DIMS_M[classify_size(length, width)], (len(frames), 1))
-        fits = footprint_candidates(camera, boxes_u, heading, prior, xy)
+        cls: str | None = classify_size(length, width)
+        if flight.view == "oblique":
+            cls, fits = fit_class(camera, boxes_u, heading, xy, cls)
+        else:
+            # Seen from above, height hardly shows in a box, and the blob's margin
+            # (top-down boxes keep it) makes a car fit a van's priors better:
+            # the class stays the one of the fitted size.
+            fits = footprint_candidates(camera, boxes_u, heading, np.tile(VEHICLE_DIMS_M[cls], (len(frames), 1)), xy)
+            cls = None
         xy, dims = _resolve_edges(fits, reaches_below, boxes_ref, frames)
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        return xy, boxes_ref, (length, width), _size_noise(dims, sm.position_noise_m)
+        return xy, boxes_ref, (length, width, cls), _size_noise(dims, sm.position_noise_m)
     plain = "center" if anchor == "footprint" else anchor
     anchors = box_anchor(boxes_ref, plain, flight.view)
     if flight.view == "top-down" and plain == "center":

@@ -46,6 +46,8 @@ class TrackInput:
         degraded: (N,) True where the frame's registration was not trusted.
         id_switch: The track shows signs of an identity switch.
         class_unstable: The class estimate changes along the track.
+        vehicle_class: The class from the footprint fit; None to class by
+            ``length`` and ``width`` (:func:`classify_size`).
     """
 
     track_id: int
@@ -58,6 +60,7 @@ class TrackInput:
     degraded: np.ndarray
     id_switch: bool = False
     class_unstable: bool = False
+    vehicle_class: str | None = None
 
 
 def classify_size(length: float, width: float) -> str:
@@ -174,7 +177,7 @@ def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                 "initialFrame": int(k.frames[0]),
                 "finalFrame": int(k.frames[-1]),
                 "numFrames": len(k.frames),
-                "class": classify_size(t.length, t.width),
+                "class": t.vehicle_class or classify_size(t.length, t.width),
                 "length": t.length if np.isfinite(t.length) else None,
                 "width": t.width if np.isfinite(t.width) else None,
                 "traveledDistance": float(step.sum()),

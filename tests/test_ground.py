@@ -11,6 +11,7 @@ from dtdata.ground import (
     VEHICLE_DIMS_M,
     camera_from_calibration,
     cuboid_boxes,
+    fit_class,
     footprint_candidates,
     footprint_centres,
 )
@@ -82,6 +83,27 @@ def test_a_missed_vehicle_side_does_not_drag_the_footprint() -> None:
     prior = np.tile(VEHICLE_DIMS_M["car"], (len(xy), 1))
     fit, _ = footprint_centres(geo, boxes, heading, prior, cal.to_ground(box_anchor(boxes, "center", "x")))
     assert np.median(np.linalg.norm(fit - xy, axis=1)) < 0.2
+
+
+def test_a_track_tells_a_van_from_a_car_of_the_same_length_by_its_height() -> None:
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    rng = np.random.default_rng(3)
+    # One vehicle crossing the view at 25 m/s, 30 fps, 1 px of box noise.
+    n = 60
+    xy = np.c_[np.linspace(-25, 25, n), np.full(n, -5.25)]
+    heading = np.zeros(n)
+    for dims, want in (((5.1, 2.0, 2.4), "van"), ((5.1, 1.85, 1.5), "car")):
+        boxes = cuboid_boxes(geo, xy, heading, np.tile(dims, (n, 1))) + rng.normal(0, 1.0, (n, 4))
+        start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+        # Both are 5.1 m long: a car by size ("car" up to 5.4 m).
+        cls, fits = fit_class(geo, boxes, heading, start, "car")
+        assert cls == want
+        best = np.arange(n), fits.best
+        assert np.median(np.linalg.norm(fits.xy[best] - xy, axis=1)) < 0.15
+        # The height comes out near the truth (a car's prior keeps the van at 1.5 m).
+        assert np.median(fits.dims[best][:, 2]) == pytest.approx(dims[2], abs=0.25)
 
 
 @pytest.fixture(scope="module")
