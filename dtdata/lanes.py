@@ -54,15 +54,17 @@ PictureSampler = Callable[[np.ndarray], np.ndarray]
 _MIN_LANE_SHARE = 0.01
 # Rows moving sideways slower than this (m/s) count as holding their lane.
 _STEADY_LATERAL_SPEED = 0.2
-# Lane lines in the picture: sampled every _MARK_STEP_M along the road, the
-# brightest grey within _MARK_REACH_M of where a line should be; a line is
-# solid when at least _SOLID_SHARE of the samples are marked, dashed from
-# _DASHED_SHARE; markings must stand _MIN_MARK_CONTRAST grey levels above
-# the road; at most _MAX_ADDED_LANES unused lanes are added on each side.
+# Lane lines in the picture (complete_from_markings): sampled every
+# _MARK_STEP_M along the road; a line is dashed when _DASHED_SHARE to
+# _SOLID_SHARE of its samples are marked, in dashes of at most _MAX_DASH_M;
+# an added lane's centre must be unmarked within _MARK_REACH_M; markings
+# must stand _MIN_MARK_CONTRAST grey levels above the road; at most
+# _MAX_ADDED_LANES unused lanes are added on each side of a carriageway.
 _MARK_STEP_M = 0.25
 _MARK_REACH_M = 0.3
 _SOLID_SHARE = 0.6
 _DASHED_SHARE = 0.12
+_MAX_DASH_M = 12.0
 _MIN_MARK_CONTRAST = 40.0
 _MAX_ADDED_LANES = 3
 
@@ -346,71 +348,90 @@ def complete_from_markings(
 
     Lane centres are lateral offsets along ``normal`` (ground metres from the
     origin); ``span`` is the stretch along ``axis`` that the trajectories
-    cover. Along each line where a lane boundary should be, the picture is
-    sampled every ``_MARK_STEP_M`` and the brightest grey within
-    ``_MARK_REACH_M`` across is kept; a sample is marked when it is brighter
-    than halfway between the road (the grey at the used lanes' centres) and
-    the lines of the used lanes (the 95th percentile along their
-    boundaries). Beyond the outermost used lane on either side of a
-    carriageway, a dashed boundary (marked on ``_DASHED_SHARE`` to
-    ``_SOLID_SHARE`` of the samples) means another lane, which is added when
-    its own centre is unmarked road in the picture and no other lane is
-    within 0.75 lane widths; a solid line, no line, or the picture's edge
-    ends the carriageway. Nothing is added when the used lanes' lines stand
-    less than ``_MIN_MARK_CONTRAST`` above the road (no lane lines to read).
+    cover, sampled every ``_MARK_STEP_M``. A sample is marked when it is
+    brighter than halfway between the road (the grey at the used lanes'
+    centres) and the lane lines (the 95th percentile of the brightest grey
+    across the used lanes' boundaries). Beyond the outermost used lane on
+    either side of a carriageway, the line is looked for between 0.3 and
+    0.7 lane widths out (where the most samples are marked), so that a lane
+    width from the traffic a little off still finds it. A dashed line
+    (marked on ``_DASHED_SHARE`` to ``_SOLID_SHARE`` of the samples, in at
+    least two dashes, none longer than ``_MAX_DASH_M``) means another lane,
+    centred half a lane width past the line; it is added when its centre is
+    unmarked road in the picture and no other lane is within 0.75 lane
+    widths. Anything else (a solid line, even one with a gap; no line; the
+    picture's edge) ends the carriageway. Nothing is added when the lines
+    stand less than ``_MIN_MARK_CONTRAST`` above the road.
 
     Returns:
         The carriageways with their added lanes, and one note per added
         lane (lateral offset and direction) for the lane map's messages.
     """
     s = np.arange(span[0], span[1] + 1e-9, _MARK_STEP_M)
-    across = np.arange(-_MARK_REACH_M, _MARK_REACH_M + 1e-9, 0.05)
     if len(s) < 4:
         return carriageways, []
 
     def grey(offsets: np.ndarray) -> np.ndarray:
+        """(len(offsets), len(s)) grey levels along lines at these lateral offsets."""
         pts = axis[None, None, :] * s[None, :, None] + normal[None, None, :] * offsets[:, None, None]
         return np.asarray(picture(pts.reshape(-1, 2)), np.float64).reshape(len(offsets), len(s))
 
-    def line(d: float) -> np.ndarray:
-        """Brightest grey across the line at lateral offset ``d``, per sample along it (NaN off the picture)."""
-        g = grey(d + across)
-        out = np.full(len(s), np.nan)
-        seen = np.isfinite(g).all(axis=0)
-        out[seen] = g[:, seen].max(axis=0)
-        return out
+    def window(edge: float, side: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """Lateral offsets 0.3 to 0.7 lane widths beyond ``edge`` and their grey levels."""
+        offsets = edge + side * np.arange(0.3 * w, 0.7 * w + 1e-9, 0.05)
+        return offsets, grey(offsets)
 
     centres_all = np.concatenate([c for c, _, _ in carriageways])
     at_centres = grey(centres_all)
-    bounds = np.concatenate([np.r_[c - w / 2, c + w / 2] for c, w, _ in carriageways])
-    lines = np.concatenate([line(float(b)) for b in np.unique(np.round(bounds, 3))])
-    if not np.isfinite(at_centres).any() or not np.isfinite(lines).any():
+    brightest = []
+    for centres, w, _ in carriageways:
+        for c in centres:
+            for side in (-1.0, 1.0):
+                g = window(float(c), side, w)[1]
+                seen = np.isfinite(g).all(axis=0)
+                brightest.append(g[:, seen].max(axis=0))
+    lines = np.concatenate(brightest)
+    if not np.isfinite(at_centres).any() or not len(lines):
         return carriageways, []
-    road = float(np.nanmedian(at_centres))
-    bright = float(np.nanpercentile(lines, 95))
+    road, bright = float(np.nanmedian(at_centres)), float(np.percentile(lines, 95))
     if bright - road < _MIN_MARK_CONTRAST:
         return carriageways, []
     level = road + 0.5 * (bright - road)
 
-    def marked_share(values: np.ndarray) -> float:
-        seen = np.isfinite(values)
-        return float(np.mean(values[seen] > level)) if seen.mean() >= 0.5 else np.nan
+    def line_beyond(edge: float, side: float, w: float) -> tuple[float, str]:
+        """Position and kind (``dashed``, ``other``) of the lane line beyond ``edge``."""
+        offsets, g = window(edge, side, w)
+        seen = np.isfinite(g).all(axis=0)
+        if seen.mean() < 0.5:
+            return float("nan"), "other"
+        marked = g[:, seen] > level
+        k = int(np.argmax(marked.mean(axis=1)))
+        # The line's samples: marked within 0.1 m of where most are.
+        on = marked[max(0, k - 2) : k + 3].any(axis=0)
+        edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
+        runs = (edges[1::2] - edges[::2]) * _MARK_STEP_M
+        dashes = runs[runs >= 1.0]
+        dashed = _DASHED_SHARE <= on.mean() < _SOLID_SHARE and len(dashes) >= 2 and runs.max() <= _MAX_DASH_M
+        return float(offsets[k]), "dashed" if dashed else "other"
+
+    def unmarked(c: float) -> bool:
+        g = grey(c + np.arange(-_MARK_REACH_M, _MARK_REACH_M + 1e-9, 0.05))
+        seen = np.isfinite(g).all(axis=0)
+        return bool(seen.mean() >= 0.5 and np.mean(g[:, seen].max(axis=0) > level) < _DASHED_SHARE)
 
     out: list[tuple[np.ndarray, float, int]] = []
     notes: list[str] = []
     taken = list(centres_all)
     for centres, w, direction in carriageways:
-        lo, hi = float(centres.min()), float(centres.max())
         added: list[float] = []
         for side in (-1.0, 1.0):
-            edge = lo if side < 0 else hi
+            edge = float(centres.min() if side < 0 else centres.max())
             for _ in range(_MAX_ADDED_LANES):
-                share = marked_share(line(edge + side * w / 2))
-                if not (_DASHED_SHARE <= share < _SOLID_SHARE):
+                at, kind = line_beyond(edge, side, w)
+                if kind != "dashed":
                     break  # a solid line, no line, or off the picture: the carriageway ends
-                cand = edge + side * w
-                centre = marked_share(grey(np.array([cand]))[0])
-                if not centre < _DASHED_SHARE or min(abs(cand - t) for t in taken) < 0.75 * w:
+                cand = at + side * w / 2
+                if not unmarked(cand) or min(abs(cand - t) for t in taken) < 0.75 * w:
                     break
                 added.append(cand)
                 taken.append(cand)

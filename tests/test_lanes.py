@@ -61,18 +61,24 @@ def test_inferred_lanes_keep_an_empty_middle_lane_and_number_by_y() -> None:
 
 
 def _painted_road(
-    solid: tuple[float, ...], dashed: tuple[float, ...], road: float = 90.0, paint: float = 220.0, edge: float = 14.0
+    solid: tuple[float, ...],
+    dashed: tuple[float, ...],
+    road: float = 90.0,
+    paint: float = 220.0,
+    edge: float = 14.0,
+    gap: tuple[float, float] | None = None,
 ):
     """A picture sampler of a road along x: solid and dashed (6 m on, 12 m off) lines 0.15 m wide at these y.
 
-    The picture ends at ``|y| = edge``.
+    The picture ends at ``|y| = edge``; solid lines are broken for ``gap`` (x from, to).
     """
 
     def sample(points: np.ndarray) -> np.ndarray:
         x, y = points[:, 0], points[:, 1]
         out = np.full(len(points), road)
+        broken = (x >= gap[0]) & (x < gap[1]) if gap else np.zeros(len(x), bool)
         for y0 in solid:
-            out[np.abs(y - y0) <= 0.075] = paint
+            out[(np.abs(y - y0) <= 0.075) & ~broken] = paint
         for y0 in dashed:
             out[(np.abs(y - y0) <= 0.075) & ((x % 18.0) < 6.0)] = paint
         out[np.abs(y) > edge] = np.nan
@@ -111,8 +117,15 @@ def test_lanes_are_not_added_past_a_solid_line_or_without_lane_lines() -> None:
     # A road without lane lines, and a picture without contrast, add nothing.
     bare = infer_lanes(xy, v, _painted_road((), ()))
     faint = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS, paint=110.0))
-    for lanes in (solid, bare, faint):
+    # A solid edge line with a long gap in it (a lay-by entrance) is not a dashed one.
+    gapped = infer_lanes(xy, v, _painted_road((-12.0, -1.5, 1.5, 5.0, 12.0), (-8.5, -5.0, 8.5), gap=(-40.0, 5.0)))
+    for lanes in (solid, bare, faint, gapped):
         assert len(lanes.lanes) == 5 and not lanes.warnings
+    # Traffic that puts the lanes 3.25 m apart (the painted ones are 3.5 m) still finds the solid
+    # edge line 0.4 m farther out than half a lane width, and adds nothing past it.
+    xy, v = _road_rows(rng, {-9.9: 1, -6.65: 1, -3.4: 1, 3.25: -1, 6.75: -1, 10.25: -1})
+    off = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS))
+    assert len(off.lanes) == 6 and not off.warnings
     # The picture's edge ends the search too: past dashed outer lines, no lane is guessed beyond it.
     xy, v = _road_rows(rng, {-10.25: 1, -6.75: 1, -3.25: 1, 3.25: -1, 6.75: -1, 10.25: -1})
     cut = infer_lanes(xy, v, _painted_road((-1.5, 1.5), (*_DIVIDERS, -12.0, 12.0), edge=12.5))
