@@ -49,6 +49,7 @@ __all__ = [
     "footprint_candidates",
     "footprint_centres",
     "fit_class",
+    "refit_without_edge",
 ]
 
 #: Typical (length, width, height) in metres by class: the priors of the footprint fit.
@@ -369,6 +370,29 @@ def fit_class(
         if best_fits is None or cost < best_cost:
             best_cls, best_fits, best_cost = cls, fits, cost
     return best_cls, best_fits
+
+
+def refit_without_edge(
+    cam: CameraGeometry,
+    boxes: np.ndarray,
+    heading_deg: np.ndarray,
+    dims: np.ndarray,
+    start_xy: np.ndarray,
+    drop: int,
+    length_sd: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Footprint fits of boxes without edge ``drop`` (0 to 3: x1, y1, x2, y2), for a vehicle of known size.
+
+    Without a left or right edge the position along the vehicle rests on its
+    length, so the length is held close to ``dims`` (standard deviation
+    ``length_sd`` as a share of it).
+
+    Returns:
+        (N, 2) footprint centres, (N, 3) fitted sizes and (N,) misfits.
+    """
+    sd = (length_sd, *_PRIOR_SD[1:])
+    theta, cost = _fit(cam, boxes, heading_deg, dims, start_xy, 8, drop, sd)
+    return theta[:, :2], theta[:, 2:], cost
 
 
 def _fit(

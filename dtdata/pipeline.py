@@ -59,6 +59,7 @@ from dtdata.ground import (
     fit_class,
     footprint_candidates,
     footprint_centres,
+    refit_without_edge,
 )
 from dtdata.interactions import (
     HYSTERESIS_MARGIN_M,
@@ -1411,6 +1412,7 @@ def _ground_points(
             fits = footprint_candidates(camera, boxes_u, heading, np.tile(VEHICLE_DIMS_M[cls], (len(frames), 1)), xy)
             cls = None
         xy, dims = _resolve_edges(fits, reaches_below, boxes_ref, frames)
+        xy, dims = _resolve_lengths(camera, boxes_u, boxes_ref, frames, heading, xy, dims)
         length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
         return xy, boxes_ref, (length, width, cls), _size_noise(dims, sm.position_noise_m)
     plain = "center" if anchor == "footprint" else anchor
@@ -1427,6 +1429,17 @@ def _ground_points(
 
 # A doubtful box's edge is left out when this far (px) from where the track's whole boxes put it.
 _EDGE_OFF_PX = 2.0
+# A box whose fitted length exceeds its track's usual length by this much (m, or share of
+# that length) may hold a neighbour's piece at one end (_resolve_lengths); fitted lengths
+# within _SAME_LENGTH_M of each other count as the same length.
+_LONG_BY_M = 1.0
+_LONG_BY_SHARE = 0.15
+_SAME_LENGTH_M = 0.25
+# ... if it is this much wider in the picture (px, or share) than the track's boxes of the
+# usual length predict; its refit is kept when it leaves at most this misfit (an edge 3 px off).
+_WIDER_BY_PX = 6.0
+_WIDER_BY_SHARE = 0.08
+_REFIT_MAX_COST = 9.0
 # Whole boxes of the track nearest in time that say where its edges are.
 _EDGE_REFERENCE_BOXES = 10
 
@@ -1503,6 +1516,69 @@ def _resolve_edges(
         choice[ask[known & (top > _EDGE_OFF_PX) & (top > 2 * bottom)]] = FIT_DROPS.index(1)
         choice[ask[known & (bottom > _EDGE_OFF_PX) & (bottom > 2 * top)]] = FIT_DROPS.index(3)
     return fits.xy[rows, choice], fits.dims[rows, choice]
+
+
+def _usual_length(lengths: np.ndarray) -> float:
+    """The length most of a track's fits agree on: the median of those near the densest place."""
+    grid = np.linspace(lengths.min(), lengths.max(), 200)
+    near = np.abs(lengths[None, :] - grid[:, None]) <= _SAME_LENGTH_M
+    densest = float(grid[int(np.argmax(near.sum(axis=1)))])
+    return float(np.median(lengths[np.abs(lengths - densest) <= _SAME_LENGTH_M]))
+
+
+def _resolve_lengths(
+    camera: CameraGeometry,
+    boxes_u: np.ndarray,
+    boxes_ref: np.ndarray,
+    frames: np.ndarray,
+    heading: np.ndarray,
+    xy: np.ndarray,
+    dims: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Refit the boxes of one track that a neighbour's piece makes too long at one end.
+
+    A vehicle driving beside or just ahead of another (seen obliquely, a car
+    in the next lane whose roof touches the far vehicle's side in the
+    picture) is now and then one blob with it: the box runs past the
+    vehicle at one end, and the fit, which always keeps the left and right
+    edges, takes it for a longer vehicle and moves its centre by up to half
+    the extra length. The vehicle's length is the one most of the track's
+    fits agree on (:func:`_usual_length`). A box whose fit is longer by more
+    than ``_LONG_BY_M`` (or ``_LONG_BY_SHARE`` of it), and which is at least
+    ``_WIDER_BY_PX`` (or ``_WIDER_BY_SHARE``) wider in the picture than the
+    track's boxes of the usual length put it at its frame (the line through
+    the ten nearest in time, as in :func:`_resolve_edges`), is refitted
+    without the side edge that is off by more than ``_EDGE_OFF_PX`` and by
+    more than twice the other, with the track's usual size
+    (:func:`dtdata.ground.refit_without_edge`); the refit is kept when its
+    misfit is at most ``_REFIT_MAX_COST`` (a box wrong in another edge too
+    keeps its fit). Only longer boxes are refitted: a track joined with a
+    neighbour for most of its life has the joined length as its usual one,
+    and its shorter boxes are the right ones.
+    """
+    n = len(frames)
+    if n <= _EDGE_REFERENCE_BOXES:
+        return xy, dims
+    length = _usual_length(dims[:, 0])
+    width, height = (float(v) for v in np.median(dims[:, 1:], axis=0))
+    long = dims[:, 0] - length > max(_LONG_BY_M, _LONG_BY_SHARE * length)
+    if not long.any() or (~long).sum() < _EDGE_REFERENCE_BOXES:
+        return xy, dims
+    ask = np.flatnonzero(long)
+    pred = _edges_from_whole_boxes(boxes_ref, frames, ~long, ask)
+    left, right = np.abs(boxes_ref[ask, 0] - pred[:, 0]), np.abs(boxes_ref[ask, 2] - pred[:, 2])
+    expected = pred[:, 2] - pred[:, 0]
+    wider = np.abs(boxes_ref[ask, 2] - boxes_ref[ask, 0] - expected) >= np.maximum(_WIDER_BY_PX, _WIDER_BY_SHARE * expected)
+    xy, dims = xy.copy(), dims.copy()
+    for edge, off, other in ((0, left, right), (2, right, left)):
+        rows = ask[wider & (off > _EDGE_OFF_PX) & (off > 2 * other)]
+        if len(rows) == 0:
+            continue
+        usual = np.tile((length, width, height), (len(rows), 1))
+        fit_xy, fit_dims, cost = refit_without_edge(camera, boxes_u[rows], heading[rows], usual, xy[rows], edge)
+        good = cost <= _REFIT_MAX_COST
+        xy[rows[good]], dims[rows[good]] = fit_xy[good], fit_dims[good]
+    return xy, dims
 
 
 def _edges_from_whole_boxes(boxes: np.ndarray, frames: np.ndarray, whole: np.ndarray, rows: np.ndarray) -> np.ndarray:

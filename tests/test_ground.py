@@ -209,3 +209,44 @@ def test_a_box_that_loses_its_bottom_is_fitted_without_it_by_the_tracks_whole_bo
     # Without the track's boxes nothing tells which edge is off: all four count.
     alone, _ = _resolve_edges(fits, np.zeros(n, bool))
     np.testing.assert_allclose(alone, fits.xy[:, 0])
+
+
+def test_a_box_that_a_neighbours_piece_makes_too_long_is_refitted_with_the_tracks_length() -> None:
+    """Oblique view, one car driving +x: for 15 frames a piece of the car ahead joins
+    the front of its box. The fit with all four edges takes it for a longer vehicle;
+    the track's usual length and the rear edge place it again."""
+    from dtdata.pipeline import _resolve_edges, _resolve_lengths
+
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    n = 60
+    truth = np.c_[np.linspace(-25.0, 25.0, n), np.full(n, -5.25)]
+    heading = np.zeros(n)
+    dims = np.tile(VEHICLE_DIMS_M["car"], (n, 1))
+    boxes = cuboid_boxes(geo, truth, heading, dims)
+    front = 2 if boxes[-1, 2] > boxes[0, 2] else 0  # the box edge that leads in the picture
+    joined = np.zeros(n, bool)
+    joined[20:35] = True
+    boxes[joined, front] += 25.0 if front == 2 else -25.0
+    frames = np.arange(n)
+    start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+    fits = footprint_candidates(geo, boxes, heading, dims, start)
+    xy0, dims0 = _resolve_edges(fits, np.zeros(n, bool), boxes, frames)
+    xy, fitted = _resolve_lengths(geo, boxes, boxes, frames, heading, xy0, dims0)
+    before = np.linalg.norm(xy0 - truth, axis=1)
+    after = np.linalg.norm(xy - truth, axis=1)
+    assert before[joined].min() > 0.5
+    assert after[joined].max() < 0.1
+    assert np.median(fitted[joined, 0]) == pytest.approx(VEHICLE_DIMS_M["car"][0], abs=0.15)
+    np.testing.assert_array_equal(xy[~joined], xy0[~joined])
+    # Joined for most of its life, the joined length is the usual one: the shorter
+    # boxes are the vehicle's own and are kept as they are.
+    most = np.ones(n, bool)
+    most[20:35] = False
+    long_boxes = cuboid_boxes(geo, truth, heading, dims)
+    long_boxes[most, front] += 25.0 if front == 2 else -25.0
+    fits = footprint_candidates(geo, long_boxes, heading, dims, start)
+    xy0, dims0 = _resolve_edges(fits, np.zeros(n, bool), long_boxes, frames)
+    xy, _ = _resolve_lengths(geo, long_boxes, long_boxes, frames, heading, xy0, dims0)
+    np.testing.assert_array_equal(xy, xy0)
