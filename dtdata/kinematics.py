@@ -84,6 +84,7 @@ def smooth_track(
     window: int = 5,
     outlier_m: float = 0.0,
     noise_m: np.ndarray | None = None,
+    lateral_jerk_std: float = 0.0,
 ) -> Kinematics:
     """Smooth one track's ground positions into positions, velocities, accelerations.
 
@@ -106,6 +107,11 @@ def smooth_track(
         noise_m: Optional (N,) standard deviation of each measured position
             (rts), in place of ``position_noise_m``: a measurement known to
             be less certain then bends the track less.
+        lateral_jerk_std: When larger than ``jerk_std`` (rts), the white-noise
+            jerk across the track's direction of travel while the vehicle
+            moves sideways (a lane change, :func:`sideways_steps`): the track
+            is smoothed again with it there, so that the lateral manoeuvre is
+            followed instead of being smoothed into a slow drift.
 
     Returns:
         Kinematics on every frame from ``frames[0]`` to ``frames[-1]``.
@@ -139,14 +145,57 @@ def smooth_track(
         if new_keep.sum() < 0.5 * len(frames) or np.array_equal(new_keep, keep):
             break
         keep = new_keep
+    if method == "rts" and lateral_jerk_std > jerk_std:
+        sideways = sideways_steps(states, fps)
+        if sideways is not None:
+            states = _rts(full, frames[keep], xy[keep], 1.0 / fps, sigmas[keep], jerk_std, sideways, lateral_jerk_std)
     have = np.zeros(len(full), dtype=bool)
     have[frames[keep] - frames[0]] = True
     x, vx, ax, y, vy, ay = states
     return Kinematics(full, x, y, vx, vy, ax, ay, ~have)
 
 
+def sideways_steps(states: tuple[np.ndarray, ...], fps: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Frames of a smoothed track where the vehicle moves sideways, and the unit normal of its travel.
+
+    The direction of travel is the track's chord (first to last position); a
+    track shorter than ``_MIN_CHORD_M`` has none. A run of frames whose speed
+    across it exceeds ``_SIDEWAYS_SPEED`` and which shifts the vehicle by at
+    least ``_SIDEWAYS_SHIFT_M`` across is a lateral manoeuvre (a lane change
+    moves a vehicle 3 to 4 m across in 3 to 6 s; noise and a drift within a
+    lane move it a few centimetres); each is widened by ``_SIDEWAYS_PAD_S``
+    on either side, to take in its start and end.
+
+    Returns:
+        (N,) bool per frame of ``states`` and the (2,) ground normal, or None
+        when the vehicle never moves sideways.
+    """
+    x, vx, _, y, vy, _ = states
+    chord = np.array([x[-1] - x[0], y[-1] - y[0]])
+    length = float(np.hypot(*chord))
+    if length < _MIN_CHORD_M:
+        return None
+    normal = np.array([-chord[1], chord[0]]) / length
+    lateral = vx * normal[0] + vy * normal[1]
+    fast = np.abs(lateral) > _SIDEWAYS_SPEED
+    on = np.zeros(len(x), dtype=bool)
+    bounds = np.flatnonzero(np.diff(np.r_[0, fast.astype(np.int8), 0]))
+    pad = int(round(_SIDEWAYS_PAD_S * fps))
+    for a, b in zip(bounds[::2], bounds[1::2], strict=True):
+        if abs(float(lateral[a:b].sum())) / fps >= _SIDEWAYS_SHIFT_M:
+            on[max(0, a - pad) : b + pad] = True
+    return (on, normal) if on.any() else None
+
+
 def _rts(
-    full: np.ndarray, frames: np.ndarray, xy: np.ndarray, dt: float, sigmas: np.ndarray, jerk: float
+    full: np.ndarray,
+    frames: np.ndarray,
+    xy: np.ndarray,
+    dt: float,
+    sigmas: np.ndarray,
+    jerk: float,
+    sideways: tuple[np.ndarray, np.ndarray] | None = None,
+    lateral_jerk: float = 0.0,
 ) -> tuple[np.ndarray, ...]:
     kf = KalmanFilter(dim_x=6, dim_z=2)
     f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
@@ -167,10 +216,25 @@ def _rts(
     for f, p, sd in zip(frames, xy, sigmas, strict=True):
         zs[f - full[0]] = p.reshape(2, 1)
         Rs[f - full[0]] = np.eye(2) * sd**2
-    means, covs, _, _ = kf.batch_filter(zs, Rs=Rs)
-    xs, _, _, _ = kf.rts_smoother(means, covs)
+    Qs = None
+    if sideways is not None:
+        on, n = sideways
+        unit = Q_discrete_white_noise(dim=3, dt=dt, var=1.0)
+        across = np.kron(jerk**2 * np.eye(2) + (lateral_jerk**2 - jerk**2) * np.outer(n, n), unit)
+        Qs = [across if o else kf.Q for o in on]
+    means, covs, _, _ = kf.batch_filter(zs, Rs=Rs, Qs=Qs)
+    xs, _, _, _ = kf.rts_smoother(means, covs, Qs=Qs)
     s = xs[:, :, 0]
     return s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]
+
+
+# Lateral manoeuvres (sideways_steps): tracks shorter than _MIN_CHORD_M have no direction
+# of travel; a run faster than _SIDEWAYS_SPEED (m/s) across it that moves the vehicle at
+# least _SIDEWAYS_SHIFT_M is one, widened by _SIDEWAYS_PAD_S on either side.
+_MIN_CHORD_M = 10.0
+_SIDEWAYS_SPEED = 0.3
+_SIDEWAYS_SHIFT_M = 1.0
+_SIDEWAYS_PAD_S = 1.0
 
 
 def _centred_mean(a: np.ndarray, window: int) -> np.ndarray:

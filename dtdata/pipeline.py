@@ -1329,7 +1329,8 @@ def _kinematics(
             flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below[sel]
         )
         kin = smooth_track(
-            frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise
+            frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise,
+            lateral_jerk_std=sm.lateral_jerk_std,
         )
         n = len(kin.frames)
         pos = frames - kin.frames[0]

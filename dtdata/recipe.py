@@ -120,6 +120,7 @@ class SmoothingSettings:
     method: str = "rts"
     position_noise_m: float = 0.15
     jerk_std: float = 0.1
+    lateral_jerk_std: float = 1.0
     window: int = 5
     outlier_m: float = 1.0
 

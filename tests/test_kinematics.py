@@ -77,3 +77,33 @@ def test_heading_follows_direction_and_holds_when_slow() -> None:
 def test_bad_input_is_refused() -> None:
     with pytest.raises(ValueError, match="strictly increasing"):
         smooth_track(np.array([0, 0, 1]), np.zeros((3, 2)), 30.0)
+
+
+def _lane_change(fps: float = 30.0, seconds: float = 8.0, start: float = 3.0, duration: float = 3.0):
+    """A car at 25 m/s that moves 3.5 m across in ``duration`` s (a smooth S), and its true lateral acceleration."""
+    t = np.arange(0, seconds, 1 / fps)
+    u = np.clip((t - start) / duration, 0, 1)
+    y = 3.5 * (0.5 - 0.5 * np.cos(np.pi * u))
+    ay = np.where((u > 0) & (u < 1), 3.5 * 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * u), 0.0)
+    return np.arange(len(t)), np.c_[25.0 * t, y], ay
+
+
+def test_a_lane_change_is_followed_with_the_lateral_jerk() -> None:
+    frames, xy, true_ay = _lane_change(duration=2.5)
+    noisy = xy + np.random.default_rng(4).normal(0, 0.03, xy.shape)
+    plain = smooth_track(frames, noisy, 30.0)
+    lateral = smooth_track(frames, noisy, 30.0, lateral_jerk_std=1.0)
+    err_plain = np.sqrt(np.mean((plain.ay - true_ay) ** 2))
+    err_lateral = np.sqrt(np.mean((lateral.ay - true_ay) ** 2))
+    assert err_plain > 0.45  # 0.1 m/s³ of jerk smooths the manoeuvre into a drift
+    assert err_lateral < 0.8 * err_plain
+    # Along the road the car keeps its 25 m/s as before.
+    assert np.abs(lateral.vx - 25.0).max() < 1.2 * np.abs(plain.vx - 25.0).max() + 0.05
+
+
+def test_a_track_that_holds_its_lane_is_smoothed_as_before() -> None:
+    frames = np.arange(240)
+    xy = np.c_[25.0 * frames / 30.0, np.full(240, 1.75)] + np.random.default_rng(5).normal(0, 0.1, (240, 2))
+    plain = smooth_track(frames, xy, 30.0)
+    lateral = smooth_track(frames, xy, 30.0, lateral_jerk_std=1.0)
+    np.testing.assert_array_equal(lateral.ay, plain.ay)
