@@ -5,7 +5,10 @@ Two methods:
 - ``rts`` (default): a constant-acceleration Kalman filter over x and y
   (filterpy ``KalmanFilter``, white-noise jerk) run forward, then a
   Rauch-Tung-Striebel smoother backward. Frames without a detection are
-  predicted by the filter and smoothed like the rest, and flagged.
+  predicted by the filter and smoothed like the rest, and flagged. Where
+  the vehicle moves sideways (a lane change, :func:`sideways_steps`), the
+  track is smoothed again with a larger jerk across its direction of
+  travel there (``lateral_jerk_std``).
 - ``moving-average``: gaps filled linearly, positions averaged over a
   centred window, velocities and accelerations by central differences of
   the averaged signal, each averaged again.
@@ -26,7 +29,7 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-__all__ = ["Kinematics", "smooth_track"]
+__all__ = ["Kinematics", "sideways_steps", "smooth_track"]
 
 # Below this speed (m/s) the heading is held from the last faster frame.
 _HEADING_MIN_SPEED = 0.5
