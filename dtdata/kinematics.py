@@ -88,6 +88,7 @@ def smooth_track(
     outlier_m: float = 0.0,
     noise_m: np.ndarray | None = None,
     lateral_jerk_std: float = 0.0,
+    travel_axis: np.ndarray | None = None,
 ) -> Kinematics:
     """Smooth one track's ground positions into positions, velocities, accelerations.
 
@@ -115,6 +116,8 @@ def smooth_track(
             moves sideways (a lane change, :func:`sideways_steps`): the track
             is smoothed again with it there, so that the lateral manoeuvre is
             followed instead of being smoothed into a slow drift.
+        travel_axis: Optional (2,) ground direction of the road (sign free),
+            across which "sideways" is measured (see :func:`sideways_steps`).
 
     Returns:
         Kinematics on every frame from ``frames[0]`` to ``frames[-1]``.
@@ -149,7 +152,7 @@ def smooth_track(
             break
         keep = new_keep
     if method == "rts" and lateral_jerk_std > jerk_std:
-        sideways = sideways_steps(states, fps)
+        sideways = sideways_steps(states, fps, travel_axis)
         if sideways is not None:
             states = _rts(full, frames[keep], xy[keep], 1.0 / fps, sigmas[keep], jerk_std, sideways, lateral_jerk_std)
     have = np.zeros(len(full), dtype=bool)
@@ -158,11 +161,16 @@ def smooth_track(
     return Kinematics(full, x, y, vx, vy, ax, ay, ~have)
 
 
-def sideways_steps(states: tuple[np.ndarray, ...], fps: float) -> tuple[np.ndarray, np.ndarray] | None:
+def sideways_steps(
+    states: tuple[np.ndarray, ...], fps: float, axis: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Frames of a smoothed track where the vehicle moves sideways, and the unit normal of its travel.
 
-    The direction of travel is the track's chord (first to last position); a
-    track shorter than ``_MIN_CHORD_M`` has none. A run of frames whose speed
+    The direction of travel is ``axis`` (the road's) when the track's chord
+    (first to last position) runs within ``_AXIS_TOLERANCE_DEG`` of it, else
+    the chord itself: a track that is mostly a lane change has a chord
+    tilted by its own manoeuvre, across which it hardly moves. A track
+    shorter than ``_MIN_CHORD_M`` has none. A run of frames whose speed
     across it exceeds ``_SIDEWAYS_SPEED`` and which shifts the vehicle by at
     least ``_SIDEWAYS_SHIFT_M`` across is a lateral manoeuvre (a lane change
     moves a vehicle 3 to 4 m across in 3 to 6 s; noise and a drift within a
@@ -178,7 +186,12 @@ def sideways_steps(states: tuple[np.ndarray, ...], fps: float) -> tuple[np.ndarr
     length = float(np.hypot(*chord))
     if length < _MIN_CHORD_M:
         return None
-    normal = np.array([-chord[1], chord[0]]) / length
+    direction = chord / length
+    if axis is not None:
+        a = np.asarray(axis, np.float64) / np.hypot(*axis)
+        if abs(float(a @ direction)) >= np.cos(np.radians(_AXIS_TOLERANCE_DEG)):
+            direction = a
+    normal = np.array([-direction[1], direction[0]])
     lateral = vx * normal[0] + vy * normal[1]
     fast = np.abs(lateral) > _SIDEWAYS_SPEED
     on = np.zeros(len(x), dtype=bool)
@@ -235,6 +248,7 @@ def _rts(
 # of travel; a run faster than _SIDEWAYS_SPEED (m/s) across it that moves the vehicle at
 # least _SIDEWAYS_SHIFT_M is one, widened by _SIDEWAYS_PAD_S on either side.
 _MIN_CHORD_M = 10.0
+_AXIS_TOLERANCE_DEG = 15.0
 _SIDEWAYS_SPEED = 0.3
 _SIDEWAYS_SHIFT_M = 1.0
 _SIDEWAYS_PAD_S = 1.0

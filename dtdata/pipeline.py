@@ -1318,6 +1318,7 @@ def _kinematics(
     # Final ids follow the order in which tracks first appear.
     by_first = sorted(ids, key=lambda i: (tracked.frame[tracked.track_id == i].min(), i))
     next_id = 1
+    measured = []
     for tid in by_first:
         sel = _settled(tracked.track_id == tid, whole, run=1 if exact_boxes else _SETTLED_RUN)
         # A short track from the tracker is likely spurious; an imported one is
@@ -1328,9 +1329,13 @@ def _kinematics(
         ground, boxes_ref, fitted, noise = _ground_points(
             flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below[sel]
         )
+        measured.append((tid, sel, frames, ground, boxes_ref, fitted, noise))
+    # Sideways is measured across the road's direction (a track that is mostly a lane change has its own tilted).
+    axis = _travel_axis([m[3] for m in measured])
+    for tid, sel, frames, ground, boxes_ref, fitted, noise in measured:
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise,
-            lateral_jerk_std=sm.lateral_jerk_std,
+            lateral_jerk_std=sm.lateral_jerk_std, travel_axis=axis,
         )
         n = len(kin.frames)
         pos = frames - kin.frames[0]
@@ -1362,6 +1367,23 @@ def _kinematics(
         )
         next_id += 1
     return out
+
+
+def _travel_axis(grounds: list[np.ndarray]) -> np.ndarray | None:
+    """Main direction of travel of a recording (sign free): the road's on a straight section.
+
+    The chords (first to last position) of the tracks, weighted by their
+    length, give it as the main axis of their second-moment matrix; None
+    without a track of 10 m or more.
+    """
+    chords = np.array([g[-1] - g[0] for g in grounds if len(g) >= 2]).reshape(-1, 2)
+    lengths = np.hypot(chords[:, 0], chords[:, 1])
+    ok = lengths >= 10.0
+    if not ok.any():
+        return None
+    d = chords[ok] / lengths[ok, None]
+    m = np.einsum("n,ni,nj->ij", lengths[ok], d, d)
+    return np.linalg.eigh(m)[1][:, -1]
 
 
 def _resolved_anchor(flight: Flight) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dtdata.kinematics import heading_deg, smooth_track
+from dtdata.kinematics import heading_deg, sideways_steps, smooth_track
 
 
 def _accelerating_track(noise: float, seed: int = 0):
@@ -107,3 +107,19 @@ def test_a_track_that_holds_its_lane_is_smoothed_as_before() -> None:
     plain = smooth_track(frames, xy, 30.0)
     lateral = smooth_track(frames, xy, 30.0, lateral_jerk_std=1.0)
     np.testing.assert_array_equal(lateral.ay, plain.ay)
+
+
+def test_a_track_that_is_mostly_a_lane_change_is_seen_moving_sideways_across_the_road() -> None:
+    # 3 s of track, all of it inside a 3 s lane change: its own chord is tilted by the
+    # manoeuvre, and across that chord it hardly moves.
+    frames, xy, true_ay = _lane_change(seconds=3.0, start=0.0, duration=3.0)
+    plain = smooth_track(frames, xy, 30.0)
+    states = (plain.x, plain.vx, plain.ax, plain.y, plain.vy, plain.ay)
+    assert sideways_steps(states, 30.0) is None
+    on, normal = sideways_steps(states, 30.0, np.array([1.0, 0.0]))
+    assert on.mean() > 0.5 and abs(normal @ [0.0, 1.0]) == pytest.approx(1.0)
+    # A direction far from the track's (a crossing street) is not used: its chord is.
+    assert sideways_steps(states, 30.0, np.array([0.0, 1.0])) is None
+    road = smooth_track(frames, xy, 30.0, lateral_jerk_std=1.0, travel_axis=np.array([1.0, 0.0]))
+    chord = smooth_track(frames, xy, 30.0, lateral_jerk_std=1.0)
+    assert np.sqrt(np.mean((road.ay - true_ay) ** 2)) < np.sqrt(np.mean((chord.ay - true_ay) ** 2))
