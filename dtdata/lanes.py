@@ -21,8 +21,8 @@ direction of travel, and each direction's lanes are a regular lattice of
 lateral positions fitted to its vehicles (lanes of one carriageway share a
 width). A lane that no vehicle used is found from the picture when the
 build gives one (the reference frame): beyond the outermost used lane of a
-carriageway, a dashed line one half lane width out marks another lane, and
-a solid line or none ends the carriageway (:func:`complete_from_markings`).
+carriageway, a dashed line about half a lane width out marks another lane,
+and a solid line or none ends the carriageway (:func:`complete_from_markings`).
 Without a picture, or on a road whose lane lines are not dashed, an unused
 lane at the edge of a carriageway is left out, which shifts the numbering;
 declare lanes (centre lines or markings) when numbers must be stable across
