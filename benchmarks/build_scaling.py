@@ -133,19 +133,26 @@ def jobs(args: argparse.Namespace) -> None:
     flights = [_flight(f"j{i}", args.resolution, args.seconds, 10 + i) for i in range(args.flights)]
     recipe = _recipe(args.work, "jobs", flights)
     out = _render(recipe)
-    results = {}
+    wall: dict[int, list[float]] = {1: [], 2: []}
+    cpu: dict[int, list[float]] = {1: [], 2: []}
     tables = {}
-    for n in (1, 2):
-        _fresh(recipe)
-        results[n] = _build_cli(recipe, "--jobs", str(n))
-        tables[n] = {
-            f"{f['id']}/{t}": (out / f["id"] / f"{t}.parquet").read_bytes()
-            for f in flights
-            for t in ("tracks", "tracksMeta", "recordingMeta")
-        }
+    for r in range(args.repeat):
+        for n in (1, 2) if r % 2 == 0 else (2, 1):
+            _fresh(recipe)
+            c0 = _children_cpu()
+            wall[n].append(_build_cli(recipe, "--jobs", str(n)))
+            cpu[n].append(_children_cpu() - c0)
+            print(f"round {r + 1}: --jobs {n} {wall[n][-1]:.1f} s ({cpu[n][-1]:.1f} s CPU)", file=sys.stderr)
+            tables[n] = {
+                f"{f['id']}/{t}": (out / f["id"] / f"{t}.parquet").read_bytes()
+                for f in flights
+                for t in ("tracks", "tracksMeta", "recordingMeta")
+            }
     same = tables[1] == tables[2]
-    print(f"| {args.flights} x {args.resolution}, {args.seconds:g} s | {results[1]:.1f} | {results[2]:.1f} | "
-          f"{results[1] / results[2]:.2f}x | {'identical' if same else 'DIFFERENT'} |")
+    w1, w2 = statistics.median(wall[1]), statistics.median(wall[2])
+    c1, c2 = statistics.median(cpu[1]), statistics.median(cpu[2])
+    print(f"| {args.flights} x {args.resolution}, {args.seconds:g} s | {w1:.1f} ({c1:.1f}) | {w2:.1f} ({c2:.1f}) | "
+          f"{w1 / w2:.2f}x | {w1 / (c2 / 2):.2f}x | {'identical' if same else 'DIFFERENT'} |")
 
 
 def main() -> None:
@@ -164,6 +171,7 @@ def main() -> None:
     j.add_argument("--flights", type=int, default=4)
     j.add_argument("--resolution", default="1280x720")
     j.add_argument("--seconds", type=float, default=4)
+    j.add_argument("--repeat", type=int, default=1, help="alternating --jobs 1 / --jobs 2 rounds (medians)")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     {"decode": decode, "memory": memory, "jobs": jobs}[args.part](args)

@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from dtdata.calibrate import metres_per_px
-from dtdata.detect.split import Footprint, Silhouettes
+from dtdata.detect.split import Footprint, Silhouettes, pixel_range
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -385,7 +385,7 @@ class MotionDetector:
 
     def _too_small(self, pts: np.ndarray) -> bool:
         """Fewer pixels than ``min_area_m2`` covers at the blob's place."""
-        c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+        c = sum(pixel_range(pts)) / 2.0
         mpp = self._metres_per_px(float(c[0]), float(c[1]))
         return len(pts) * mpp * mpp < self.min_area_m2
 
@@ -403,7 +403,7 @@ class MotionDetector:
         With ``colour_cut`` or ``silhouettes``, parts that were split from one
         blob are not joined again.
         """
-        boxes = np.array([[*p.min(axis=0), *(p.max(axis=0) + 1)] for p in blobs], np.float64)
+        boxes = np.array([[*lo, *(hi + 1)] for lo, hi in map(pixel_range, blobs)], np.float64)
         parent = list(range(len(blobs)))
 
         def find(i: int) -> int:
@@ -500,7 +500,7 @@ class MotionDetector:
         the near vehicle's silhouette ends, one too long at the thinnest
         place or sharpest colour change along the heading.
         """
-        c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+        c = sum(pixel_range(pts)) / 2.0
         mpp = self._metres_per_px(float(c[0]), float(c[1]))
         if len(pts) * mpp * mpp < self.min_area_m2:
             return []
@@ -566,8 +566,9 @@ class MotionDetector:
         # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
         boxes, obbs, scores, labels, edges = [], [], [], [], []
         for pts in self._blobs(mask, diff):
-            x1, y1 = pts.min(axis=0)
-            x2, y2 = pts.max(axis=0) + 1
+            lo, hi = pixel_range(pts)
+            x1, y1 = lo
+            x2, y2 = hi + 1
             rect = cv2.minAreaRect(pts.astype(np.float32))
             obb = _oriented(rect)
             if obb[2] > _MAX_ASPECT * max(obb[3], 1.0):
@@ -675,8 +676,9 @@ def _long_axis(pts: np.ndarray) -> np.ndarray:
 
 def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
     """Mean background difference over the pixels of the blob's convex hull that it lacks."""
-    x0, y0 = pts.min(axis=0)
-    x1, y1 = pts.max(axis=0) + 1
+    lo, hi = pixel_range(pts)
+    x0, y0 = lo
+    x1, y1 = hi + 1
     hull = cv2.convexHull((pts - (x0, y0)).astype(np.int32))
     m = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(m, hull, 1)
@@ -695,8 +697,9 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     """
     from scipy.spatial import cKDTree
 
-    x0, y0 = pts.min(axis=0)
-    w, h = pts.max(axis=0) - (x0, y0) + 1
+    lo, hi = pixel_range(pts)
+    x0, y0 = lo
+    w, h = hi - (x0, y0) + 1
     img = np.zeros((h + 2 * radius_px + 2, w + 2 * radius_px + 2), np.uint8)
     off = radius_px + 1
     img[pts[:, 1] - y0 + off, pts[:, 0] - x0 + off] = 255
@@ -790,7 +793,7 @@ def _half_contrast_edges(pts: np.ndarray, diff: np.ndarray, reach: int = 3) -> n
     integers.
     """
     h, w = diff.shape
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo, hi = pixel_range(pts)
     out = np.array([lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5])
     k = np.arange(-2, reach + 1)
     for axis in (0, 1):
