@@ -242,7 +242,7 @@ def cuboid_boxes(
     Y = xy[:, 1:2] + s * lx + c * ly
     Z = H * sz
     px = cam.project(np.stack([X, Y, Z], axis=-1))
-    return np.c_[px[..., 0].min(1), px[..., 1].min(1), px[..., 0].max(1), px[..., 1].max(1)]
+    return np.stack([px[..., 0].min(1), px[..., 1].min(1), px[..., 0].max(1), px[..., 1].max(1)], axis=1)
 
 
 def footprint_centres(
@@ -410,26 +410,31 @@ def _fit(
     obs = np.asarray(boxes, float)
     prior = np.asarray(prior_dims, float)
     heading_deg = np.asarray(heading_deg, float)
-    sd = np.c_[prior[:, 0] * prior_sd[0], np.full(n, prior_sd[1]), np.full(n, prior_sd[2])]
-    theta = np.c_[np.asarray(start_xy, float), prior]
+    sd = np.stack([prior[:, 0] * prior_sd[0], np.full(n, prior_sd[1]), np.full(n, prior_sd[2])], axis=1)
+    theta = np.concatenate([np.asarray(start_xy, float), prior], axis=1)
     keep = np.ones(7, bool)
     if drop is not None:
         keep[drop] = False
 
     def residuals(th: np.ndarray) -> np.ndarray:
+        # ``th`` holds one or more stacked copies of the N vehicles' parameters.
+        reps = len(th) // n
         dims = np.maximum(th[:, 2:], 0.05)
-        pred = cuboid_boxes(cam, th[:, :2], heading_deg, dims)
-        return np.c_[(pred - obs) / _EDGE_SD_PX, (th[:, 2:] - prior) / sd][:, keep]
+        pred = cuboid_boxes(cam, th[:, :2], np.tile(heading_deg, reps), dims)
+        edges = (pred - np.tile(obs, (reps, 1))) / _EDGE_SD_PX
+        sizes = (th[:, 2:] - np.tile(prior, (reps, 1))) / np.tile(sd, (reps, 1))
+        return np.concatenate([edges, sizes], axis=1)[:, keep]
 
+    if n == 0:
+        return theta, np.zeros(0)
     steps = np.full(5, 0.01)
+    shifts = np.eye(5) * steps
     mu = 1e-3
     for _ in range(iterations):
-        r = residuals(theta)
-        J = np.empty((n, r.shape[1], 5))
-        for k in range(5):
-            d = np.zeros(5)
-            d[k] = steps[k]
-            J[:, :, k] = (residuals(theta + d) - r) / steps[k]
+        # The residuals and their forward differences, in one evaluation of all six.
+        rr = residuals(np.concatenate([theta] + [theta + d for d in shifts])).reshape(6, n, -1)
+        r = rr[0]
+        J = np.stack([(rr[k + 1] - r) / steps[k] for k in range(5)], axis=2)
         JtJ = np.einsum("nik,nil->nkl", J, J) + mu * np.eye(5)
         Jtr = np.einsum("nik,ni->nk", J, r)
         delta = np.linalg.solve(JtJ, -Jtr[..., None])[..., 0]

@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from dtdata.calibrate import metres_per_px
-from dtdata.detect.split import Footprint, Silhouettes, pixel_range
+from dtdata.detect.split import Footprint, Silhouettes, min_area_rect, pixel_range
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -436,7 +436,7 @@ class MotionDetector:
                     if not self.silhouettes.fits_one(union):
                         continue
                 else:
-                    (ux, uy), (rw, rh), _ = cv2.minAreaRect(union.astype(np.float32))
+                    (ux, uy), (rw, rh), _ = min_area_rect(union)
                     m = self._metres_per_px(ux, uy)
                     widest = self.max_vehicle_width_m + (1.0 if touching else 0.0)
                     if min(rw, rh) * m > widest or max(rw, rh) * m > 18.0:
@@ -455,7 +455,7 @@ class MotionDetector:
         First at thin bridges (the blob falls apart when eroded by about a
         metre), then at the thinnest place of its profile across or along.
         """
-        (cx, cy), (rw, rh), _ = cv2.minAreaRect(pts.astype(np.float32))
+        (cx, cy), (rw, rh), _ = min_area_rect(pts)
         mpp = self._metres_per_px(cx, cy)
         length_m, width_m = max(rw, rh) * mpp, min(rw, rh) * mpp
         if len(pts) * mpp * mpp < self.min_area_m2:
@@ -569,7 +569,7 @@ class MotionDetector:
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
-            rect = cv2.minAreaRect(pts.astype(np.float32))
+            rect = min_area_rect(pts)
             obb = _oriented(rect)
             if obb[2] > _MAX_ASPECT * max(obb[3], 1.0):
                 continue  # a thin streak (misregistered road marking, border), not a vehicle

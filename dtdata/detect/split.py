@@ -60,6 +60,19 @@ def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x, y = pts[:, 0], pts[:, 1]
     return np.array([x.min(), y.min()]), np.array([x.max(), y.max()])
 
+
+def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """``cv2.minAreaRect`` of a blob's integer pixels (K, 2), from their outer contours.
+
+    The convex hull of the pixels is that of their outer boundary, so the
+    rectangle is the same as from every pixel, at a fraction of the cost.
+    """
+    lo, hi = pixel_range(pts)
+    m = np.zeros((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), np.uint8)
+    m[pts[:, 1] - lo[1], pts[:, 0] - lo[0]] = 1
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return cv2.minAreaRect((np.concatenate(contours).reshape(-1, 2) + lo).astype(np.float32))
+
 __all__ = ["Footprint", "Silhouettes", "reference_projection"]
 
 Project3d = Callable[[np.ndarray], np.ndarray]
