@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from dtdata.calibrate import metres_per_px
-from dtdata.detect.split import Footprint, Silhouettes, min_area_rect, pixel_range
+from dtdata.detect.split import Footprint, Silhouettes, min_area_rect, nonzero_pixels, pixel_range
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -56,6 +56,8 @@ _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 _UPDATE_EVERY = 5
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
+# Every grey level in each of three channels: the table of a per-channel product.
+_RAMP3 = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)
 # Pieces at most this far apart (m) in a top-down view are joined without
 # evidence between them: a band of a roof as grey as the road, not the gap
 # between two queued vehicles (a metre or more).
@@ -266,12 +268,13 @@ class MotionDetector:
         if np.all(np.abs(g - 1.0) < 0.01):
             bg = self._bg_u8
         else:
-            bg = cv2.multiply(self._bg_u8, (float(g[0]), float(g[1]), float(g[2]), 0.0))
+            # The same saturated products as multiplying every pixel, through a table per channel.
+            bg = cv2.LUT(self._bg_u8, cv2.multiply(_RAMP3, (float(g[0]), float(g[1]), float(g[2]), 0.0)))
         c0, c1, c2 = cv2.split(cv2.absdiff(frame_ref, bg))
         diff = cv2.max(cv2.max(c0, c1), c2)  # uint8, grey levels
         m = (diff > self.low_threshold).view(np.uint8)
         if self.shadow_ratio is not None:
-            ys, xs = np.nonzero(m)
+            ys, xs = nonzero_pixels(m)
             if len(ys):
                 lo, hi = self.shadow_ratio
                 fp, bp = frame_ref[ys, xs].astype(np.float32), bg[ys, xs].astype(np.float32)
@@ -302,9 +305,12 @@ class MotionDetector:
             n, labels = cv2.connectedComponents(m, connectivity=8)
             strong = labels[(diff > self.threshold) & (m > 0)]
             lut = np.zeros(n, np.uint8)
-            lut[np.unique(strong)] = 255
+            lut[np.bincount(strong, minlength=n) > 0] = 255
             lut[0] = 0
-            m = lut[labels]
+            if n <= 256:
+                m = cv2.LUT(labels.astype(np.uint8), np.pad(lut, (0, 256 - n)))
+            else:
+                m = np.take(lut, labels)
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
         return m, diff
 
@@ -347,7 +353,7 @@ class MotionDetector:
                 continue
             x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
             w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
-            ys, xs = np.nonzero(labels[y : y + h, x : x + w] == k)
+            ys, xs = nonzero_pixels(labels[y : y + h, x : x + w] == k)
             blobs.append((k, np.stack([xs + x, ys + y], axis=1)))
         footprints: list[Footprint | None] = [None] * len(blobs)
         if self.silhouettes is not None and self.to_ground is not None:
@@ -708,7 +714,7 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= 0.3 * min_core_px]
     if len(cores) < 2:
         return [pts]
-    cy, cx = np.nonzero(np.isin(lab, cores))
+    cy, cx = nonzero_pixels(np.isin(lab, cores))
     owner = lab[cy, cx]
     _, nearest = cKDTree(np.stack([cx, cy], axis=1)).query(
         np.stack([pts[:, 0] - x0 + off, pts[:, 1] - y0 + off], axis=1)

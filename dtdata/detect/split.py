@@ -61,6 +61,19 @@ def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array([x.min(), y.min()]), np.array([x.max(), y.max()])
 
 
+def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 2-D uint8 or bool mask: rows and columns (int64), in the same order.
+
+    OpenCV's scan is an order of magnitude faster than numpy's on a frame.
+    """
+    m = mask.view(np.uint8) if mask.dtype == bool else mask
+    found = cv2.findNonZero(m)
+    if found is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    xs, ys = found.reshape(-1, 2).T.astype(np.int64)
+    return ys, xs
+
+
 def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
     """``cv2.minAreaRect`` of a blob's integer pixels (K, 2), from their outer contours.
 
@@ -211,7 +224,7 @@ class Silhouettes:
         ax, ay = (0 if vx >= 0 else -vx), (0 if vy >= 0 else -vy)
         cv2.line(kernel, (ax, ay), (ax + vx, ay + vy), 1, 1)
         er = cv2.erode(img, kernel, anchor=(ax, ay), borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        ys, xs = np.nonzero(er)
+        ys, xs = nonzero_pixels(er)
         return np.stack([xs + x0 - pad_x, ys + y0 - pad_y], axis=1)
 
     def footprint(self, pts: np.ndarray) -> tuple[Footprint, np.ndarray]:
