@@ -247,14 +247,14 @@ class MotionDetector:
         s = _GAIN_STRIDE
         f = frame[::s, ::s].reshape(-1, 3).astype(np.float32)
         b = self.background[::s, ::s].reshape(-1, 3)
-        ok = (b.min(axis=1) > 8) & (f.min(axis=1) > 8)
+        ok = (_channel_min(b) > 8) & (_channel_min(f) > 8)
         if valid is not None:
             ok &= valid[::s, ::s].reshape(-1) > 0
         if ok.sum() < 100:
             return np.ones(3, np.float32)
         r = f[ok] / b[ok]
         # Most pixels are road; the median ratio ignores vehicles and shadows.
-        return np.median(r, axis=0).astype(np.float32)
+        return np.median(np.ascontiguousarray(r.T), axis=1).astype(np.float32)
 
     def foreground(self, frame_ref: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Binary foreground mask (uint8 0/255) of a reference-aligned frame."""
@@ -278,10 +278,11 @@ class MotionDetector:
             if len(ys):
                 lo, hi = self.shadow_ratio
                 fp, bp = frame_ref[ys, xs].astype(np.float32), bg[ys, xs].astype(np.float32)
-                fs, bs = fp.sum(axis=1), bp.sum(axis=1) + 1e-3
+                fs = fp[:, 0] + fp[:, 1] + fp[:, 2]
+                bs = bp[:, 0] + bp[:, 1] + bp[:, 2] + 1e-3
                 ratio = fs / bs
                 # Colour direction unchanged: chromaticities agree within a few percent.
-                chroma = np.abs(fp / (fs[:, None] + 1e-3) - bp / bs[:, None]).max(axis=1)
+                chroma = _channel_max(np.abs(fp / (fs[:, None] + 1e-3) - bp / bs[:, None]))
                 cand = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
                 if cand.any():
                     # A shadow keeps the road's texture, darkened; paint replaces it.
@@ -654,6 +655,16 @@ class MotionDetector:
             still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
             mem.append(_Held(b, edges[k], grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still))
         self._held = mem
+
+
+def _channel_min(a: np.ndarray) -> np.ndarray:
+    """Least of the three channels of (N, 3) samples (as ``a.min(axis=1)``, several times faster)."""
+    return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def _channel_max(a: np.ndarray) -> np.ndarray:
+    """Largest of the three channels of (N, 3) samples (as ``a.max(axis=1)``)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
 def _local_std(grey: np.ndarray, k: int = 7) -> np.ndarray:
