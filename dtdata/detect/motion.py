@@ -90,6 +90,8 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
     """
     if not frames:
         raise ValueError("modal_background: expected at least one frame")
+    if len(frames) > 10000:
+        raise ValueError("modal_background: expected at most 10000 frames")
     h, w = frames[0].shape[:2]
     nb = 256 // bin_width
     out = np.empty((h, w, 3), np.uint8)
@@ -97,14 +99,18 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
         strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
         grey = strip @ np.array([0.114, 0.587, 0.299], np.float32)
         b = np.minimum((grey / bin_width).astype(np.int32), nb - 1)  # (N, rows, w)
-        counts = np.zeros((nb + 2, *b.shape[1:]), np.int32)
-        for k in range(len(frames)):
-            onehot = b[k] + 1
-            counts.reshape(nb + 2, -1)[onehot.ravel(), np.arange(onehot.size)] += 1
+        # Samples per bin and pixel (bins shifted by one: an empty bin on each side).
+        px = b[0].size
+        slot = (b.reshape(len(frames), -1) + 1) * px + np.arange(px)
+        counts = np.bincount(slot.ravel(), minlength=(nb + 2) * px).reshape(nb + 2, *b.shape[1:])
+        counts = counts.astype(np.int16)  # at most one sample per frame
         window = counts[:-2] + counts[1:-1] + counts[2:]  # (nb, rows, w), centred on bin i
-        best = window.argmax(axis=0)  # (rows, w)
-        near = np.abs(b - best[None]) <= 1  # (N, rows, w)
-        num = (strip * near[..., None]).sum(axis=0)
+        best = window.argmax(axis=0).astype(np.int16)  # (rows, w)
+        near = np.abs(b.astype(np.int16) - best[None]) <= 1  # (N, rows, w)
+        # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
+        num = np.zeros(strip.shape[1:], np.float32)
+        for k, f in enumerate(frames):
+            cv2.accumulate(f[r : r + _STRIP_ROWS], num, mask=near[k].view(np.uint8))
         den = np.maximum(near.sum(axis=0), 1)[..., None]
         out[r : r + _STRIP_ROWS] = np.clip(num / den + 0.5, 0, 255).astype(np.uint8)
     return out
