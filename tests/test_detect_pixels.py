@@ -1,0 +1,72 @@
+"""The detector's fast pixel helpers give what the plain numpy / OpenCV forms give."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from dtdata.detect.motion import modal_background
+from dtdata.detect.split import min_area_rect, nonzero_pixels, pixel_range
+
+
+def _blob(rng: np.random.Generator) -> np.ndarray:
+    """Pixels (K, 2) of one to three overlapping or separate ellipses, in random order half the time."""
+    m = np.zeros((120, 160), np.uint8)
+    for _ in range(int(rng.integers(1, 4))):
+        centre = (int(rng.integers(20, 140)), int(rng.integers(20, 100)))
+        axes = (int(rng.integers(0, 40)), int(rng.integers(0, 20)))
+        cv2.ellipse(m, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    ys, xs = np.nonzero(m)
+    pts = np.stack([xs, ys], axis=1) + rng.integers(0, 3000, 2)
+    return pts[rng.permutation(len(pts))] if rng.random() < 0.5 else pts
+
+
+def test_min_area_rect_and_pixel_range_equal_those_of_every_pixel() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        pts = _blob(rng)
+        assert min_area_rect(pts) == cv2.minAreaRect(pts.astype(np.float32))
+        lo, hi = pixel_range(pts)
+        np.testing.assert_array_equal(lo, pts.min(axis=0))
+        np.testing.assert_array_equal(hi, pts.max(axis=0))
+    single = np.array([[7, 9]])
+    assert min_area_rect(single) == cv2.minAreaRect(single.astype(np.float32))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, bool])
+def test_nonzero_pixels_equal_numpy_nonzero(dtype: type) -> None:
+    rng = np.random.default_rng(1)
+    for share in (0.0, 0.01, 0.3, 1.0):
+        mask = (rng.random((90, 130)) < share).astype(dtype)
+        ys, xs = nonzero_pixels(mask)
+        want_y, want_x = np.nonzero(mask)
+        np.testing.assert_array_equal(ys, want_y)
+        np.testing.assert_array_equal(xs, want_x)
+        assert ys.dtype == np.int64 and xs.dtype == np.int64
+
+
+def test_modal_background_is_the_mean_colour_of_the_most_frequent_grey_bins() -> None:
+    """Against a pixel-by-pixel reading of the definition (float64, so a few values may round apart)."""
+    rng = np.random.default_rng(3)
+    road = np.array([90, 100, 110], np.uint8)
+    frames = []
+    for _ in range(15):
+        f = np.clip(road + rng.normal(0, 3, (10, 70, 3)), 0, 255).astype(np.uint8)
+        # Vehicles of random colours pass over random pixels in a third of the samples.
+        car = rng.random((10, 70)) < 0.33
+        f[car] = rng.integers(0, 256, (int(car.sum()), 3))
+        frames.append(f)
+    got = modal_background(frames)
+    stack = np.stack(frames).astype(np.float64)
+    bins = np.minimum((stack @ [0.114, 0.587, 0.299] / 8).astype(int), 31)
+    want = np.empty_like(got)
+    for y in range(10):
+        for x in range(70):
+            counts = np.bincount(bins[:, y, x], minlength=32)
+            window = np.convolve(np.pad(counts, 1), [1, 1, 1], "valid")
+            near = np.abs(bins[:, y, x] - int(np.argmax(window))) <= 1
+            want[y, x] = np.clip(stack[near, y, x].mean(axis=0) + 0.5, 0, 255).astype(np.uint8)
+    assert np.abs(got.astype(int) - want).max() <= 1
+    assert (got == want).mean() > 0.99
+    assert np.abs(np.median(got.reshape(-1, 3), axis=0) - road).max() <= 2
