@@ -35,7 +35,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from dtdata.calibrate import Calibration
 
@@ -177,6 +176,8 @@ def camera_from_calibration(
 
     def geo(f: float) -> CameraGeometry:
         return _pose(G, _intrinsics(f, cx, cy))
+
+    from scipy.optimize import brentq  # scipy.optimize takes most of a second to import
 
     lo, hi = 0.1 * w, 50.0 * w
     if pitch is not None:

@@ -26,8 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 __all__ = ["Kinematics", "sideways_steps", "smooth_track"]
 
@@ -213,6 +211,10 @@ def _rts(
     sideways: tuple[np.ndarray, np.ndarray] | None = None,
     lateral_jerk: float = 0.0,
 ) -> tuple[np.ndarray, ...]:
+    # filterpy imports scipy.stats (a second at start-up): loaded when a track is first smoothed.
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+
     kf = KalmanFilter(dim_x=6, dim_z=2)
     f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     kf.F = np.kron(np.eye(2), f1)

@@ -58,3 +58,13 @@ def test_import_dtdata_does_not_load_heavy_packages() -> None:
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
+
+
+def test_the_pipeline_loads_scipy_and_filterpy_only_when_it_needs_them() -> None:
+    """Commands that only read a recipe or a reference frame start in about a second less."""
+    code = (
+        "import sys, dtdata.pipeline, dtdata.cli;"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('filterpy', 'scipy')))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == "[]"
