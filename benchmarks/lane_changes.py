@@ -18,17 +18,9 @@ import argparse
 import numpy as np
 
 from dtdata.kinematics import smooth_track
+from dtdata.synth.traffic import cosine_lane_change
 
 FPS = 30.0
-
-
-def lane_change(duration: float, seconds: float = 8.0, start: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Frames, true positions (N, 2) and true lateral acceleration (N,) of one lane change."""
-    t = np.arange(0, seconds, 1 / FPS)
-    u = np.clip((t - start) / duration, 0, 1)
-    y = 3.5 * (0.5 - 0.5 * np.cos(np.pi * u))
-    ay = np.where((u > 0) & (u < 1), 3.5 * 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * u), 0.0)
-    return np.arange(len(t)), np.c_[25.0 * t, y], ay
 
 
 def main() -> None:
@@ -41,7 +33,7 @@ def main() -> None:
     print("| duration (s) | noise (m) | " + " | ".join(f"lateral_jerk_std {j:g}" for j in args.lateral_jerk) + " |")
     print("|---|---|" + "---|" * len(args.lateral_jerk))
     for duration in args.durations:
-        frames, xy, true_ay = lane_change(duration)
+        frames, xy, true_ay = cosine_lane_change(duration, FPS)
         for noise in args.noise:
             cells = []
             for jerk in args.lateral_jerk:

@@ -417,14 +417,16 @@ def _fit(
     if drop is not None:
         keep[drop] = False
 
+    # The inputs for the parameters and their five shifted copies, stacked as the parameters are.
+    stacked = {1: (heading_deg, obs, prior, sd)}
+    stacked[6] = (np.tile(heading_deg, 6), np.tile(obs, (6, 1)), np.tile(prior, (6, 1)), np.tile(sd, (6, 1)))
+
     def residuals(th: np.ndarray) -> np.ndarray:
-        # ``th`` holds one or more stacked copies of the N vehicles' parameters.
-        reps = len(th) // n
+        # ``th`` holds one or six stacked copies of the N vehicles' parameters.
+        head, o, p, s = stacked[len(th) // n]
         dims = np.maximum(th[:, 2:], 0.05)
-        pred = cuboid_boxes(cam, th[:, :2], np.tile(heading_deg, reps), dims)
-        edges = (pred - np.tile(obs, (reps, 1))) / _EDGE_SD_PX
-        sizes = (th[:, 2:] - np.tile(prior, (reps, 1))) / np.tile(sd, (reps, 1))
-        return np.concatenate([edges, sizes], axis=1)[:, keep]
+        pred = cuboid_boxes(cam, th[:, :2], head, dims)
+        return np.concatenate([(pred - o) / _EDGE_SD_PX, (th[:, 2:] - p) / s], axis=1)[:, keep]
 
     if n == 0:
         return theta, np.zeros(0)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Kinematics", "sideways_steps", "smooth_track"]
+__all__ = ["Kinematics", "sideways_steps", "smooth_track", "travel_axis"]
 
 # Below this speed (m/s) the heading is held from the last faster frame.
 _HEADING_MIN_SPEED = 0.5
@@ -199,6 +199,24 @@ def sideways_steps(
         if abs(float(lateral[a:b].sum())) / fps >= _SIDEWAYS_SHIFT_M:
             on[max(0, a - pad) : b + pad] = True
     return (on, normal) if on.any() else None
+
+
+def travel_axis(grounds: list[np.ndarray]) -> np.ndarray | None:
+    """Main direction of travel of a recording (sign free): the road's on a straight section.
+
+    The chords (first to last position) of the tracks' ground positions
+    (each (N, 2)), weighted by their length, give it as the main axis of
+    their second-moment matrix; None without a track whose chord is at
+    least ``_MIN_CHORD_M`` long. :func:`sideways_steps` measures across it.
+    """
+    chords = np.array([g[-1] - g[0] for g in grounds if len(g) >= 2]).reshape(-1, 2)
+    lengths = np.hypot(chords[:, 0], chords[:, 1])
+    ok = lengths >= _MIN_CHORD_M
+    if not ok.any():
+        return None
+    d = chords[ok] / lengths[ok, None]
+    m = np.einsum("n,ni,nj->ij", lengths[ok], d, d)
+    return np.linalg.eigh(m)[1][:, -1]
 
 
 def _rts(

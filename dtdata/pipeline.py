@@ -67,7 +67,7 @@ from dtdata.interactions import (
     annotate,
     overlapping_tracks,
 )
-from dtdata.kinematics import smooth_track
+from dtdata.kinematics import smooth_track, travel_axis
 from dtdata.lanes import LaneMap, PictureSampler, lane_map_for
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
@@ -1331,7 +1331,7 @@ def _kinematics(
         )
         measured.append((tid, sel, frames, ground, boxes_ref, fitted, noise))
     # Sideways is measured across the road's direction (a track that is mostly a lane change has its own tilted).
-    axis = _travel_axis([m[3] for m in measured])
+    axis = travel_axis([m[3] for m in measured])
     for tid, sel, frames, ground, boxes_ref, fitted, noise in measured:
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise,
@@ -1367,23 +1367,6 @@ def _kinematics(
         )
         next_id += 1
     return out
-
-
-def _travel_axis(grounds: list[np.ndarray]) -> np.ndarray | None:
-    """Main direction of travel of a recording (sign free): the road's on a straight section.
-
-    The chords (first to last position) of the tracks, weighted by their
-    length, give it as the main axis of their second-moment matrix; None
-    without a track of 10 m or more.
-    """
-    chords = np.array([g[-1] - g[0] for g in grounds if len(g) >= 2]).reshape(-1, 2)
-    lengths = np.hypot(chords[:, 0], chords[:, 1])
-    ok = lengths >= 10.0
-    if not ok.any():
-        return None
-    d = chords[ok] / lengths[ok, None]
-    m = np.einsum("n,ni,nj->ij", lengths[ok], d, d)
-    return np.linalg.eigh(m)[1][:, -1]
 
 
 def _resolved_anchor(flight: Flight) -> str:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from dtdata.kinematics import heading_deg, sideways_steps, smooth_track
+from dtdata.synth.traffic import cosine_lane_change
 
 
 def _accelerating_track(noise: float, seed: int = 0):
@@ -79,17 +80,8 @@ def test_bad_input_is_refused() -> None:
         smooth_track(np.array([0, 0, 1]), np.zeros((3, 2)), 30.0)
 
 
-def _lane_change(fps: float = 30.0, seconds: float = 8.0, start: float = 3.0, duration: float = 3.0):
-    """A car at 25 m/s that moves 3.5 m across in ``duration`` s (a smooth S), and its true lateral acceleration."""
-    t = np.arange(0, seconds, 1 / fps)
-    u = np.clip((t - start) / duration, 0, 1)
-    y = 3.5 * (0.5 - 0.5 * np.cos(np.pi * u))
-    ay = np.where((u > 0) & (u < 1), 3.5 * 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * u), 0.0)
-    return np.arange(len(t)), np.c_[25.0 * t, y], ay
-
-
 def test_a_lane_change_is_followed_with_the_lateral_jerk() -> None:
-    frames, xy, true_ay = _lane_change(duration=2.5)
+    frames, xy, true_ay = cosine_lane_change(duration=2.5)
     noisy = xy + np.random.default_rng(4).normal(0, 0.03, xy.shape)
     plain = smooth_track(frames, noisy, 30.0)
     lateral = smooth_track(frames, noisy, 30.0, lateral_jerk_std=1.0)
@@ -112,7 +104,7 @@ def test_a_track_that_holds_its_lane_is_smoothed_as_before() -> None:
 def test_a_track_that_is_mostly_a_lane_change_is_seen_moving_sideways_across_the_road() -> None:
     # 3 s of track, all of it inside a 3 s lane change: its own chord is tilted by the
     # manoeuvre, and across that chord it hardly moves.
-    frames, xy, true_ay = _lane_change(seconds=3.0, start=0.0, duration=3.0)
+    frames, xy, true_ay = cosine_lane_change(3.0, seconds=3.0, start=0.0)
     plain = smooth_track(frames, xy, 30.0)
     states = (plain.x, plain.vx, plain.ax, plain.y, plain.vy, plain.ay)
     assert sideways_steps(states, 30.0) is None

@@ -90,10 +90,10 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
     """
     if not frames:
         raise ValueError("modal_background: expected at least one frame")
-    if len(frames) > 10000:
-        raise ValueError("modal_background: expected at most 10000 frames")
     h, w = frames[0].shape[:2]
     nb = 256 // bin_width
+    # Counts of three bins stay below 3 * len(frames): 16 bits hold them for up to 10,922 samples.
+    small = np.int16 if 3 * len(frames) <= np.iinfo(np.int16).max else np.int32
     out = np.empty((h, w, 3), np.uint8)
     for r in range(0, h, _STRIP_ROWS):
         strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
@@ -103,10 +103,10 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
         px = b[0].size
         slot = (b.reshape(len(frames), -1) + 1) * px + np.arange(px)
         counts = np.bincount(slot.ravel(), minlength=(nb + 2) * px).reshape(nb + 2, *b.shape[1:])
-        counts = counts.astype(np.int16)  # at most one sample per frame
+        counts = counts.astype(small)
         window = counts[:-2] + counts[1:-1] + counts[2:]  # (nb, rows, w), centred on bin i
-        best = window.argmax(axis=0).astype(np.int16)  # (rows, w)
-        near = np.abs(b.astype(np.int16) - best[None]) <= 1  # (N, rows, w)
+        best = window.argmax(axis=0).astype(small)  # (rows, w)
+        near = np.abs(b.astype(small) - best[None]) <= 1  # (N, rows, w)
         # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
         num = np.zeros(strip.shape[1:], np.float32)
         for k, f in enumerate(frames):

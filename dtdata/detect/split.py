@@ -50,6 +50,25 @@ from dtdata.calibrate import metres_per_px
 from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry
 from dtdata.lens import Lens
 
+__all__ = ["Footprint", "Silhouettes", "reference_projection"]
+
+Project3d = Callable[[np.ndarray], np.ndarray]
+ToGround = Callable[[np.ndarray], np.ndarray]
+
+# A footprint is taken as elongated (its long axis is the heading) above this ratio of length to width.
+_ELONGATED = 1.9
+# Least share of its rectangle that a footprint fills to give its own heading.
+_MIN_FILL = 0.6
+# Weight of a new heading in the running estimate of the usual heading.
+_HEADING_RATE = 0.05
+# Tolerance of the predicted place of the cut between two vehicles, as a
+# share of the near vehicle's footprint width in the picture.
+_CUT_WINDOW = 0.45
+# How much wider than the predicted silhouette the pieces of one vehicle may be.
+_FIT_SLACK = 1.15
+# Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
+_MIN_EDGE = 12.0
+
 
 def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lowest and highest ``x, y`` of a (K, 2) point array, as ``pts.min(axis=0), pts.max(axis=0)``.
@@ -86,24 +105,6 @@ def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, fl
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     return cv2.minAreaRect((np.concatenate(contours).reshape(-1, 2) + lo).astype(np.float32))
 
-__all__ = ["Footprint", "Silhouettes", "reference_projection"]
-
-Project3d = Callable[[np.ndarray], np.ndarray]
-ToGround = Callable[[np.ndarray], np.ndarray]
-
-# A footprint is taken as elongated (its long axis is the heading) above this ratio of length to width.
-_ELONGATED = 1.9
-# Least share of its rectangle that a footprint fills to give its own heading.
-_MIN_FILL = 0.6
-# Weight of a new heading in the running estimate of the usual heading.
-_HEADING_RATE = 0.05
-# Tolerance of the predicted place of the cut between two vehicles, as a
-# share of the near vehicle's footprint width in the picture.
-_CUT_WINDOW = 0.45
-# How much wider than the predicted silhouette the pieces of one vehicle may be.
-_FIT_SLACK = 1.15
-# Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
-_MIN_EDGE = 12.0
 
 
 def reference_projection(camera: CameraGeometry, lens: Lens | None = None) -> Project3d:

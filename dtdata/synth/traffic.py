@@ -95,6 +95,25 @@ def lane_change_profile(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return s, ds, dds
 
 
+def cosine_lane_change(
+    duration: float, fps: float = 30.0, seconds: float = 8.0, start: float = 3.0, speed: float = 25.0, shift: float = 3.5
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One vehicle's track through a lane change whose lateral acceleration is a cosine.
+
+    The vehicle drives at ``speed`` (m/s) along x and moves ``shift`` m
+    across in ``duration`` s from ``start`` s on (a smooth S), over a track
+    of ``seconds`` s. Used to measure smoothing against an exact manoeuvre.
+
+    Returns:
+        Frames (N,), true positions (N, 2) and true lateral acceleration (N,).
+    """
+    t = np.arange(0, seconds, 1 / fps)
+    u = np.clip((t - start) / duration, 0, 1)
+    y = shift * (0.5 - 0.5 * np.cos(np.pi * u))
+    ay = np.where((u > 0) & (u < 1), shift * 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * u), 0.0)
+    return np.arange(len(t)), np.c_[speed * t, y], ay
+
+
 @dataclass(frozen=True, eq=False)
 class TrafficState:
     """All simulated vehicles at one instant (equal-length arrays, world frame).
