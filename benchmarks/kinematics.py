@@ -51,6 +51,10 @@ def main() -> None:
         "--seed", type=int, default=None,
         help="Traffic seed of every flight, in place of each case's own (to see how much a flight's draw matters).",
     )
+    ap.add_argument(
+        "--methods", nargs="+", choices=METHODS, default=list(METHODS),
+        help="Smoothing methods to build with (default: all).",
+    )
     args = ap.parse_args()
     root = args.work or Path(tempfile.mkdtemp(prefix="dtdata-kin-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -65,7 +69,7 @@ def main() -> None:
         fid = f"{altitude}m-{view}-{density}"
         if args.only and args.only not in fid:
             continue
-        variants = [(m, {"method": m}) for m in METHODS]
+        variants = [(m, {"method": m}) for m in args.methods]
         variants += [(f"rts, jerk_std {j:g}", {"method": "rts", "jerk_std": j}) for j in args.jerk_std or []]
         for method, smoothing in variants:
             recipe = root / f"{fid}-{method.replace(', ', '-').replace(' ', '')}.yaml"

@@ -245,8 +245,14 @@ def _rts(
     if len(frames) >= 2:
         k = min(len(frames) - 1, 5)
         v0 = (xy[k] - xy[0]) / ((frames[k] - frames[0]) * dt)
-    kf.x = np.array([[xy[0, 0]], [v0[0]], [0.0], [xy[0, 1]], [v0[1]], [0.0]])
-    kf.P = np.diag([sigma**2, 25.0, 25.0, sigma**2, 25.0, 25.0])
+    # The prior stands at the span's first frame: where the first measurements
+    # were left out as outliers, that is before the first one kept, and the
+    # vehicle is placed there by its velocity, as uncertain as that makes it.
+    lead = (frames[0] - full[0]) * dt
+    x0 = xy[0] - v0 * lead
+    var_pos = sigma**2 + _PRIOR_SPEED_VAR * lead**2
+    kf.x = np.array([[x0[0]], [v0[0]], [0.0], [x0[1]], [v0[1]], [0.0]])
+    kf.P = np.diag([var_pos, _PRIOR_SPEED_VAR, 25.0, var_pos, _PRIOR_SPEED_VAR, 25.0])
     zs: list[np.ndarray | None] = [None] * len(full)
     Rs = [kf.R] * len(full)
     for f, p, sd in zip(frames, xy, sigmas, strict=True):
@@ -262,6 +268,10 @@ def _rts(
     xs, _, _, _ = kf.rts_smoother(means, covs, Qs=Qs)
     s = xs[:, :, 0]
     return s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5]
+
+
+# Prior variance of a track's first velocity ((m/s)²) in the RTS smoother.
+_PRIOR_SPEED_VAR = 25.0
 
 
 # Lateral manoeuvres (sideways_steps): tracks shorter than _MIN_CHORD_M have no direction

@@ -44,6 +44,9 @@ class Detections:
             the long side from the +x axis, in (-90, 90], y down.
         labels: Optional (N,) class names (``car``, ``van``, ``truck``,
             ``bus``, ``motorcycle``, ... or ``unknown``).
+        blob: Optional (N,) integer id of the blob each detection was cut
+            from: detections that a detector cut apart from one blob share an
+            id, others have -1. Trackers do not join such parts again.
     """
 
     frame: int
@@ -52,6 +55,7 @@ class Detections:
     space: str = "frame"
     oriented: np.ndarray | None = None
     labels: np.ndarray | None = None
+    blob: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         boxes = _as_array("Detections.boxes", self.boxes, (None, 4), np.float64)
@@ -67,6 +71,8 @@ class Detections:
             )
         if self.labels is not None:
             object.__setattr__(self, "labels", _as_array("Detections.labels", self.labels, (n,), object))
+        if self.blob is not None:
+            object.__setattr__(self, "blob", _as_array("Detections.blob", self.blob, (n,), np.int64))
 
     def select(self, keep: np.ndarray) -> Detections:
         """The detections picked by a boolean mask or index array, other fields alike."""
@@ -77,6 +83,7 @@ class Detections:
             space=self.space,
             oriented=None if self.oriented is None else self.oriented[keep],
             labels=None if self.labels is None else self.labels[keep],
+            blob=None if self.blob is None else self.blob[keep],
         )
 
     def __len__(self) -> int:

@@ -169,3 +169,35 @@ def test_build_gives_oblique_flights_silhouettes(tmp_path) -> None:
     mpp = cal.metres_per_pixel((320.0, 180.0))
     assert v[1] < 0 and abs(v[0]) < 0.1 * abs(v[1])
     assert abs(v[1]) == pytest.approx(1.5 * math.cos(math.radians(PITCH)) / mpp, rel=0.35)
+
+
+def truck_and_a_car_beyond_its_end(car_x: float) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], Camera]:
+    """A truck in the middle lane and a white car in the far lane at ``car_x`` (the truck spans 4 to 16 m)."""
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    car = draw(frame, cam, car_x, 13.5, (4.5, 1.8, 1.5), (200, 200, 210), (235, 235, 240))
+    truck = draw(frame, cam, 10.0, 10.0, (12.0, 2.5, 3.5), (30, 30, 160), (220, 220, 220))
+    return bg, frame, [car, truck], cam
+
+
+@pytest.mark.parametrize("car_x", [2.0, 3.0])
+def test_a_car_beyond_a_trucks_end_is_its_own_box(car_x: float) -> None:
+    # The car shows beyond the truck's front end, where the truck's roof does
+    # not overhang its base, and above the truck's silhouette there.
+    bg, frame, truth, cam = truck_and_a_car_beyond_its_end(car_x)
+    assert truth[0][2] > truth[1][0] + 1.0  # the premise: one blob in the picture
+    assert len(detector(bg, cam, oblique=False).detect(frame, 0)) == 1
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 2
+    for t in truth:
+        assert max(iou(t, b) for b in d.boxes) >= 0.9
+    # Both were cut from one blob: a tracker does not join them again.
+    assert d.blob is not None and d.blob[0] == d.blob[1] >= 0
+
+
+def test_separate_blobs_have_no_blob_id() -> None:
+    bg, frame, truth, cam = truck_and_a_car_beyond_its_end(-6.0)
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 2
+    assert list(d.blob) == [-1, -1]

@@ -222,3 +222,25 @@ def test_imported_ground_truth_tracks_keep_every_identity(
     assert m["idf1"] == pytest.approx(1.0) and m["recall"] == pytest.approx(1.0), m
     # Boxes cut by the border are not measurements: scored with them, recall drops.
     assert evaluate_tracks(gt, pred, space="image", min_visibility=0.0)["recall"] < 1.0
+
+
+def test_detection_cache_keeps_blob_ids(tmp_path: Path) -> None:
+    import h5py
+
+    from dtdata.detect.cache import DetectionCache
+    from dtdata.types import Detections
+
+    cut = Detections(3, np.array([[0, 0, 10, 10], [10, 0, 20, 10.0]]), np.ones(2), space="reference", blob=[2, 2])
+    plain = Detections(4, np.array([[5, 5, 9, 9.0]]), np.ones(1), space="reference")
+    cache = DetectionCache(tmp_path, "f1")
+    cache.store("with", [cut, Detections.empty(5, "reference")], {})
+    cache.store("without", [plain], {})
+    got = cache.load("with")
+    assert got is not None
+    np.testing.assert_array_equal(got[0].blob, [2, 2])
+    assert got[1].blob is None and len(got[1]) == 0
+    assert cache.load("without")[0].blob is None
+    # A cache written before blob ids were kept is a miss, not detections without them.
+    with h5py.File(cache.path, "a") as f:
+        del f["with"]["blob"]
+    assert cache.load("with") is None

@@ -56,6 +56,25 @@ def test_a_less_certain_position_bends_the_track_less() -> None:
     np.testing.assert_allclose(weighted.vx[30:60], 20.0, atol=0.05)
 
 
+def test_outliers_at_the_start_do_not_bend_the_track() -> None:
+    """A vehicle whose first 40 boxes jump 2 m back and forth (a neighbour joined and
+    left in turn), then clean boxes: the first rows are left out as outliers, and the
+    track there follows the vehicle's speed instead of starting where the first kept
+    box is (which put it 13 m off with 16 m/s of speed error)."""
+    fps = 30.0
+    f = np.arange(150)
+    t = f / fps
+    rng = np.random.default_rng(3)
+    true_x = -12.0 * t
+    xy = np.c_[true_x + rng.normal(0, 0.05, len(f)), rng.normal(0, 0.05, len(f))]
+    xy[:40, 0] += rng.choice([-2.0, 2.5], 40)
+    k = smooth_track(f, xy, fps, outlier_m=1.0)
+    assert k.interpolated[:40].all() and not k.interpolated[40:].any()
+    assert np.abs(k.x - true_x).max() < 0.3
+    np.testing.assert_allclose(k.vx, -12.0, atol=0.3)
+    assert np.abs(k.ax).max() < 0.3
+
+
 def test_gaps_are_filled_and_flagged() -> None:
     f, xy, t, fps = _accelerating_track(noise=0.02)
     keep = np.ones(len(f), bool)

@@ -204,3 +204,19 @@ def test_onnx_reid_model_with_wrong_input_shape(tmp_path: Path) -> None:
         make_tracker("deepsort", {"reid_model": str(model)})
     with pytest.raises(InputError, match="re-id model file not found"):
         make_tracker("deepsort", {"reid_model": str(tmp_path / "missing.onnx")})
+
+
+@pytest.mark.parametrize("blob", [None, [4, 4]])
+def test_pieces_inside_a_track_are_merged_unless_the_detector_cut_them_apart(blob: list | None) -> None:
+    tracker = make_tracker("sort", {"min_hits": 1})
+    for f in range(5):
+        tracker.update(_dets(f, [[100, 100, 200, 150]]))
+    # Two pieces of the tracked box: a roof split from its windows (no blob
+    # ids), or two vehicles that the detector cut apart from one blob.
+    pieces = Detections(5, np.array([[100, 100, 150, 150], [150, 100, 200, 150.0]]), np.ones(2), space="reference", blob=blob)
+    rows = tracker.update(pieces)
+    assert len(rows) == 1
+    if blob is None:
+        np.testing.assert_allclose(rows[0][2], [100, 100, 200, 150])
+    else:
+        assert rows[0][2][2] - rows[0][2][0] == pytest.approx(50)

@@ -76,6 +76,9 @@ class DetectionCache:
                 boxes, scores = g["boxes"][()], g["scores"][()]
                 labels = np.array([s.decode() for s in g["labels"][()]], dtype=object)
                 oriented = g["oriented"][()]
+                # Caches written before blob ids were kept hold other detections: a miss.
+                blob = g["blob"][()]
+                has_blob = bool(g.attrs["has_blob"])
                 space = str(g.attrs["space"])
                 index = g["index"][()]
         except (OSError, KeyError):
@@ -92,6 +95,7 @@ class DetectionCache:
                     space=space,
                     oriented=None if np.isnan(o).all() or not len(o) else o,
                     labels=labels[sel],
+                    blob=blob[sel] if has_blob and sel.any() else None,
                 )
             )
             del k
@@ -120,6 +124,7 @@ class DetectionCache:
         oriented = cat(
             [d.oriented if d.oriented is not None else np.full((len(d), 5), np.nan) for d in dets], (0, 5)
         )
+        blob = cat([d.blob if d.blob is not None else np.full(len(d), -1, np.int64) for d in dets], (0,))
         labels = [
             str(x).encode() for d in dets for x in (d.labels if d.labels is not None else ["unknown"] * len(d))
         ]
@@ -133,6 +138,8 @@ class DetectionCache:
                 g.create_dataset("scores", data=scores)
                 g.create_dataset("oriented", data=oriented.reshape(-1, 5), compression="gzip")
                 g.create_dataset("labels", data=np.array(labels, dtype="S"))
+                g.create_dataset("blob", data=blob.astype(np.int64))
+                g.attrs["has_blob"] = any(d.blob is not None for d in dets)
                 g.attrs["space"] = dets[0].space if dets else "reference"
                 g.attrs["settings"] = json.dumps(settings, sort_keys=True, default=str)
             os.replace(tmp, self.path)

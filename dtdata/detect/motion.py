@@ -348,8 +348,11 @@ class MotionDetector:
         assert self.to_ground is not None
         return float(metres_per_px(self.to_ground, np.array([[x, y]]))[0])
 
-    def _blobs(self, mask: np.ndarray, diff: np.ndarray | None = None) -> list[np.ndarray]:
-        """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones."""
+    def _blobs(self, mask: np.ndarray, diff: np.ndarray | None = None) -> tuple[list[np.ndarray], list[int]]:
+        """Pixel coordinates (K, 2) of each kept blob, after splitting merged ones, and its blob id.
+
+        Parts cut apart from one connected blob share its id; others have -1.
+        """
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
         comp: list[int] = []
@@ -392,9 +395,11 @@ class MotionDetector:
             comp.extend([k] * len(parts))
         if merging:
             if len(out) > 1:
-                out = self._merge_fragments(out, comp, diff)
-            out = [p for p in out if not self._too_small(p)]
-        return out
+                out, comp = self._merge_fragments(out, comp, diff)
+            kept = [k for k, p in enumerate(out) if not self._too_small(p)]
+            out, comp = [out[k] for k in kept], [comp[k] for k in kept]
+        cut = {k for k in comp if comp.count(k) > 1}
+        return out, [k if k in cut else -1 for k in comp]
 
     def _too_small(self, pts: np.ndarray) -> bool:
         """Fewer pixels than ``min_area_m2`` covers at the blob's place."""
@@ -402,7 +407,9 @@ class MotionDetector:
         mpp = self._metres_per_px(float(c[0]), float(c[1]))
         return len(pts) * mpp * mpp < self.min_area_m2
 
-    def _merge_fragments(self, blobs: list[np.ndarray], comp: list[int], diff: np.ndarray) -> list[np.ndarray]:
+    def _merge_fragments(
+        self, blobs: list[np.ndarray], comp: list[int], diff: np.ndarray
+    ) -> tuple[list[np.ndarray], list[int]]:
         """Join pieces of one vehicle whose roof is close to the road's colour.
 
         Two blobs are joined when they lie within 1 m of each other, their
@@ -414,7 +421,8 @@ class MotionDetector:
         together. Blobs too small for a vehicle take part too, and are
         dropped when still too small after the joining.
         With ``colour_cut`` or ``silhouettes``, parts that were split from one
-        blob are not joined again.
+        blob are not joined again. Returns the blobs and, per blob, the
+        component of its largest piece.
         """
         boxes = np.array([[*lo, *(hi + 1)] for lo, hi in map(pixel_range, blobs)], np.float64)
         parent = list(range(len(blobs)))
@@ -457,10 +465,11 @@ class MotionDetector:
                 if not touching and _gap_evidence(union, diff) < 0.75 * self.low_threshold:
                     continue
                 parent[b] = a
-        groups: dict[int, list[np.ndarray]] = {}
-        for k, p in enumerate(blobs):
-            groups.setdefault(find(k), []).append(p)
-        return [g[0] if len(g) == 1 else np.concatenate(g) for g in groups.values()]
+        groups: dict[int, list[int]] = {}
+        for k in range(len(blobs)):
+            groups.setdefault(find(k), []).append(k)
+        joined = [blobs[g[0]] if len(g) == 1 else np.concatenate([blobs[k] for k in g]) for g in groups.values()]
+        return joined, [comp[max(g, key=lambda k: len(blobs[k]))] for g in groups.values()]
 
     def _split(self, pts: np.ndarray, depth: int = 0) -> list[np.ndarray]:
         """Split a blob that is too wide or too long for one vehicle (by its metric size).
@@ -524,8 +533,17 @@ class MotionDetector:
         too_long = fp.length_m > 18.0 or (
             fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
         )
-        if depth >= 4 or not (too_wide or too_long):
+        if depth >= 4:
             return [pts]
+        if not (too_wide or too_long):
+            if fp.length_m <= self.max_car_length_m:
+                return [pts]
+            # A truck or bus: a car in the far lane may show beyond one of its ends.
+            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, beside_only=True)
+            if cut is None:
+                return [pts]
+            near, far, hidden = cut
+            return [near, np.concatenate([far, hidden])]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) < 2 and too_wide:
             cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0)
@@ -577,8 +595,8 @@ class MotionDetector:
             self._edge = edge
         # boxes: each blob's whole-pixel box [x1, x2) x [y1, y2) (patches, matching held
         # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
-        boxes, obbs, scores, labels, edges = [], [], [], [], []
-        for pts in self._blobs(mask, diff):
+        boxes, obbs, scores, labels, edges, blob_ids = [], [], [], [], [], []
+        for pts, blob_id in zip(*self._blobs(mask, diff), strict=True):
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
@@ -602,6 +620,7 @@ class MotionDetector:
             obbs.append(obb)
             scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
             labels.append(label)
+            blob_ids.append(blob_id)
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
         held = self._hold(grey, fresh, index)
         for h in held:
@@ -609,6 +628,7 @@ class MotionDetector:
             obbs.append(h.oriented)
             scores.append(h.score)
             labels.append(h.label)
+            blob_ids.append(-1)
         self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
         self._update_background(frame_ref, mask, valid)
         if not edges:
@@ -620,6 +640,8 @@ class MotionDetector:
             space="reference",
             oriented=np.array(obbs, np.float64),
             labels=np.array(labels, dtype=object),
+            # Seen obliquely, vehicles overlap in the picture: parts the silhouettes cut apart stay apart.
+            blob=np.array(blob_ids, np.int64) if self.silhouettes is not None else None,
         )
 
     def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int) -> list[_Held]:

@@ -68,6 +68,8 @@ _CUT_WINDOW = 0.45
 _FIT_SLACK = 1.15
 # Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
 _MIN_EDGE = 12.0
+# A far vehicle seen only beside the near one along the heading shows at least this share of a car's silhouette.
+_BESIDE_MIN_SHARE = 0.3
 
 
 def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -303,7 +305,7 @@ class Silhouettes:
         return t, n, v, scale
 
     def cut_side_by_side(
-        self, pts: np.ndarray, fp: Footprint, frame: np.ndarray | None, width_m: float
+        self, pts: np.ndarray, fp: Footprint, frame: np.ndarray | None, width_m: float, beside_only: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Cut a blob of vehicles side by side into the near vehicle and the rest.
 
@@ -354,26 +356,57 @@ class Silhouettes:
         # silhouette (not a sliver above a taller near vehicle).
         far_min = max(foot * width_m / dims[1], 0.5 * predicted)
         hi = min(hi, top - far_min)
-        if hi <= lo:
-            return None
+        # No room above the near vehicle's silhouette for a far one: a far
+        # vehicle can then only show beside it, ahead or behind along the
+        # heading (a car in the far lane beyond a truck's end).
+        beside = beside_only or hi <= lo
         cut = near + predicted
-        if frame is not None:
-            found = _colour_edge(pts, r, frame, lo, hi, cut)
-            if found is not None:
-                cut = found
-        cut = float(np.clip(cut, lo, hi))
+        if beside:
+            cut = math.inf
+        else:
+            if frame is not None:
+                found = _colour_edge(pts, r, frame, lo, hi, cut)
+                if found is not None:
+                    cut = found
+            cut = float(np.clip(cut, lo, hi))
         # Beside the near vehicle (beyond its extent along the heading, widened
         # by its roof's shift) the pixels below the cut are the far vehicle's.
-        shift = abs(float(v @ t)) * dims[2] / fp.height_m + 2.0
-        near_part = (r < cut) & (s >= b_lo - shift) & (s <= b_hi + shift)
+        shift = float(v @ t) * dims[2] / fp.height_m
+        if beside:
+            # How far the near vehicle's silhouette reaches beyond its nearest
+            # edge at either end (its roof one way, its far side another).
+            corners = self.cuboid_px(centre, fp.heading, dims)
+            cs, cr = corners @ t, corners[:4] @ n
+            low = cs[:4][np.argsort(cr)[:2]]
+            ext_lo, ext_hi = b_lo - (low.min() - cs.min()) - 2.0, b_hi + (cs.max() - low.max()) + 2.0
+        else:
+            ext_lo, ext_hi = b_lo - abs(shift) - 2.0, b_hi + abs(shift) + 2.0
+        near_part = (r < cut) & (s >= ext_lo) & (s <= ext_hi)
+        if beside:
+            # Only at the end its roof does not overhang does the near vehicle's
+            # silhouette end where its lowest rows do; beyond it is the far vehicle.
+            near_part = s >= ext_lo if shift >= 0 else s <= ext_hi
         far = ~near_part
         if near_part.sum() < 3 or far.sum() < 3:
+            return None
+        if beside and far.sum() < _BESIDE_MIN_SHARE * self._silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]):
             return None
         # The far vehicle's bottom is hidden behind the near one: its part
         # reaches down by a whole silhouette of its own class, within its
         # extent along the heading.
         s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
         far_dims = _sized((s_hi - s_lo + 1.0) / ppm)
+        if beside:
+            # Only its end beyond the near vehicle shows: it reaches behind it by at least a car's length.
+            far_dims = _sized(max(far_dims[0], VEHICLE_DIMS_M["car"][0]))
+            length_px = far_dims[0] * ppm
+            if shift >= 0:
+                s_hi = max(s_hi, s_lo + length_px)
+            else:
+                s_lo = min(s_lo, s_hi - length_px)
+            # What shows above the near vehicle's silhouette there is the far vehicle's too.
+            above = near_part & (r >= near + predicted) & (s >= s_lo) & (s <= s_hi)
+            near_part, far = near_part & ~above, far | above
         far_centre = centre + across_g * (dims[1] + far_dims[1]) / 2.0
         far_predicted, _ = self._extent(far_centre, fp.heading, far_dims, n)
         reach = float(np.percentile(r[far], 99.0)) - far_predicted
@@ -413,6 +446,11 @@ class Silhouettes:
         low, _ = self._extent(fp.centre, fp.heading, (length, car[1], car[2]), n)
         high, _ = self._extent(fp.centre, fp.heading, (length, truck[1], truck[2]), n)
         return float(np.ptp(r)) + 1.0 > 0.5 * (low + high)
+
+    def _silhouette_area(self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float]) -> float:
+        """Area (px²) of the silhouette of a cuboid standing on ``centre``."""
+        hull = cv2.convexHull(self.cuboid_px(centre, heading, dims).astype(np.float32))
+        return float(cv2.contourArea(hull))
 
     def _extent(
         self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float], n: np.ndarray

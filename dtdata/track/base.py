@@ -114,6 +114,9 @@ class Tracker(abc.ABC):
             Blob detectors split vehicles whose colour is close to the road
             (a grey roof leaves only the windows); in top-down views vehicles
             do not overlap, so a box inside a tracked vehicle is that vehicle.
+            Detections that the detector cut apart from one blob
+            (``Detections.blob``; the built-in detector in oblique views,
+            where vehicles overlap in the picture) are not merged.
     """
 
     #: Registry name, set by subclasses.
@@ -295,6 +298,10 @@ class Tracker(abc.ABC):
             group = np.flatnonzero(owner == t)
             if len(group) < 2:
                 continue
+            if dets.blob is not None:
+                cut = dets.blob[group][dets.blob[group] >= 0]
+                if len(np.unique(cut)) < len(cut):
+                    continue  # the detector cut these apart: vehicles that overlap in the picture
             u = np.concatenate([b[group, :2].min(0), b[group, 2:].max(0)])
             if (u[2] - u[0]) * (u[3] - u[1]) > 1.5 * pred_area[t]:
                 continue  # the pieces span more than one vehicle
