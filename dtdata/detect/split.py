@@ -317,11 +317,22 @@ class Silhouettes:
         footprint's own extent in the picture), or at the predicted place
         when the picture shows no edge there.
 
+        Where the near vehicle's silhouette leaves no room above it for a far
+        one (or with ``beside_only``), a far vehicle can only show beyond one
+        of its ends along the heading: at the end its roof does not overhang,
+        the pixels beyond the reach of its cuboid are the far vehicle's, when
+        they hold at least ``_BESIDE_MIN_SHARE`` of a car's silhouette; its
+        part reaches back behind the near vehicle by a car's length (or its
+        own) and takes in what shows above the near vehicle's silhouette
+        there.
+
         Args:
             pts: (K, 2) blob pixels.
             fp: The blob's footprint.
             frame: The BGR frame (for the colour edge), or None.
             width_m: Width the far part at least has on the road (m).
+            beside_only: Look only for a far vehicle beyond an end (a truck-long
+                blob one vehicle wide).
 
         Returns:
             The near vehicle's pixels, the far part's, and the pixels of the
@@ -360,32 +371,30 @@ class Silhouettes:
         # vehicle can then only show beside it, ahead or behind along the
         # heading (a car in the far lane beyond a truck's end).
         beside = beside_only or hi <= lo
-        cut = near + predicted
+        # Along the heading, the roof of the near vehicle is shifted by this (px, signed).
+        shift = float(v @ t) * dims[2] / fp.height_m
         if beside:
-            cut = math.inf
+            # How far the near vehicle's silhouette reaches beyond its nearest
+            # edge at either end (its roof one way, its far side another). Only
+            # at the end its roof does not overhang does its silhouette end
+            # where its lowest rows do; beyond it is the far vehicle.
+            corners = self.cuboid_px(centre, fp.heading, dims)
+            cs, cr = corners @ t, corners[:4] @ n
+            low = cs[:4][np.argsort(cr)[:2]]
+            if shift >= 0:
+                near_part = s >= b_lo - (low.min() - cs.min()) - 2.0
+            else:
+                near_part = s <= b_hi + (cs.max() - low.max()) + 2.0
         else:
+            cut = near + predicted
             if frame is not None:
                 found = _colour_edge(pts, r, frame, lo, hi, cut)
                 if found is not None:
                     cut = found
             cut = float(np.clip(cut, lo, hi))
-        # Beside the near vehicle (beyond its extent along the heading, widened
-        # by its roof's shift) the pixels below the cut are the far vehicle's.
-        shift = float(v @ t) * dims[2] / fp.height_m
-        if beside:
-            # How far the near vehicle's silhouette reaches beyond its nearest
-            # edge at either end (its roof one way, its far side another).
-            corners = self.cuboid_px(centre, fp.heading, dims)
-            cs, cr = corners @ t, corners[:4] @ n
-            low = cs[:4][np.argsort(cr)[:2]]
-            ext_lo, ext_hi = b_lo - (low.min() - cs.min()) - 2.0, b_hi + (cs.max() - low.max()) + 2.0
-        else:
-            ext_lo, ext_hi = b_lo - abs(shift) - 2.0, b_hi + abs(shift) + 2.0
-        near_part = (r < cut) & (s >= ext_lo) & (s <= ext_hi)
-        if beside:
-            # Only at the end its roof does not overhang does the near vehicle's
-            # silhouette end where its lowest rows do; beyond it is the far vehicle.
-            near_part = s >= ext_lo if shift >= 0 else s <= ext_hi
+            # Beside the near vehicle (beyond its extent along the heading, widened
+            # by its roof's shift) the pixels below the cut are the far vehicle's.
+            near_part = (r < cut) & (s >= b_lo - abs(shift) - 2.0) & (s <= b_hi + abs(shift) + 2.0)
         far = ~near_part
         if near_part.sum() < 3 or far.sum() < 3:
             return None
