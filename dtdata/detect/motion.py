@@ -34,6 +34,7 @@ Example:
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -41,7 +42,14 @@ import cv2
 import numpy as np
 
 from dtdata.calibrate import metres_per_px
-from dtdata.detect.split import Footprint, Silhouettes, min_area_rect, nonzero_pixels, pixel_range
+from dtdata.detect.split import (
+    Footprint,
+    Silhouettes,
+    blob_raster,
+    min_area_rect,
+    nonzero_pixels,
+    pixel_range,
+)
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -398,8 +406,8 @@ class MotionDetector:
                 out, comp = self._merge_fragments(out, comp, diff)
             kept = [k for k, p in enumerate(out) if not self._too_small(p)]
             out, comp = [out[k] for k in kept], [comp[k] for k in kept]
-        cut = {k for k in comp if comp.count(k) > 1}
-        return out, [k if k in cut else -1 for k in comp]
+        pieces = Counter(comp)
+        return out, [k if pieces[k] > 1 else -1 for k in comp]
 
     def _too_small(self, pts: np.ndarray) -> bool:
         """Fewer pixels than ``min_area_m2`` covers at the blob's place."""
@@ -742,12 +750,7 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     """
     from scipy.spatial import cKDTree
 
-    lo, hi = pixel_range(pts)
-    x0, y0 = lo
-    w, h = hi - (x0, y0) + 1
-    img = np.zeros((h + 2 * radius_px + 2, w + 2 * radius_px + 2), np.uint8)
-    off = radius_px + 1
-    img[pts[:, 1] - y0 + off, pts[:, 0] - x0 + off] = 255
+    img, (x0, y0) = blob_raster(pts, radius_px + 1, radius_px + 1, 255)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cv2.erode(img, k), connectivity=8)
     cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= 0.3 * min_core_px]
@@ -756,7 +759,7 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[
     cy, cx = nonzero_pixels(np.isin(lab, cores))
     owner = lab[cy, cx]
     _, nearest = cKDTree(np.stack([cx, cy], axis=1)).query(
-        np.stack([pts[:, 0] - x0 + off, pts[:, 1] - y0 + off], axis=1)
+        np.stack([pts[:, 0] - x0, pts[:, 1] - y0], axis=1)
     )
     who = owner[nearest]
     return [pts[who == c] for c in cores]

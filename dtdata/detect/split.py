@@ -95,15 +95,28 @@ def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ys, xs
 
 
+def blob_raster(pts: np.ndarray, pad_x: int = 0, pad_y: int = 0, value: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """A blob's integer pixels (K, 2) drawn as ``value`` in a uint8 image around them.
+
+    The image spans the blob's box with ``pad_x`` and ``pad_y`` empty
+    columns and rows on either side. Returns it and the pixel coordinates
+    ``x, y`` of its top-left pixel.
+    """
+    lo, hi = pixel_range(pts)
+    origin = lo - (pad_x, pad_y)
+    w, h = hi - lo + 1
+    img = np.zeros((int(h) + 2 * pad_y, int(w) + 2 * pad_x), np.uint8)
+    img[pts[:, 1] - origin[1], pts[:, 0] - origin[0]] = value
+    return img, origin
+
+
 def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
     """``cv2.minAreaRect`` of a blob's integer pixels (K, 2), from their outer contours.
 
     The convex hull of the pixels is that of their outer boundary, so the
     rectangle is the same as from every pixel, at a fraction of the cost.
     """
-    lo, hi = pixel_range(pts)
-    m = np.zeros((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), np.uint8)
-    m[pts[:, 1] - lo[1], pts[:, 0] - lo[0]] = 1
+    m, lo = blob_raster(pts)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     return cv2.minAreaRect((np.concatenate(contours).reshape(-1, 2) + lo).astype(np.float32))
 
@@ -217,18 +230,13 @@ class Silhouettes:
         vx, vy = int(round(float(v[0]))), int(round(float(v[1])))
         if vx == 0 and vy == 0:
             return pts
-        lo, hi = pixel_range(pts)
-        x0, y0 = lo
-        w, h = hi - (x0, y0) + 1
-        pad_x, pad_y = abs(vx) + 1, abs(vy) + 1
-        img = np.zeros((h + 2 * pad_y, w + 2 * pad_x), np.uint8)
-        img[pts[:, 1] - y0 + pad_y, pts[:, 0] - x0 + pad_x] = 1
+        img, (x0, y0) = blob_raster(pts, abs(vx) + 1, abs(vy) + 1)
         kernel = np.zeros((abs(vy) + 1, abs(vx) + 1), np.uint8)
         ax, ay = (0 if vx >= 0 else -vx), (0 if vy >= 0 else -vy)
         cv2.line(kernel, (ax, ay), (ax + vx, ay + vy), 1, 1)
         er = cv2.erode(img, kernel, anchor=(ax, ay), borderType=cv2.BORDER_CONSTANT, borderValue=0)
         ys, xs = nonzero_pixels(er)
-        return np.stack([xs + x0 - pad_x, ys + y0 - pad_y], axis=1)
+        return np.stack([xs + x0, ys + y0], axis=1)
 
     def footprint(self, pts: np.ndarray) -> tuple[Footprint, np.ndarray]:
         """The blob's footprint: its sizes and its pixels (K, 2).

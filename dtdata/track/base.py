@@ -299,7 +299,8 @@ class Tracker(abc.ABC):
             if len(group) < 2:
                 continue
             if dets.blob is not None:
-                cut = dets.blob[group][dets.blob[group] >= 0]
+                ids = dets.blob[group]
+                cut = ids[ids >= 0]
                 if len(np.unique(cut)) < len(cut):
                     continue  # the detector cut these apart: vehicles that overlap in the picture
             u = np.concatenate([b[group, :2].min(0), b[group, 2:].max(0)])
