@@ -201,3 +201,87 @@ def test_separate_blobs_have_no_blob_id() -> None:
     d = detector(bg, cam).detect(frame, 0)
     assert len(d) == 2
     assert list(d.blob) == [-1, -1]
+
+
+def tall_truck(frame: np.ndarray, cam: Camera, y: float = 10.0, holes: bool = False) -> np.ndarray:
+    """A 3.9 m tall truck (the class's is 3.5 m) from 4 to 16 m; with ``holes``, a row of
+    road-coloured gaps along the edge between its roof and its side."""
+    bg = frame.copy()
+    box = draw(frame, cam, 10.0, y, (12.0, 2.5, 3.9), (30, 30, 160), (220, 220, 220))
+    if holes:
+        px = cam.project(corners(10.0, y, (12.0, 2.5, 3.9)))
+        # The roof's near long edge: between the top corners on the camera's side.
+        a, b = sorted(px[4:], key=lambda p: p[1])[2:]
+        for t in np.linspace(0.05, 0.95, 14):
+            x, yy = np.round(a + t * (b - a) + (0, 2)).astype(int)
+            frame[yy - 1 : yy + 2, x - 6 : x + 6] = bg[yy - 1 : yy + 2, x - 6 : x + 6]
+    return box
+
+
+def test_a_tall_truck_with_holes_stays_one_vehicle() -> None:
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    truck = tall_truck(frame, cam, holes=True)
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 1
+    assert iou(truck, d.boxes[0]) >= 0.85
+
+
+def test_a_tall_truck_keeps_its_roof_beside_a_car() -> None:
+    # A car in the far lane shows above the truck's front end; the cut at the
+    # top of a 3.5 m silhouette would leave a band of the 3.9 m truck's roof
+    # to the car, whose box would then run along the whole truck.
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    car = draw(frame, cam, 7.0, 16.5, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
+    truck = tall_truck(frame, cam)
+    assert len(detector(bg, cam, oblique=False).detect(frame, 0)) == 1
+    det = detector(bg, cam)
+    det.silhouettes.note_heading(np.array([1.0, 0.0]))  # as single vehicles seen before would
+    d = det.detect(frame, 0)
+    assert len(d) == 2
+    for t in (car, truck):
+        assert max(iou(t, b) for b in d.boxes) >= 0.8
+
+
+def test_a_long_truck_and_its_cab_are_joined() -> None:
+    # A 16 m truck whose cab is set off from its trailer by a line of pixels
+    # nearly of the road's colour: two blobs, one vehicle. In the picture
+    # its silhouette (with the lean of its roof) is longer than 18 m.
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    dims = (16.0, 2.5, 3.8)
+    truck = draw(frame, cam, 13.0, 10.0, dims, (30, 30, 160), (220, 220, 220))
+    # Where the cab ends (2.2 m behind the front): down the near side and across the roof.
+    x = 13.0 + 8.0 - 2.2
+    px = np.round(cam.project(np.array([[x, 8.75, 0.0], [x, 8.75, dims[2]], [x, 11.25, dims[2]]]))).astype(int)
+    gap = np.zeros(frame.shape[:2], np.uint8)
+    cv2.polylines(gap, [px.reshape(-1, 1, 2)], False, 1, 2)
+    frame[gap > 0] = np.clip(bg[gap > 0].astype(int) + 12, 0, 255).astype(np.uint8)
+    det = detector(bg, cam)
+    for _ in range(20):  # the heading of single vehicles seen before
+        det.silhouettes.note_heading(np.array([1.0, 0.0]))
+    d = det.detect(frame, 0)
+    assert len(d) == 1
+    assert iou(truck, d.boxes[0]) >= 0.9
+
+
+def test_a_cars_roof_above_a_truck_is_its_own_box() -> None:
+    # A car in the far lane behind the middle of a truck shows only a band of
+    # its roof above the truck; its box reaches down behind the truck.
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    car = draw(frame, cam, 10.0, 15.0, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
+    truck = tall_truck(frame, cam)
+    assert car[1] < truck[1] - 5 and car[3] > truck[1] + 10  # the premise: the car mostly hidden
+    det = detector(bg, cam)
+    det.silhouettes.note_heading(np.array([1.0, 0.0]))
+    d = det.detect(frame, 0)
+    assert len(d) == 2
+    for t in (car, truck):
+        assert max(iou(t, b) for b in d.boxes) >= 0.85
+    assert d.blob is not None and d.blob[0] == d.blob[1] >= 0

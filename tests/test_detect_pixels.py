@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dtdata.detect.motion import modal_background
-from dtdata.detect.split import min_area_rect, nonzero_pixels, pixel_range
+from dtdata.detect.split import fill_holes, min_area_rect, nonzero_pixels, pixel_range
 
 
 def _blob(rng: np.random.Generator) -> np.ndarray:
@@ -70,3 +70,21 @@ def test_modal_background_is_the_mean_colour_of_the_most_frequent_grey_bins() ->
     assert np.abs(got.astype(int) - want).max() <= 1
     assert (got == want).mean() > 0.99
     assert np.abs(np.median(got.reshape(-1, 3), axis=0) - road).max() <= 2
+
+
+def test_fill_holes_fills_only_what_the_outside_does_not_reach() -> None:
+    img = np.zeros((9, 12), np.uint8)
+    img[1:8, 1:11] = 255
+    img[3, 3:6] = 0  # a hole
+    img[4:6, 8] = 0  # another
+    img[1:4, 10] = 0  # a notch open to the outside
+    img[6, 2], img[7, 1] = 0, 0  # open to the outside through a corner: 4-connected, so still a hole
+    out = fill_holes(img, 255)
+    assert (out[3, 3:6] == 255).all() and (out[4:6, 8] == 255).all() and out[6, 2] == 255
+    assert (out[1:4, 10] == 0).all() and out[7, 1] == 0
+    assert ((out > 0) >= (img > 0)).all()
+    # Against the plain definition: zeros not 4-connected to the border.
+    n, lab = cv2.connectedComponents((img == 0).astype(np.uint8), connectivity=4)
+    border = set(lab[0]) | set(lab[-1]) | set(lab[:, 0]) | set(lab[:, -1])
+    holes = (img == 0) & ~np.isin(lab, list(border))
+    assert ((out == 255) == ((img == 255) | holes)).all()

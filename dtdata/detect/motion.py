@@ -46,6 +46,7 @@ from dtdata.detect.split import (
     Footprint,
     Silhouettes,
     blob_raster,
+    fill_holes,
     min_area_rect,
     nonzero_pixels,
     pixel_range,
@@ -70,6 +71,12 @@ _RAMP3 = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)
 # evidence between them: a band of a roof as grey as the road, not the gap
 # between two queued vehicles (a metre or more).
 _TOUCH_M = 0.4
+# Shortest footprint (m) that is split as vehicles side by side in an oblique view: half a
+# car. A shorter piece (a truck's cab set off by a row of road-coloured pixels) is left
+# whole for the joining of pieces.
+_MIN_SIDE_BY_SIDE_M = 2.25
+# How much wider (m) than one vehicle the footprint of a vehicle taller than its class may come out.
+_TALLER_M = 1.0
 
 ToGround = Callable[[np.ndarray], np.ndarray]
 
@@ -536,7 +543,13 @@ class MotionDetector:
             return []
         if fp is None or not fp.elongated:
             fp = sil.footprint(pts)[0]
-        too_wide = fp.width_m > self.max_vehicle_width_m
+        too_wide = fp.width_m > self.max_vehicle_width_m and fp.length_m >= _MIN_SIDE_BY_SIDE_M
+        if too_wide and fp.width_m <= self.max_vehicle_width_m + _TALLER_M:
+            # A footprint comes out up to a metre too wide where the vehicle is
+            # taller than its class (a 3.9 m truck eroded by 3.5 m): a blob that
+            # fits in one silhouette as long as it is holds one vehicle. (Two
+            # cars side by side come out wider.)
+            too_wide = not sil.fits_one(pts)
         # Longer than a car: a truck or bus stands taller in the picture than a row of cars.
         too_long = fp.length_m > 18.0 or (
             fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
@@ -552,7 +565,7 @@ class MotionDetector:
                 return [pts]
             near, far, hidden = cut
             return [near, np.concatenate([far, hidden])]
-        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
+        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp), holes=False)
         if len(parts) < 2 and too_wide:
             cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0)
             if cut is not None:
@@ -742,15 +755,19 @@ def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
     return float(diff[y0:y1, x0:x1][gap].mean())
 
 
-def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float) -> list[np.ndarray]:
+def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float, holes: bool = True) -> list[np.ndarray]:
     """Parts of a blob joined only by bridges thinner than ``2 * radius_px``.
 
     The blob is eroded; when two or more cores of at least ``min_core_px``
-    pixels remain, every pixel goes to its nearest core.
+    pixels remain, every pixel goes to its nearest core. With ``holes``
+    false, the blob's holes are filled first (a row of holes along the
+    edge between a roof and its side is no bridge between two vehicles).
     """
     from scipy.spatial import cKDTree
 
     img, (x0, y0) = blob_raster(pts, radius_px + 1, radius_px + 1, 255)
+    if not holes:
+        img = fill_holes(img, 255)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cv2.erode(img, k), connectivity=8)
     cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= 0.3 * min_core_px]

@@ -70,6 +70,13 @@ _FIT_SLACK = 1.15
 _MIN_EDGE = 12.0
 # A far vehicle seen only beside the near one along the heading shows at least this share of a car's silhouette.
 _BESIDE_MIN_SHARE = 0.3
+# How much taller than its class a vehicle may be, as a share of the class height.
+_HEIGHT_SLACK = 0.15
+# A band of the far part along the near vehicle's top, longer than this many car lengths, is the near vehicle's roof.
+_BAND_MIN_CARS = 1.25
+# A band above the near vehicle at least this many car lengths long, filling this share of its columns, is a far car's roof.
+_ROOF_MIN_CARS = 0.6
+_ROOF_FILL = 0.8
 
 
 def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,6 +115,18 @@ def blob_raster(pts: np.ndarray, pad_x: int = 0, pad_y: int = 0, value: int = 1)
     img = np.zeros((int(h) + 2 * pad_y, int(w) + 2 * pad_x), np.uint8)
     img[pts[:, 1] - origin[1], pts[:, 0] - origin[0]] = value
     return img, origin
+
+
+def fill_holes(img: np.ndarray, value: int = 1) -> np.ndarray:
+    """A binary uint8 image with its holes (zeros that the border's zeros do not reach) set to ``value``.
+
+    The image must have a zero border (a padded :func:`blob_raster`).
+    """
+    outside = np.zeros((img.shape[0] + 2, img.shape[1] + 2), np.uint8)
+    cv2.floodFill(img.copy(), outside, (0, 0), 1, flags=4 | cv2.FLOODFILL_MASK_ONLY)
+    out = img.copy()
+    out[(img == 0) & (outside[1:-1, 1:-1] == 0)] = value
+    return out
 
 
 def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
@@ -226,11 +245,16 @@ class Silhouettes:
     # -- footprint ----------------------------------------------------------------
 
     def erode(self, pts: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Pixels (K, 2) of a blob whose segment to ``+ v`` lies wholly in the blob."""
+        """Pixels (K, 2) of a blob whose segment to ``+ v`` lies wholly in the blob.
+
+        Holes in the blob count as the blob's (parts of a vehicle of the road's
+        colour, or a line along the edge between its roof and its side).
+        """
         vx, vy = int(round(float(v[0]))), int(round(float(v[1])))
         if vx == 0 and vy == 0:
             return pts
         img, (x0, y0) = blob_raster(pts, abs(vx) + 1, abs(vy) + 1)
+        img = fill_holes(img)
         kernel = np.zeros((abs(vy) + 1, abs(vx) + 1), np.uint8)
         ax, ay = (0 if vx >= 0 else -vx), (0 if vy >= 0 else -vy)
         cv2.line(kernel, (ax, ay), (ax + vx, ay + vy), 1, 1)
@@ -404,16 +428,30 @@ class Silhouettes:
             # by its roof's shift) the pixels below the cut are the far vehicle's.
             near_part = (r < cut) & (s >= b_lo - abs(shift) - 2.0) & (s <= b_hi + abs(shift) + 2.0)
         far = ~near_part
+        if not beside:
+            # The near vehicle's silhouette along the heading, roof included, as tall as it may be.
+            tallest = (dims[0], dims[1], dims[2] * (1.0 + _HEIGHT_SLACK))
+            cs = self.cuboid_px(centre, fp.heading, tallest) @ t
+            span = (float(cs.min()) - 2.0, float(cs.max()) + 2.0)
+            near_part, far = self._taller_than_class(r, s, near_part, far, centre, dims, n, near + predicted, ppm, span)
+        roof_only = False
+        if beside and (
+            near_part.sum() < 3
+            or far.sum() < max(3.0, _BESIDE_MIN_SHARE * self._silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
+        ):
+            # Nothing beyond its ends: maybe a far car's roof above it.
+            roof = self._roof_above(r, s, centre, dims, n, near + predicted, ppm)
+            if roof is None:
+                return None
+            near_part, far, roof_only = ~roof, roof, True
         if near_part.sum() < 3 or far.sum() < 3:
-            return None
-        if beside and far.sum() < _BESIDE_MIN_SHARE * self._silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]):
             return None
         # The far vehicle's bottom is hidden behind the near one: its part
         # reaches down by a whole silhouette of its own class, within its
         # extent along the heading.
         s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
         far_dims = _sized((s_hi - s_lo + 1.0) / ppm)
-        if beside:
+        if beside and not roof_only:
             # Only its end beyond the near vehicle shows: it reaches behind it by at least a car's length.
             far_dims = _sized(max(far_dims[0], VEHICLE_DIMS_M["car"][0]))
             length_px = far_dims[0] * ppm
@@ -430,20 +468,100 @@ class Silhouettes:
         hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
         return pts[near_part], pts[far], pts[hidden]
 
+    def _roof_above(
+        self,
+        r: np.ndarray,
+        s: np.ndarray,
+        centre: np.ndarray,
+        dims: tuple[float, float, float],
+        n: np.ndarray,
+        top_r: float,
+        ppm: float,
+    ) -> np.ndarray | None:
+        """Pixels of a far car's roof showing above the near vehicle's silhouette, if any.
+
+        A car in the far lane behind a truck or bus may show only a band of
+        its roof above it. Pixels more than ``_HEIGHT_SLACK`` of the class
+        height above the predicted top ``top_r`` are such a band when they
+        run along the heading for ``_ROOF_MIN_CARS`` to ``_BAND_MIN_CARS``
+        car lengths (longer, it is the near vehicle's own roof, taller than
+        its class) and fill most of that run; the far car's pixels are then
+        all those above ``top_r`` within it.
+        """
+        slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
+        above = r > top_r + slack
+        if above.sum() < 3:
+            return None
+        s_lo, s_hi = np.percentile(s[above], [1.0, 99.0])
+        car = VEHICLE_DIMS_M["car"][0] * ppm
+        run = float(s_hi - s_lo + 1.0)
+        if not _ROOF_MIN_CARS * car <= run <= _BAND_MIN_CARS * car:
+            return None
+        columns = np.unique(np.floor(s[above] - s_lo).astype(int))
+        if len(columns) < _ROOF_FILL * run:
+            return None
+        return (r > top_r) & (s >= s_lo - 2.0) & (s <= s_hi + 2.0)
+
+    def _taller_than_class(
+        self,
+        r: np.ndarray,
+        s: np.ndarray,
+        near_part: np.ndarray,
+        far: np.ndarray,
+        centre: np.ndarray,
+        dims: tuple[float, float, float],
+        n: np.ndarray,
+        top_r: float,
+        ppm: float,
+        span: tuple[float, float],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Give the near vehicle back its roof where it is taller than its class.
+
+        Trucks stand 3.2 to 4 m tall against the class's 3.5 m, so a cut at
+        the predicted top of its silhouette can leave a band of its roof in
+        the far part, all the more when the cut went to the edge between its
+        roof and its side. Along the near vehicle's length (``span``, in
+        ``s``), columns where the far part ends within ``_HEIGHT_SLACK`` of
+        the class height above the predicted top ``top_r`` are such a band when they run longer
+        than ``_BAND_MIN_CARS`` car lengths (a far car whose roof shows above
+        the near vehicle is shorter); the far pixels up to the band's median
+        top then go to the near part.
+        """
+        b_lo, b_hi = span
+        in_span = far & (s >= b_lo) & (s <= b_hi)
+        if not in_span.any():
+            return near_part, far
+        slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
+        bins = np.floor(s[in_span] - b_lo).astype(int)
+        top = np.full(int(bins.max()) + 1, -np.inf)
+        np.maximum.at(top, bins, r[in_span])
+        present = np.isfinite(top)
+        thin = present & (top <= top_r + slack)
+        if thin.sum() < _BAND_MIN_CARS * VEHICLE_DIMS_M["car"][0] * ppm:
+            return near_part, far
+        band_top = float(np.median(top[thin]))
+        move = far & (s >= b_lo) & (s <= b_hi) & (r <= band_top + 1.0)
+        return near_part | move, far & ~move
+
     def fits_one(self, pts: np.ndarray, max_length_m: float = 18.0) -> bool:
         """Whether a blob fits in the silhouette of one vehicle as long as it is.
 
         Its extent across the (usual) heading in the picture is at most
         ``_FIT_SLACK`` times that of a cuboid of the class its length gives,
-        and it is no longer than ``max_length_m``; holes (a side taken for
-        shadow, a roof of the road's colour) do not matter.
+        and it is no longer than the silhouette of a truck ``max_length_m``
+        long; holes (a side taken for shadow, a roof of the road's colour)
+        do not matter.
         """
         fp = self.footprint(pts)[0]
         t, n, _, ppm = self.image_axes(fp)
         s, r = pts @ t, pts @ n
-        length = (float(np.ptp(s)) + 1.0) / ppm
-        if length > max_length_m:
+        extent = float(np.ptp(s)) + 1.0
+        # Along the heading the picture adds the lean of the roof and sides: the
+        # longest vehicle's silhouette, not its length, is the limit.
+        longest = self.cuboid_px(fp.centre, fp.heading, (max_length_m, *VEHICLE_DIMS_M["truck"][1:])) @ t
+        if extent > float(np.ptp(longest)):
             return False
+        length = min(extent / ppm, max_length_m)
         predicted, _ = self._extent(fp.centre, fp.heading, _sized(length), n)
         return float(np.ptp(r)) + 1.0 <= _FIT_SLACK * predicted
 
