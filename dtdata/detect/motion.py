@@ -63,6 +63,8 @@ _MAX_ASPECT = 8.0
 _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 # The background is updated on every n-th frame (with n times the rate).
 _UPDATE_EVERY = 5
+# Least correlation of the frame's local texture with the background's where a pixel is taken for shadow.
+_SHADOW_NCC = 0.5
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
 # Every grey level in each of three channels: the table of a per-channel product.
@@ -309,12 +311,24 @@ class MotionDetector:
                     # A shadow keeps the road's texture, darkened; paint replaces it.
                     # Texture is measured at half resolution, which is plenty for it.
                     yc, xc = ys[cand], xs[cand]
-                    sf = _local_std(cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)), 5)
-                    sb = _local_std(cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)), 5)
+                    sf, sb, ncc = _texture_match(
+                        cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)),
+                        cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)),
+                        5,
+                    )
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)
                     tex = sb[yh, xh]
-                    kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    # Its strength, darkened (a smooth painted side next to an
+                    # edge has as much), and its pattern: the frame's texture
+                    # follows the road's there. Where a window straddles the
+                    # shadow's own edge the pattern is lost, so pixels that keep
+                    # the strength within a window of ones that keep both count too.
+                    strong = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    sure = np.zeros(sf.shape, np.uint8)
+                    sure[yh[strong], xh[strong]] = ncc[yh[strong], xh[strong]] >= _SHADOW_NCC
+                    near_sure = cv2.dilate(sure, np.ones((5, 5), np.uint8))
+                    kept = strong & (near_sure[yh, xh] > 0)
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
@@ -716,11 +730,14 @@ def _channel_max(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
-def _local_std(grey: np.ndarray, k: int = 7) -> np.ndarray:
-    """Standard deviation of grey levels in a k x k window around every pixel."""
-    g = grey.astype(np.float32)
-    mu = cv2.blur(g, (k, k))
-    return np.sqrt(np.maximum(cv2.blur(g * g, (k, k)) - mu * mu, 0.0))
+def _texture_match(a: np.ndarray, b: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local standard deviations of two grey images and their correlation, in k x k windows."""
+    fa, fb = a.astype(np.float32), b.astype(np.float32)
+    ma, mb = cv2.blur(fa, (k, k)), cv2.blur(fb, (k, k))
+    sa = np.sqrt(np.maximum(cv2.blur(fa * fa, (k, k)) - ma * ma, 0.0))
+    sb = np.sqrt(np.maximum(cv2.blur(fb * fb, (k, k)) - mb * mb, 0.0))
+    cov = cv2.blur(fa * fb, (k, k)) - ma * mb
+    return sa, sb, cov / (sa * sb + 1e-3)
 
 
 def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> np.ndarray:

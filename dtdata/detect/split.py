@@ -522,10 +522,11 @@ class Silhouettes:
         the far part, all the more when the cut went to the edge between its
         roof and its side. Along the near vehicle's length (``span``, in
         ``s``), columns where the far part ends within ``_HEIGHT_SLACK`` of
-        the class height above the predicted top ``top_r`` are such a band when they run longer
-        than ``_BAND_MIN_CARS`` car lengths (a far car whose roof shows above
-        the near vehicle is shorter); the far pixels up to the band's median
-        top then go to the near part.
+        the class height above the predicted top ``top_r`` are such a band
+        when they run longer than ``_BAND_MIN_CARS`` car lengths (a far car
+        whose roof shows above the near vehicle is shorter); the far pixels up
+        to the band's top (the 95th percentile of where its columns end) then
+        go to the near part.
         """
         b_lo, b_hi = span
         in_span = far & (s >= b_lo) & (s <= b_hi)
@@ -539,7 +540,7 @@ class Silhouettes:
         thin = present & (top <= top_r + slack)
         if thin.sum() < _BAND_MIN_CARS * VEHICLE_DIMS_M["car"][0] * ppm:
             return near_part, far
-        band_top = float(np.median(top[thin]))
+        band_top = float(np.percentile(top[thin], 95.0))
         move = far & (s >= b_lo) & (s <= b_hi) & (r <= band_top + 1.0)
         return near_part | move, far & ~move
 
