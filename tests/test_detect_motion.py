@@ -52,20 +52,6 @@ def test_shadows_are_not_vehicles() -> None:
     assert len(without) == 2
 
 
-def test_a_grey_side_next_to_its_roof_is_no_shadow() -> None:
-    # A grey car seen obliquely: a light roof and below it a thin flat side
-    # darker than the road, of its colour. The side is as dark as a shadow and,
-    # over a window that takes in the roof's edge, as varied as the road; but
-    # its pattern does not follow the road's.
-    bg = road(1)
-    frame = bg.copy()
-    frame[100:116, 100:145] = (170, 170, 170)  # roof
-    frame[116:122, 100:145] = (70, 70, 70)  # side
-    d = MotionDetector(bg, to_ground=to_ground, update_seconds=0).detect(frame, 0)
-    assert len(d) == 1
-    np.testing.assert_allclose(d.boxes[0], [99.5, 99.5, 144.5, 121.5], atol=1.5)
-
-
 def test_side_by_side_vehicles_are_split_by_their_metric_size() -> None:
     bg = road(2)
     # 0.6 m apart, joined by a small bright patch between them (a mirror, a marking).

@@ -285,3 +285,16 @@ def test_a_cars_roof_above_a_truck_is_its_own_box() -> None:
     for t in (car, truck):
         assert max(iou(t, b) for b in d.boxes) >= 0.85
     assert d.blob is not None and d.blob[0] == d.blob[1] >= 0
+
+
+def test_a_grey_cars_sides_are_no_shadow() -> None:
+    # A grey car: its sides are a darker grey, of the road's colour, as a
+    # shadow is, and over a window that takes in the edge of its roof they
+    # vary as much as the road; but not in the road's pattern.
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    truth = draw(frame, cam, 0.0, 20.0, (4.5, 1.8, 1.5), (120, 120, 120), (175, 175, 175))
+    d = detector(bg, cam).detect(frame, 0)
+    assert len(d) == 1
+    assert iou(truth, d.boxes[0]) >= 0.93  # its roof alone gives 0.8

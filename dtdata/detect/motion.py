@@ -319,16 +319,18 @@ class MotionDetector:
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)
                     tex = sb[yh, xh]
-                    # Its strength, darkened (a smooth painted side next to an
-                    # edge has as much), and its pattern: the frame's texture
-                    # follows the road's there. Where a window straddles the
-                    # shadow's own edge the pattern is lost, so pixels that keep
-                    # the strength within a window of ones that keep both count too.
-                    strong = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
-                    sure = np.zeros(sf.shape, np.uint8)
-                    sure[yh[strong], xh[strong]] = ncc[yh[strong], xh[strong]] >= _SHADOW_NCC
-                    near_sure = cv2.dilate(sure, np.ones((5, 5), np.uint8))
-                    kept = strong & (near_sure[yh, xh] > 0)
+                    # Its strength, darkened; seen obliquely also its pattern
+                    # (the frame's texture follows the road's there), as the
+                    # flat, darker side of a grey vehicle next to the edge of
+                    # its roof varies as much as the road does. Where a window
+                    # straddles the shadow's own edge the pattern is lost, so
+                    # pixels that keep the strength within a window of ones
+                    # that keep both count too.
+                    kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    if self.silhouettes is not None:
+                        sure = np.zeros(sf.shape, np.uint8)
+                        sure[yh[kept], xh[kept]] = ncc[yh[kept], xh[kept]] >= _SHADOW_NCC
+                        kept &= cv2.dilate(sure, np.ones((5, 5), np.uint8))[yh, xh] > 0
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
