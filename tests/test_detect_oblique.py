@@ -52,16 +52,20 @@ def draw(img: np.ndarray, cam: Camera, x: float, y: float, dims, body, roof) -> 
     return np.r_[px.min(axis=0), px.max(axis=0)]
 
 
-def detector(bg: np.ndarray, cam: Camera, oblique: bool = True) -> MotionDetector:
+def detector(bg: np.ndarray, cam: Camera, oblique: bool = True, headings: int = 0) -> MotionDetector:
+    """The built-in detector for the test camera; ``headings``: single vehicles along +x seen before."""
     g = np.array([[-20.0, -5.0], [20.0, -5.0], [20.0, 15.0], [-20.0, 15.0], [0.0, 5.0]])
     cal = fit_homography(cam.project(np.c_[g, np.zeros(len(g))]), g)
     sil = None
     if oblique:
         geo = camera_from_calibration(cal, SIZE, "oblique", altitude=ALTITUDE)
         sil = Silhouettes(reference_projection(geo, cal.lens), cal.to_ground)
-    return MotionDetector(
+    det = MotionDetector(
         bg, to_ground=cal.to_ground, update_seconds=0, hold_frames=0, colour_cut=False, silhouettes=sil
     )
+    for _ in range(headings):
+        det.silhouettes.note_heading(np.array([1.0, 0.0]))
+    return det
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -238,9 +242,7 @@ def test_a_tall_truck_keeps_its_roof_beside_a_car() -> None:
     car = draw(frame, cam, 7.0, 16.5, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
     truck = tall_truck(frame, cam)
     assert len(detector(bg, cam, oblique=False).detect(frame, 0)) == 1
-    det = detector(bg, cam)
-    det.silhouettes.note_heading(np.array([1.0, 0.0]))  # as single vehicles seen before would
-    d = det.detect(frame, 0)
+    d = detector(bg, cam, headings=1).detect(frame, 0)
     assert len(d) == 2
     for t in (car, truck):
         assert max(iou(t, b) for b in d.boxes) >= 0.8
@@ -261,10 +263,7 @@ def test_a_long_truck_and_its_cab_are_joined() -> None:
     gap = np.zeros(frame.shape[:2], np.uint8)
     cv2.polylines(gap, [px.reshape(-1, 1, 2)], False, 1, 2)
     frame[gap > 0] = np.clip(bg[gap > 0].astype(int) + 12, 0, 255).astype(np.uint8)
-    det = detector(bg, cam)
-    for _ in range(20):  # the heading of single vehicles seen before
-        det.silhouettes.note_heading(np.array([1.0, 0.0]))
-    d = det.detect(frame, 0)
+    d = detector(bg, cam, headings=20).detect(frame, 0)
     assert len(d) == 1
     assert iou(truck, d.boxes[0]) >= 0.9
 
@@ -278,9 +277,7 @@ def test_a_cars_roof_above_a_truck_is_its_own_box() -> None:
     car = draw(frame, cam, 10.0, 15.0, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
     truck = tall_truck(frame, cam)
     assert car[1] < truck[1] - 5 and car[3] > truck[1] + 10  # the premise: the car mostly hidden
-    det = detector(bg, cam)
-    det.silhouettes.note_heading(np.array([1.0, 0.0]))
-    d = det.detect(frame, 0)
+    d = detector(bg, cam, headings=1).detect(frame, 0)
     assert len(d) == 2
     for t in (car, truck):
         assert max(iou(t, b) for b in d.boxes) >= 0.85

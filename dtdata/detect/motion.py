@@ -65,6 +65,8 @@ _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 _UPDATE_EVERY = 5
 # Least correlation of the frame's local texture with the background's where a pixel is taken for shadow.
 _SHADOW_NCC = 0.5
+# The window (half-resolution pixels) over which texture is compared, and around a sure shadow pixel.
+_SHADOW_WINDOW = np.ones((5, 5), np.uint8)
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
 # Every grey level in each of three channels: the table of a per-channel product.
@@ -311,10 +313,11 @@ class MotionDetector:
                     # A shadow keeps the road's texture, darkened; paint replaces it.
                     # Texture is measured at half resolution, which is plenty for it.
                     yc, xc = ys[cand], xs[cand]
-                    sf, sb, ncc = _texture_match(
+                    sf, sb, ncc = _texture(
                         cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)),
                         cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)),
                         5,
+                        correlate=self.silhouettes is not None,
                     )
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)
@@ -327,10 +330,10 @@ class MotionDetector:
                     # pixels that keep the strength within a window of ones
                     # that keep both count too.
                     kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
-                    if self.silhouettes is not None:
+                    if ncc is not None:
                         sure = np.zeros(sf.shape, np.uint8)
                         sure[yh[kept], xh[kept]] = ncc[yh[kept], xh[kept]] >= _SHADOW_NCC
-                        kept &= cv2.dilate(sure, np.ones((5, 5), np.uint8))[yh, xh] > 0
+                        kept &= cv2.dilate(sure, _SHADOW_WINDOW)[yh, xh] > 0
                     m[yc[kept], xc[kept]] = 0
         m = m * np.uint8(255)
         if valid is not None:
@@ -581,7 +584,7 @@ class MotionDetector:
                 return [pts]
             near, far, hidden = cut
             return [near, np.concatenate([far, hidden])]
-        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp), holes=False)
+        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp), fill=True)
         if len(parts) < 2 and too_wide:
             cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0)
             if cut is not None:
@@ -732,12 +735,16 @@ def _channel_max(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
-def _texture_match(a: np.ndarray, b: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local standard deviations of two grey images and their correlation, in k x k windows."""
+def _texture(
+    a: np.ndarray, b: np.ndarray, k: int, correlate: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Local standard deviations of two grey images in k x k windows and, with ``correlate``, their correlation."""
     fa, fb = a.astype(np.float32), b.astype(np.float32)
     ma, mb = cv2.blur(fa, (k, k)), cv2.blur(fb, (k, k))
     sa = np.sqrt(np.maximum(cv2.blur(fa * fa, (k, k)) - ma * ma, 0.0))
     sb = np.sqrt(np.maximum(cv2.blur(fb * fb, (k, k)) - mb * mb, 0.0))
+    if not correlate:
+        return sa, sb, None
     cov = cv2.blur(fa * fb, (k, k)) - ma * mb
     return sa, sb, cov / (sa * sb + 1e-3)
 
@@ -774,18 +781,18 @@ def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
     return float(diff[y0:y1, x0:x1][gap].mean())
 
 
-def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float, holes: bool = True) -> list[np.ndarray]:
+def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float, fill: bool = False) -> list[np.ndarray]:
     """Parts of a blob joined only by bridges thinner than ``2 * radius_px``.
 
     The blob is eroded; when two or more cores of at least ``min_core_px``
-    pixels remain, every pixel goes to its nearest core. With ``holes``
-    false, the blob's holes are filled first (a row of holes along the
+    pixels remain, every pixel goes to its nearest core. With ``fill``,
+    the blob's holes are filled first (a row of holes along the
     edge between a roof and its side is no bridge between two vehicles).
     """
     from scipy.spatial import cKDTree
 
     img, (x0, y0) = blob_raster(pts, radius_px + 1, radius_px + 1, 255)
-    if not holes:
+    if fill:
         img = fill_holes(img, 255)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cv2.erode(img, k), connectivity=8)

@@ -428,19 +428,21 @@ class Silhouettes:
             # by its roof's shift) the pixels below the cut are the far vehicle's.
             near_part = (r < cut) & (s >= b_lo - abs(shift) - 2.0) & (s <= b_hi + abs(shift) + 2.0)
         far = ~near_part
+        # The most a vehicle may stand above its class's silhouette, across the heading (px).
+        slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
         if not beside:
             # The near vehicle's silhouette along the heading, roof included, as tall as it may be.
             tallest = (dims[0], dims[1], dims[2] * (1.0 + _HEIGHT_SLACK))
             cs = self.cuboid_px(centre, fp.heading, tallest) @ t
             span = (float(cs.min()) - 2.0, float(cs.max()) + 2.0)
-            near_part, far = self._taller_than_class(r, s, near_part, far, centre, dims, n, near + predicted, ppm, span)
+            near_part, far = self._taller_than_class(r, s, near_part, far, near + predicted, slack, ppm, span)
         roof_only = False
         if beside and (
             near_part.sum() < 3
             or far.sum() < max(3.0, _BESIDE_MIN_SHARE * self._silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
         ):
             # Nothing beyond its ends: maybe a far car's roof above it.
-            roof = self._roof_above(r, s, centre, dims, n, near + predicted, ppm)
+            roof = self._roof_above(r, s, near + predicted, slack, ppm)
             if roof is None:
                 return None
             near_part, far, roof_only = ~roof, roof, True
@@ -468,27 +470,18 @@ class Silhouettes:
         hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
         return pts[near_part], pts[far], pts[hidden]
 
-    def _roof_above(
-        self,
-        r: np.ndarray,
-        s: np.ndarray,
-        centre: np.ndarray,
-        dims: tuple[float, float, float],
-        n: np.ndarray,
-        top_r: float,
-        ppm: float,
-    ) -> np.ndarray | None:
+    @staticmethod
+    def _roof_above(r: np.ndarray, s: np.ndarray, top_r: float, slack: float, ppm: float) -> np.ndarray | None:
         """Pixels of a far car's roof showing above the near vehicle's silhouette, if any.
 
         A car in the far lane behind a truck or bus may show only a band of
-        its roof above it. Pixels more than ``_HEIGHT_SLACK`` of the class
-        height above the predicted top ``top_r`` are such a band when they
+        its roof above it. Pixels more than ``slack`` (``_HEIGHT_SLACK`` of
+        the class height) above the predicted top ``top_r`` are such a band when they
         run along the heading for ``_ROOF_MIN_CARS`` to ``_BAND_MIN_CARS``
         car lengths (longer, it is the near vehicle's own roof, taller than
         its class) and fill most of that run; the far car's pixels are then
         all those above ``top_r`` within it.
         """
-        slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
         above = r > top_r + slack
         if above.sum() < 3:
             return None
@@ -502,16 +495,14 @@ class Silhouettes:
             return None
         return (r > top_r) & (s >= s_lo - 2.0) & (s <= s_hi + 2.0)
 
+    @staticmethod
     def _taller_than_class(
-        self,
         r: np.ndarray,
         s: np.ndarray,
         near_part: np.ndarray,
         far: np.ndarray,
-        centre: np.ndarray,
-        dims: tuple[float, float, float],
-        n: np.ndarray,
         top_r: float,
+        slack: float,
         ppm: float,
         span: tuple[float, float],
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -521,8 +512,9 @@ class Silhouettes:
         the predicted top of its silhouette can leave a band of its roof in
         the far part, all the more when the cut went to the edge between its
         roof and its side. Along the near vehicle's length (``span``, in
-        ``s``), columns where the far part ends within ``_HEIGHT_SLACK`` of
-        the class height above the predicted top ``top_r`` are such a band
+        ``s``), columns where the far part ends within ``slack``
+        (``_HEIGHT_SLACK`` of the class height) above the predicted top
+        ``top_r`` are such a band
         when they run longer than ``_BAND_MIN_CARS`` car lengths (a far car
         whose roof shows above the near vehicle is shorter); the far pixels up
         to the band's top (the 95th percentile of where its columns end) then
@@ -532,7 +524,6 @@ class Silhouettes:
         in_span = far & (s >= b_lo) & (s <= b_hi)
         if not in_span.any():
             return near_part, far
-        slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
         bins = np.floor(s[in_span] - b_lo).astype(int)
         top = np.full(int(bins.max()) + 1, -np.inf)
         np.maximum.at(top, bins, r[in_span])
