@@ -355,7 +355,9 @@ def fit_class(
     a car's. Height shows in how the boxes change as the vehicle crosses the
     view, which one box cannot tell but the whole track can. The priors of
     ``by_size`` and of its neighbours in size are each fitted to every box
-    (:func:`footprint_candidates`); the class of least total misfit wins,
+    (:func:`footprint_candidates`); the class of least total misfit of the
+    fits with all four edges wins (a fit that leaves an edge out explains
+    a box with any height, the left-out edge taking up the difference),
     each box counting for at most ``_CLASS_COST_CAP`` so that a few boxes
     with a neighbour joined do not decide.
 
@@ -367,7 +369,7 @@ def fit_class(
     for cls in (by_size, *_RIVAL_CLASSES.get(by_size, ())):
         prior = np.tile(VEHICLE_DIMS_M[cls], (len(boxes), 1))
         fits = footprint_candidates(cam, boxes, heading_deg, prior, start_xy)
-        cost = float(np.minimum(fits.cost.min(axis=1), _CLASS_COST_CAP).sum())
+        cost = float(np.minimum(fits.cost[:, 0], _CLASS_COST_CAP).sum())
         if best_fits is None or cost < best_cost:
             best_cls, best_fits, best_cost = cls, fits, cost
     return best_cls, best_fits

@@ -295,3 +295,28 @@ def test_a_grey_cars_sides_are_no_shadow() -> None:
     d = detector(bg, cam).detect(frame, 0)
     assert len(d) == 1
     assert iou(truth, d.boxes[0]) >= 0.93  # its roof alone gives 0.8
+
+
+def test_a_car_whose_lower_side_is_road_grey_keeps_its_place_below_a_truck() -> None:
+    # A grey car in the near lane, its roof touching a red truck's side in the
+    # picture, and its lower side (up to 1 m) as grey as the road: the blob
+    # ends above where the car stands. Its silhouette is placed from the edge
+    # between the truck's red and the car's grey, not from the blob's end (its
+    # box used to reach up into the truck: IoU 0.34).
+    cam = camera()
+    bg = road()
+    frame = bg.copy()
+    truck = draw(frame, cam, 3.0, 12.6, (12.0, 2.5, 3.5), (30, 30, 160), (220, 220, 220))
+    dims = (4.5, 1.8, 1.5)
+    car = draw(frame, cam, 4.0, 8.7, dims, (150, 150, 150), (175, 175, 175))
+    lower = np.round(cam.project(corners(4.0, 8.7, (dims[0], dims[1], 1.0)))).astype(np.int32)
+    side = np.zeros(frame.shape[:2], np.uint8)
+    cv2.fillConvexPoly(side, cv2.convexHull(lower), 1)
+    roof = np.round(cam.project(corners(4.0, 8.7, dims))[4:]).astype(np.int32)
+    cv2.fillConvexPoly(side, roof, 0)
+    frame[side > 0] = bg[side > 0]
+    assert len(detector(bg, cam, oblique=False).detect(frame, 0)) == 1
+    d = detector(bg, cam, headings=5).detect(frame, 0)
+    assert len(d) == 2
+    for t in (car, truck):
+        assert max(iou(t, b) for b in d.boxes) >= 0.85

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dtdata.detect.motion import modal_background
-from dtdata.detect.split import fill_holes, min_area_rect, nonzero_pixels, pixel_range
+from dtdata.detect.split import _unseen_side, fill_holes, min_area_rect, nonzero_pixels, pixel_range
 
 
 def _blob(rng: np.random.Generator) -> np.ndarray:
@@ -88,3 +88,18 @@ def test_fill_holes_fills_only_what_the_outside_does_not_reach() -> None:
     border = set(lab[0]) | set(lab[-1]) | set(lab[:, 0]) | set(lab[:, -1])
     holes = (img == 0) & ~np.isin(lab, list(border))
     assert ((out == 255) == ((img == 255) | holes)).all()
+
+
+def test_unseen_side_only_where_the_part_ends_on_road() -> None:
+    # A part 20 px long whose lowest row is y = 29; its silhouette reaches down to y = 35.
+    ys, xs = np.mgrid[20:30, 10:30]
+    part = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    t, n = np.array([1.0, 0.0]), np.array([0.0, -1.0])  # r = -y: the road side is down
+    fg = np.zeros((60, 60), np.uint8)
+    fg[20:30, 10:30] = 255
+    added = _unseen_side(part, t, n, -35.0, fg)
+    assert added[:, 1].min() == 30 and added[:, 1].max() == 35
+    assert set(np.unique(added[:, 0])) <= set(range(10, 30))
+    # Below it a nearer vehicle, not road: that part is hidden there, nothing is added.
+    fg[30:40, 5:35] = 255
+    assert len(_unseen_side(part, t, n, -35.0, fg)) == 0

@@ -106,6 +106,27 @@ def test_a_track_tells_a_van_from_a_car_of_the_same_length_by_its_height() -> No
         assert np.median(fits.dims[best][:, 2]) == pytest.approx(dims[2], abs=0.25)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_boxes_with_an_edge_off_do_not_make_a_car_a_van(seed: int) -> None:
+    # 80 m oblique, a 1.43 m tall car: 40 % of its boxes hold a neighbour's
+    # piece at one end (30 px), 30 % reach 8 px too low. Fits that leave an
+    # edge out explain such boxes with a van's height as well as with a car's,
+    # so only the fits with all four edges tell the class (with the least
+    # misfit of any fit, 7 of 10 seeds gave a van).
+    cam = Camera.from_pose(SIZE, (0.0, -67.0, 80.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    rng = np.random.default_rng(seed)
+    n = 60
+    xy = np.c_[np.linspace(-25, 25, n), np.full(n, -5.25)]
+    heading = np.zeros(n)
+    boxes = cuboid_boxes(geo, xy, heading, np.tile((4.7, 1.7, 1.43), (n, 1))) + rng.normal(0, 1.0, (n, 4))
+    boxes[rng.random(n) < 0.4, 0] -= 30.0
+    boxes[rng.random(n) < 0.3, 3] += 8.0
+    start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+    assert fit_class(geo, boxes, heading, start, "car")[0] == "car"
+
+
 @pytest.fixture(scope="module")
 def oblique_flight(tmp_path_factory: pytest.TempPathFactory) -> SynthResult:
     spec = SynthSpec(view="oblique", seconds=0.5, resolution=(960, 540), seed=4, density="dense", jitter=0.0)

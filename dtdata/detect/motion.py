@@ -260,6 +260,7 @@ class MotionDetector:
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
         self._frame: np.ndarray | None = None
+        self._mask: np.ndarray | None = None
         self._edge: np.ndarray | None = None
         self.colour_cut = colour_cut
         self.silhouettes = silhouettes
@@ -579,14 +580,14 @@ class MotionDetector:
             if fp.length_m <= self.max_car_length_m:
                 return [pts]
             # A truck or bus: a car in the far lane may show beyond one of its ends.
-            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, beside_only=True)
+            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, beside_only=True, fg=self._mask)
             if cut is None:
                 return [pts]
             near, far, hidden = cut
             return [near, np.concatenate([far, hidden])]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp), fill=True)
         if len(parts) < 2 and too_wide:
-            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0)
+            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, fg=self._mask)
             if cut is not None:
                 near, far, hidden = cut
                 far_parts = self._split_seen(far, sil, depth + 1)
@@ -624,6 +625,7 @@ class MotionDetector:
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref
+        self._mask = mask
         self._edge = None
         if self.silhouettes is None and self.to_ground is not None:
             # Where the picture ends (its border, or the edge of what a warped
@@ -644,7 +646,10 @@ class MotionDetector:
             obb = _oriented(rect)
             if obb[2] > _MAX_ASPECT * max(obb[3], 1.0):
                 continue  # a thin streak (misregistered road marking, border), not a vehicle
-            contrast = float(diff[pts[:, 1], pts[:, 0]].mean()) / (3.0 * self.threshold)
+            # Over the pixels that differ from the background (a part may also hold
+            # the road-coloured side of its vehicle).
+            seen = pts[mask[pts[:, 1], pts[:, 0]] > 0]
+            contrast = float(diff[seen[:, 1], seen[:, 0]].mean()) / (3.0 * self.threshold) if len(seen) else 0.0
             fill = len(pts) / max(obb[2] * obb[3], 1.0)
             label = "unknown"
             if self.to_ground is not None:

@@ -68,6 +68,14 @@ _CUT_WINDOW = 0.45
 _FIT_SLACK = 1.15
 # Smallest change of mean colour (grey levels) that counts as a vehicle's edge.
 _MIN_EDGE = 12.0
+# Smallest change of mean hue (chromaticity, 0-1) that counts as the edge between two vehicles.
+_MIN_HUE_EDGE = 0.08
+# Longest near vehicle (m) taken to be painted one colour (a car or van; not a truck or bus).
+_ONE_COLOUR_M = 6.5
+# The near vehicle shows at least this share of its predicted silhouette across the heading.
+_MIN_SHOWN = 0.4
+# Share of a near vehicle's columns that must end on road (not on a nearer vehicle) for its lower side to be road-coloured.
+_ROAD_BELOW = 0.8
 # A far vehicle seen only beside the near one along the heading shows at least this share of a car's silhouette.
 _BESIDE_MIN_SHARE = 0.3
 # How much taller than its class a vehicle may be, as a share of the class height.
@@ -337,7 +345,13 @@ class Silhouettes:
         return t, n, v, scale
 
     def cut_side_by_side(
-        self, pts: np.ndarray, fp: Footprint, frame: np.ndarray | None, width_m: float, beside_only: bool = False
+        self,
+        pts: np.ndarray,
+        fp: Footprint,
+        frame: np.ndarray | None,
+        width_m: float,
+        beside_only: bool = False,
+        fg: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Cut a blob of vehicles side by side into the near vehicle and the rest.
 
@@ -365,6 +379,9 @@ class Silhouettes:
             width_m: Width the far part at least has on the road (m).
             beside_only: Look only for a far vehicle beyond an end (a truck-long
                 blob one vehicle wide).
+            fg: The frame's foreground mask (non-zero = foreground), to tell
+                road below the near vehicle from a nearer vehicle; without
+                it the near vehicle's part holds only its blob's pixels.
 
         Returns:
             The near vehicle's pixels, the far part's, and the pixels of the
@@ -375,6 +392,8 @@ class Silhouettes:
         t, n, v, ppm = self.image_axes(fp)
         r, s = pts @ n, pts @ t
         near = float(np.percentile(r, 1.0))
+        # Where the near vehicle's silhouette ends on the road side, when its lower side is missing from the blob.
+        road_side: float | None = None
         edge_g = self.to_ground(pts[r <= near + 2.0].mean(axis=0)[None].astype(np.float64))[0]
         # The near vehicle's length and place along the heading: those of the
         # blob's lowest rows, which nothing but the near vehicle reaches (its
@@ -418,12 +437,21 @@ class Silhouettes:
             else:
                 near_part = s <= b_hi + (cs.max() - low.max()) + 2.0
         else:
-            cut = near + predicted
+            cut = float(np.clip(near + predicted, lo, hi))
             if frame is not None:
-                found = _colour_edge(pts, r, frame, lo, hi, cut)
+                found = _colour_edge(pts, r, frame, lo, hi, near + predicted)
                 if found is not None:
-                    cut = found
-            cut = float(np.clip(cut, lo, hi))
+                    cut = float(np.clip(found, lo, hi))
+                elif near_len <= _ONE_COLOUR_M:
+                    # The near car's lower side may be as grey as the road and
+                    # missing from the blob: its silhouette then ends nearer
+                    # than predicted, where the hue changes from its body to
+                    # the far vehicle's, and reaches down beyond the blob by
+                    # what is missing. (A car is painted one colour; a truck's
+                    # or bus's side and roof often differ in hue.)
+                    found = _hue_edge(pts, r, frame, near + _MIN_SHOWN * predicted, lo)
+                    if found is not None:
+                        cut, road_side = found, found - predicted
             # Beside the near vehicle (beyond its extent along the heading, widened
             # by its roof's shift) the pixels below the cut are the far vehicle's.
             near_part = (r < cut) & (s >= b_lo - abs(shift) - 2.0) & (s <= b_hi + abs(shift) + 2.0)
@@ -454,9 +482,12 @@ class Silhouettes:
         s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
         far_dims = _sized((s_hi - s_lo + 1.0) / ppm)
         if beside and not roof_only:
-            # Only its end beyond the near vehicle shows: it reaches behind it by at least a car's length.
+            # Only its end beyond the near vehicle shows: it reaches behind it
+            # by at least the silhouette of a car, seen where the far vehicle is.
             far_dims = _sized(max(far_dims[0], VEHICLE_DIMS_M["car"][0]))
-            length_px = far_dims[0] * ppm
+            far_g = self.to_ground(pts[far].mean(axis=0)[None].astype(np.float64))[0]
+            cs_far = self.cuboid_px(far_g, fp.heading, far_dims) @ t
+            length_px = max(far_dims[0] * ppm, float(cs_far.max() - cs_far.min()))
             if shift >= 0:
                 s_hi = max(s_hi, s_lo + length_px)
             else:
@@ -468,7 +499,10 @@ class Silhouettes:
         far_predicted, _ = self._extent(far_centre, fp.heading, far_dims, n)
         reach = float(np.percentile(r[far], 99.0)) - far_predicted
         hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
-        return pts[near_part], pts[far], pts[hidden]
+        near_pts = pts[near_part]
+        if road_side is not None and fg is not None:
+            near_pts = np.concatenate([near_pts, _unseen_side(near_pts, t, n, road_side, fg)])
+        return near_pts, pts[far], pts[hidden]
 
     @staticmethod
     def _roof_above(r: np.ndarray, s: np.ndarray, top_r: float, slack: float, ppm: float) -> np.ndarray | None:
@@ -593,6 +627,66 @@ def _sized(length_m: float) -> tuple[float, float, float]:
     """Class-typical (length, width, height) of a vehicle ``length_m`` long, with that length."""
     dims = class_dims(length_m)
     return (min(max(length_m, 1.0), 1.5 * dims[0]), dims[1], dims[2])
+
+
+def _hue_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float) -> float | None:
+    """Place in ``[lo, hi)`` (along ``r``) of the sharpest change of the blob's mean hue, if any.
+
+    The hue is the chromaticity (each channel's share of the sum) of the
+    mean colour of each line across ``r``: a vehicle's roof and its own
+    shaded sides share it, two vehicles of different colours do not.
+    """
+    r0 = float(r.min())
+    bins = np.floor(r - r0).astype(int)
+    nb = int(bins.max()) + 1
+    a, b = max(int(math.ceil(lo - r0)), 2), min(int(math.ceil(hi - r0)) - 1, nb - 3)
+    if b < a:
+        return None
+    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
+    counts = np.bincount(bins, minlength=nb)
+    if (counts[max(a - 2, 0) : b + 3] == 0).any():
+        return None
+    total = np.stack([np.bincount(bins, colours[:, c], minlength=nb) for c in range(3)], 1)
+    hue = total / np.maximum(total.sum(axis=1, keepdims=True), 1e-9)
+    jump = np.zeros(nb)
+    jump[2:-2] = np.abs(hue[4:] - hue[:-4]).max(axis=1)
+    i = a + int(np.argmax(jump[a : b + 1]))
+    if jump[i] < _MIN_HUE_EDGE:
+        return None
+    return r0 + i
+
+
+def _unseen_side(near_pts: np.ndarray, t: np.ndarray, n: np.ndarray, road_side: float, fg: np.ndarray) -> np.ndarray:
+    """Pixels between a vehicle's lowest pixels and ``road_side`` (along ``n``), across its extent along ``t``.
+
+    Only where the vehicle's part ends on road (background in ``fg`` just
+    beyond its lowest pixels, in at least ``_ROAD_BELOW`` of its columns): a
+    part that ends on a nearer vehicle is hidden there, not road-coloured.
+    """
+    none = near_pts[:0]
+    s, r = near_pts @ t, near_pts @ n
+    s_lo, s_hi = np.percentile(s, [1.0, 99.0])
+    r_low = float(r.min())
+    if r_low <= road_side + 1.0:
+        return none
+    bins = np.floor(s - s.min()).astype(int)
+    lowest = np.full(int(bins.max()) + 1, np.inf)
+    np.minimum.at(lowest, bins, r)
+    cols = np.flatnonzero(np.isfinite(lowest))
+    below = np.rint((cols + s.min())[:, None] * t + (lowest[cols] - 2.0)[:, None] * n).astype(int)
+    h, w = fg.shape[:2]
+    inside = (below[:, 0] >= 0) & (below[:, 0] < w) & (below[:, 1] >= 0) & (below[:, 1] < h)
+    if not inside.all() or (fg[below[:, 1], below[:, 0]] == 0).mean() < _ROAD_BELOW:
+        return none
+    # The rows of the parallelogram s in [s_lo, s_hi], r in [road_side, r_low), in whole pixels.
+    corners = np.array([[a * t + b * n for a in (s_lo, s_hi) for b in (road_side, r_low)]]).reshape(-1, 2)
+    x0, y0 = np.floor(corners.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(corners.max(axis=0)).astype(int)
+    xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
+    cand = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    cs, cr = cand @ t, cand @ n
+    keep = (cs >= s_lo) & (cs <= s_hi) & (cr >= road_side) & (cr < r_low)
+    return cand[keep].astype(near_pts.dtype)
 
 
 def _colour_edge(
