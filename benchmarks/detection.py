@@ -27,7 +27,6 @@ import pandas as pd
 from dtdata import pipeline
 from dtdata.calibrate import fit_homography
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
-from dtdata.detect.motion import median_background, modal_background
 from dtdata.recipe import load_recipe
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.video import probe
@@ -79,11 +78,9 @@ def run_flight(name: str, spec: SynthSpec, work: Path, overrides: dict | None = 
     first, stop = pipeline._frame_range(flight, info)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     t0 = time.perf_counter()
-    transforms, samples = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None, cal)
-    background = (
-        median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
-    )
-    del samples
+    transforms, samples, valid = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None, cal)
+    background = pipeline.background_image(flight, samples, valid)
+    del samples, valid
     t1 = time.perf_counter()
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))

@@ -52,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         id="drift", index=0, altitude=100.0, view="top-down", settings=Settings(detector=det_settings), video=args.video
     )
     t0 = time.perf_counter()
-    transforms, samples = pipeline._register(flight, args.video, info, 0, info.num_frames, lambda *a: None)
-    background = modal_background(samples)
-    del samples
+    transforms, samples, valid = pipeline._register(flight, args.video, info, 0, info.num_frames, lambda *a: None)
+    background = modal_background(samples, valid=valid)
+    del samples, valid
     print(f"registration + background: {time.perf_counter() - t0:.1f} s for {len(transforms)} frames")
     wanted = {int(x) for x in args.frames.split(",") if x}
     size = (info.width, info.height)
@@ -101,8 +101,8 @@ def _throughput(
         flight, settings=dataclasses.replace(flight.settings, detector=dataclasses.replace(flight.settings.detector, scale=scale))
     )
     if scale < 1.0:
-        bg = modal_background(pipeline._background_samples(f, video, info, 0, info.num_frames,
-                                                             pipeline._scaled_size(info, scale)))
+        samples, valid = pipeline._background_samples(f, video, info, 0, info.num_frames, pipeline._scaled_size(info, scale))
+        bg = modal_background(samples, valid=valid)
     else:
         bg = background
     det = pipeline._make_detector(f, info, bg, None, None)

@@ -79,9 +79,9 @@ def track_flight(
     video = folder / "video.mp4"
     info = probe(video)
     first, stop = P._frame_range(flight, info)
-    transforms, samples = P._register(flight, video, info, first, stop, P._noop)
-    background = median_background(samples)
-    del samples
+    transforms, samples, valid = P._register(flight, video, info, first, stop, P._noop)
+    background = median_background(samples, valid)
+    del samples, valid
     d = flight.settings.detector
     detector = MotionDetector(background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])

@@ -438,7 +438,7 @@ def _track_flight(
     if not has_video:
         transforms = [identity_transform(i) for i in range(first, stop)]
     else:
-        transforms, samples = _register(flight, video, info, first, stop, progress, cal)
+        transforms, samples, valid = _register(flight, video, info, first, stop, progress, cal)
     timer.add("register", t0)
     if not transforms:
         raise InputError(f"{video}: no frames between start and end of {flight.field_path}")
@@ -446,10 +446,8 @@ def _track_flight(
     if imported is not None:
         tracked = _imported_tracks(imported, transforms, first, flight.tracks.space)
     else:
-        background = (
-            median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
-        )
-        del samples
+        background = background_image(flight, samples, valid)
+        del samples, valid
         timer.add("background", t0)
         t0 = time.perf_counter()
         tracked = _detect_and_track(
@@ -487,11 +485,9 @@ def _reduced_track_flight(
     st = flight.settings.stabilization
     reg_size = _registration_size(flight, info)
     ref = reference_image(flight, video, reg_size) if st.enabled else None
-    samples = _background_samples(flight, video, info, first, stop, det_size, ref)
-    background = (
-        median_background(samples) if flight.settings.detector.background == "median" else modal_background(samples)
-    )
-    del samples
+    samples, valid = _background_samples(flight, video, info, first, stop, det_size, ref)
+    background = background_image(flight, samples, valid)
+    del samples, valid
     timer.add("background", t0)
     registrar = None if ref is None else _registrar(flight, info, ref, reduced=True)
     cache, key, settings = _detection_cache(flight, video, first, stop, folder.cache)
@@ -568,8 +564,9 @@ def _background_samples(
     stop: int,
     det_size: tuple[int, int],
     reference: np.ndarray | None = None,
-) -> list[np.ndarray]:
-    """``background_frames`` frames spread over the flight, warped into the reference frame reduced to ``det_size``.
+) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+    """``background_frames`` frames spread over the flight, warped into the reference frame reduced to ``det_size``,
+    and for each the mask of what it shows there (None: all of it).
 
     Only the frames the codec decodes cheaply are looked at (B-frames
     skipped, see :func:`dtdata.video.iter_sparse_frames`): for each evenly
@@ -591,12 +588,13 @@ def _background_samples(
     S = _scale_matrix(det_size, (info.width, info.height))
     colour, grey = View(*det_size, "bgr24"), View(*reg_size, "gray")
     samples: list[np.ndarray] = []
+    valid: list[np.ndarray | None] = []
     # A level that keeps every 4th (BIDIR) or 2nd (NONREF) frame of typical
     # H.264 is tried only where that leaves enough frames, with a margin.
     levels = [lv for lv, every in zip(SKIP_LEVELS, (4, 2, 1), strict=True) if every == 1 or total / every >= 1.25 * n]
     for skip in levels:
         registrar = _registrar(flight, info, reference, reduced=True) if st.enabled else None
-        samples, picked, k = [], 0, 0
+        samples, valid, picked, k = [], [], 0, 0
         for i, frame in iter_sparse_frames(video, first, stop, skip):
             if k >= n or i < wanted[k]:
                 continue
@@ -606,6 +604,7 @@ def _background_samples(
             t = registrar.register(to_view(frame, grey), i) if registrar is not None else identity_transform(i)
             if t.ok:
                 samples.append(_warp_scaled(to_view(frame, colour), t, S, det_size))
+                valid.append(_valid_mask_scaled(t, S, det_size))
         if picked >= n:
             break
     if not samples:
@@ -613,7 +612,14 @@ def _background_samples(
             f"{video}: none of the frames sampled for the background of {flight.field_path} "
             f"({flight.id}) could be registered to reference frame {flight.reference_frame}"
         )
-    return samples
+    return samples, valid
+
+
+def background_image(flight: Flight, samples: list[np.ndarray], valid: list[np.ndarray | None]) -> np.ndarray:
+    """The flight's background (``detector.background``: modal or median) from its samples and their masks."""
+    if flight.settings.detector.background == "median":
+        return median_background(samples, valid)
+    return modal_background(samples, valid=valid)
 
 
 def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
@@ -841,8 +847,8 @@ def _register(
     stop: int,
     progress: Progress,
     cal: Calibration | None = None,
-) -> tuple[list[FrameTransform], list[np.ndarray]]:
-    """Pass 1: frame-to-reference transforms and background samples (in reference pixels).
+) -> tuple[list[FrameTransform], list[np.ndarray], list[np.ndarray | None]]:
+    """Pass 1: frame-to-reference transforms, background samples (in reference pixels) and their masks.
 
     The samples are at the detector's processing scale
     (:func:`detection_scale`; ``cal`` is needed for ``auto``): at scale 1
@@ -859,13 +865,14 @@ def _register(
     reduced = scale < 1.0
     transforms: list[FrameTransform] = []
     samples: list[np.ndarray] = []
+    valid: list[np.ndarray | None] = []
     frames: Iterator[tuple[int, Any]]
     if reduced:
         reg_size = _registration_size(flight, info)
         ref = reference_image(flight, video, reg_size) if st.enabled else None
         registrar = None if ref is None else _registrar(flight, info, ref, reduced=True)
         # The background samples exactly as the build takes them (a sparse pass).
-        samples = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale), ref)
+        samples, valid = _background_samples(flight, video, info, first, stop, _scaled_size(info, scale), ref)
         views = [View(*reg_size, "gray")] if registrar is not None else []
         frames = ((i, v[0] if v else None) for i, v in prefetch(iter_frame_views(video, views, first, stop), _PREFETCH))
     else:
@@ -876,11 +883,12 @@ def _register(
         transforms.append(t)
         if not reduced and i in wanted:
             samples.append(_warp(img, t, size))
+            valid.append(_valid_mask(t, size))
         if len(transforms) % 25 == 0:
             progress(flight.id, "register", len(transforms), total)
     progress(flight.id, "register", len(transforms), total)
     _check_registration(flight, video, transforms)
-    return transforms, samples
+    return transforms, samples, valid
 
 
 def _check_registration(flight: Flight, video: Path, transforms: list[FrameTransform]) -> None:

@@ -58,8 +58,8 @@ def _detect(folder: Path) -> list[FrameBoxes]:
     flight = load_recipe(folder / "recipe.yaml").flights[0]
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    transforms, samples = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
-    bg = modal_background(samples)
+    transforms, samples, valid = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
+    bg = modal_background(samples, valid=valid)
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     out = []

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dtdata.detect.motion import modal_background
+from dtdata.detect.motion import median_background, modal_background
 from dtdata.detect.split import _unseen_side, fill_holes, min_area_rect, nonzero_pixels, pixel_range
 
 
@@ -88,6 +88,32 @@ def test_fill_holes_fills_only_what_the_outside_does_not_reach() -> None:
     border = set(lab[0]) | set(lab[-1]) | set(lab[:, 0]) | set(lab[:, -1])
     holes = (img == 0) & ~np.isin(lab, list(border))
     assert ((out == 255) == ((img == 255) | holes)).all()
+
+
+
+@pytest.mark.parametrize("method", ["modal", "median"])
+def test_background_counts_only_the_samples_that_show_a_pixel(method: str) -> None:
+    # A camera that drifts: the bottom rows of the reference frame are shown by 3 of
+    # 10 samples; the other 7 hold the last row they show repeated (a warp's border).
+    scene = np.full((40, 30, 3), (60, 140, 200), np.uint8)
+    scene[30:] = (200, 200, 200)  # a white parked car at the bottom edge
+    frames, valid = [], []
+    for k in range(10):
+        f = scene.copy()
+        v = np.full((40, 30), 255, np.uint8)
+        if k >= 3:
+            f[30:] = f[29]
+            v[30:] = 0
+        frames.append(f)
+        valid.append(None if k == 0 else v)
+    build = modal_background if method == "modal" else median_background
+    with_masks = build(frames, valid=valid)
+    np.testing.assert_array_equal(with_masks, scene)
+    # Without the masks the repeated row wins at the bottom.
+    assert (build(frames)[30:] == scene[29]).all()
+    # A pixel that no sample shows keeps what all samples hold.
+    valid = [np.zeros((40, 30), np.uint8)] * 10
+    np.testing.assert_array_equal(build(frames, valid=valid), build(frames))
 
 
 def test_unseen_side_only_where_the_part_ends_on_road() -> None:

@@ -42,8 +42,8 @@ def _score(folder: Path, flight: Flight) -> tuple[float, float, list[np.ndarray]
     """(precision, recall, boxes per frame, background shape) of the built-in detector on the flight."""
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    transforms, samples = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None, cal)
-    bg = modal_background(samples)
+    transforms, samples, valid = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None, cal)
+    bg = modal_background(samples, valid=valid)
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     frames, all_boxes = [], []
@@ -168,8 +168,9 @@ def test_background_samples_fall_back_to_every_frame_on_a_short_clip(flight_dir:
     # 30 frames: the I- and P-frames alone (about every fourth) give fewer than 12 distinct samples.
     sparse = [i for i, _ in iter_sparse_frames(flight.video, 0, 30, "BIDIR")]
     assert len(sparse) < 12
-    samples = pipeline._background_samples(flight, flight.video, info, 0, 30, (640, 360))
+    samples, valid = pipeline._background_samples(flight, flight.video, info, 0, 30, (640, 360))
     assert len(samples) == 12 and all(s.shape == (360, 640, 3) for s in samples)
+    assert len(valid) == 12 and all(v is None or v.shape == (360, 640) for v in valid)
     # On the whole clip with 5 samples, the sparse frames are enough.
-    few = pipeline._background_samples(_flight(flight_dir, background_frames=5), flight.video, info, 0, 30, (320, 180))
+    few, _ = pipeline._background_samples(_flight(flight_dir, background_frames=5), flight.video, info, 0, 30, (320, 180))
     assert len(few) == 5 and few[0].shape == (180, 320, 3)

@@ -85,18 +85,44 @@ _TALLER_M = 1.0
 ToGround = Callable[[np.ndarray], np.ndarray]
 
 
-def median_background(frames: Sequence[np.ndarray]) -> np.ndarray:
-    """Per-pixel median of frames (same shape, uint8), computed strip by strip."""
+Valid = Sequence[np.ndarray | None]
+
+
+def _covered(valid: Valid | None, n: int, rows: slice, shape: tuple[int, int]) -> np.ndarray | None:
+    """(N, rows, w) bool: which samples show each pixel of a strip (all where none does); None: all."""
+    if valid is None or all(v is None for v in valid):
+        return None
+    if len(valid) != n:
+        raise ValueError(f"background: {len(valid)} valid masks for {n} frames")
+    ok = np.stack([np.ones(shape, bool) if v is None else v[rows] > 0 for v in valid])
+    ok |= ~ok.any(axis=0)[None]
+    return ok
+
+
+def median_background(frames: Sequence[np.ndarray], valid: Valid | None = None) -> np.ndarray:
+    """Per-pixel median of frames (same shape, uint8), computed strip by strip.
+
+    ``valid``: optional masks, one per frame (non-zero where the frame,
+    warped into the reference, shows the scene; None: everywhere): a pixel's
+    median is over the frames that show it (over all where none does).
+    """
     if not frames:
         raise ValueError("median_background: expected at least one frame")
     stack = np.stack(frames, axis=0)
     out = np.empty(stack.shape[1:], dtype=np.uint8)
     for r in range(0, stack.shape[1], _STRIP_ROWS):
-        out[r : r + _STRIP_ROWS] = np.median(stack[:, r : r + _STRIP_ROWS], axis=0).astype(np.uint8)
+        rows = slice(r, r + _STRIP_ROWS)
+        part = stack[:, rows]
+        ok = _covered(valid, len(frames), rows, part.shape[1:3])
+        if ok is None or ok.all():
+            out[rows] = np.median(part, axis=0).astype(np.uint8)
+        else:
+            masked = np.where(ok[..., None] if part.ndim == 4 else ok, part.astype(np.float32), np.nan)
+            out[rows] = np.nanmedian(masked, axis=0).astype(np.uint8)
     return out
 
 
-def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.ndarray:
+def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Valid | None = None) -> np.ndarray:
     """Per-pixel most frequent colour of frames (uint8 BGR), strip by strip.
 
     The grey level of each sample is binned (``bin_width`` levels); the bin
@@ -106,6 +132,12 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
     more than half the samples, as long as they are different vehicles
     (queues that move up); only one vehicle standing still longer than the
     road shows there wins.
+
+    ``valid``: optional masks, one per frame (non-zero where the frame,
+    warped into the reference, shows the scene; None: everywhere). Only the
+    frames that show a pixel count there (all, where none does): at the
+    edge of the reference frame, a drifting camera's warped frames hold
+    the nearest edge pixel repeated, not the scene.
     """
     if not frames:
         raise ValueError("modal_background: expected at least one frame")
@@ -118,12 +150,15 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8) -> np.nda
         strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
         grey = strip @ np.array([0.114, 0.587, 0.299], np.float32)
         b = np.minimum((grey / bin_width).astype(np.int32), nb - 1)  # (N, rows, w)
+        ok = _covered(valid, len(frames), slice(r, r + _STRIP_ROWS), b.shape[1:])
+        if ok is not None:
+            b[~ok] = nb + 1  # counted in a bin of their own, beyond the window, and never near the mode
         # Samples per bin and pixel (bins shifted by one: an empty bin on each side).
         px = b[0].size
         slot = (b.reshape(len(frames), -1) + 1) * px + np.arange(px)
-        counts = np.bincount(slot.ravel(), minlength=(nb + 2) * px).reshape(nb + 2, *b.shape[1:])
+        counts = np.bincount(slot.ravel(), minlength=(nb + 3) * px).reshape(nb + 3, *b.shape[1:])
         counts = counts.astype(small)
-        window = counts[:-2] + counts[1:-1] + counts[2:]  # (nb, rows, w), centred on bin i
+        window = counts[:nb] + counts[1 : nb + 1] + counts[2 : nb + 2]  # (nb, rows, w), centred on bin i
         best = window.argmax(axis=0).astype(small)  # (rows, w)
         near = np.abs(b.astype(small) - best[None]) <= 1  # (N, rows, w)
         # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
