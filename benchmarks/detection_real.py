@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 
 from dtdata import pipeline
-from dtdata.detect.motion import MotionDetector, modal_background
+from dtdata.detect.motion import MotionDetector
 from dtdata.recipe import DetectorSettings, Flight, Settings
 from dtdata.video import iter_frames, probe
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     t0 = time.perf_counter()
     transforms, samples, valid = pipeline._register(flight, args.video, info, 0, info.num_frames, lambda *a: None)
-    background = modal_background(samples, valid=valid)
+    background = pipeline.background_image(flight, samples, valid)
     del samples, valid
     print(f"registration + background: {time.perf_counter() - t0:.1f} s for {len(transforms)} frames")
     wanted = {int(x) for x in args.frames.split(",") if x}
@@ -102,7 +102,7 @@ def _throughput(
     )
     if scale < 1.0:
         samples, valid = pipeline._background_samples(f, video, info, 0, info.num_frames, pipeline._scaled_size(info, scale))
-        bg = modal_background(samples, valid=valid)
+        bg = pipeline.background_image(f, samples, valid)
     else:
         bg = background
     det = pipeline._make_detector(f, info, bg, None, None)

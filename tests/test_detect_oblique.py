@@ -33,6 +33,19 @@ def road(seed: int = 0) -> np.ndarray:
     return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
 
 
+def scene() -> tuple[Camera, np.ndarray, np.ndarray]:
+    """The test camera, the empty road and a frame to draw vehicles on."""
+    bg = road()
+    return camera(), bg, bg.copy()
+
+
+def one_vehicle(x: float, y: float, dims, body, roof):
+    """One shaded cuboid on the road, its true box and the oblique detector's detections."""
+    cam, bg, frame = scene()
+    truth = draw(frame, cam, x, y, dims, body, roof)
+    return truth, detector(bg, cam).detect(frame, 0)
+
+
 def corners(x: float, y: float, dims: tuple[float, float, float]) -> np.ndarray:
     """Ground corners (8, 3) of a cuboid heading along +x; bottom four first."""
     length, width, height = dims
@@ -77,9 +90,7 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
 
 def two_cars_side_by_side() -> tuple[np.ndarray, np.ndarray, list[np.ndarray], Camera]:
     """A far white car and a near blue one in the next lane whose silhouettes touch."""
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     far = draw(frame, cam, 1.0, 12.0, (4.5, 1.8, 1.5), (200, 200, 210), (235, 235, 240))
     near = draw(frame, cam, 0.5, 9.4, (4.4, 1.8, 1.5), (150, 60, 20), (170, 70, 25))
     return bg, frame, [far, near], cam
@@ -102,9 +113,7 @@ def test_two_cars_side_by_side_come_out_as_two_boxes() -> None:
 
 
 def test_footprint_leaves_the_height_out() -> None:
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     draw(frame, cam, 0.0, 8.0, (4.5, 1.8, 1.5), (40, 40, 200), (50, 50, 230))
     det = detector(bg, cam)
     mask = det.foreground(frame)
@@ -121,11 +130,7 @@ def test_footprint_leaves_the_height_out() -> None:
 
 
 def test_a_truck_stays_one_vehicle() -> None:
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
-    truck = draw(frame, cam, 0.0, 10.0, (12.0, 2.5, 3.5), (60, 60, 60), (220, 220, 220))
-    d = detector(bg, cam).detect(frame, 0)
+    truck, d = one_vehicle(0.0, 10.0, (12.0, 2.5, 3.5), (60, 60, 60), (220, 220, 220))
     assert len(d) == 1
     assert iou(truck, d.boxes[0]) >= 0.8
 
@@ -177,9 +182,7 @@ def test_build_gives_oblique_flights_silhouettes(tmp_path) -> None:
 
 def truck_and_a_car_beyond_its_end(car_x: float) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], Camera]:
     """A truck in the middle lane and a white car in the far lane at ``car_x`` (the truck spans 4 to 16 m)."""
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     car = draw(frame, cam, car_x, 13.5, (4.5, 1.8, 1.5), (200, 200, 210), (235, 235, 240))
     truck = draw(frame, cam, 10.0, 10.0, (12.0, 2.5, 3.5), (30, 30, 160), (220, 220, 220))
     return bg, frame, [car, truck], cam
@@ -223,9 +226,7 @@ def tall_truck(frame: np.ndarray, cam: Camera, y: float = 10.0, holes: bool = Fa
 
 
 def test_a_tall_truck_with_holes_stays_one_vehicle() -> None:
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     truck = tall_truck(frame, cam, holes=True)
     d = detector(bg, cam).detect(frame, 0)
     assert len(d) == 1
@@ -236,9 +237,7 @@ def test_a_tall_truck_keeps_its_roof_beside_a_car() -> None:
     # A car in the far lane shows above the truck's front end; the cut at the
     # top of a 3.5 m silhouette would leave a band of the 3.9 m truck's roof
     # to the car, whose box would then run along the whole truck.
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     car = draw(frame, cam, 7.0, 16.5, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
     truck = tall_truck(frame, cam)
     assert len(detector(bg, cam, oblique=False).detect(frame, 0)) == 1
@@ -252,9 +251,7 @@ def test_a_long_truck_and_its_cab_are_joined() -> None:
     # A 16 m truck whose cab is set off from its trailer by a line of pixels
     # nearly of the road's colour: two blobs, one vehicle. In the picture
     # its silhouette (with the lean of its roof) is longer than 18 m.
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     dims = (16.0, 2.5, 3.8)
     truck = draw(frame, cam, 13.0, 10.0, dims, (30, 30, 160), (220, 220, 220))
     # Where the cab ends (2.2 m behind the front): down the near side and across the roof.
@@ -271,9 +268,7 @@ def test_a_long_truck_and_its_cab_are_joined() -> None:
 def test_a_cars_roof_above_a_truck_is_its_own_box() -> None:
     # A car in the far lane behind the middle of a truck shows only a band of
     # its roof above the truck; its box reaches down behind the truck.
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     car = draw(frame, cam, 10.0, 15.0, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
     truck = tall_truck(frame, cam)
     assert car[1] < truck[1] - 5 and car[3] > truck[1] + 10  # the premise: the car mostly hidden
@@ -288,11 +283,7 @@ def test_a_grey_cars_sides_are_no_shadow() -> None:
     # A grey car: its sides are a darker grey, of the road's colour, as a
     # shadow is, and over a window that takes in the edge of its roof they
     # vary as much as the road; but not in the road's pattern.
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
-    truth = draw(frame, cam, 0.0, 20.0, (4.5, 1.8, 1.5), (120, 120, 120), (175, 175, 175))
-    d = detector(bg, cam).detect(frame, 0)
+    truth, d = one_vehicle(0.0, 20.0, (4.5, 1.8, 1.5), (120, 120, 120), (175, 175, 175))
     assert len(d) == 1
     assert iou(truth, d.boxes[0]) >= 0.93  # its roof alone gives 0.8
 
@@ -303,9 +294,7 @@ def test_a_car_whose_lower_side_is_road_grey_keeps_its_place_below_a_truck() -> 
     # ends above where the car stands. Its silhouette is placed from the edge
     # between the truck's red and the car's grey, not from the blob's end (its
     # box used to reach up into the truck: IoU 0.34).
-    cam = camera()
-    bg = road()
-    frame = bg.copy()
+    cam, bg, frame = scene()
     truck = draw(frame, cam, 3.0, 12.6, (12.0, 2.5, 3.5), (30, 30, 160), (220, 220, 220))
     dims = (4.5, 1.8, 1.5)
     car = draw(frame, cam, 4.0, 8.7, dims, (150, 150, 150), (175, 175, 175))

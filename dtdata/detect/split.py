@@ -629,6 +629,24 @@ def _sized(length_m: float) -> tuple[float, float, float]:
     return (min(max(length_m, 1.0), 1.5 * dims[0]), dims[1], dims[2])
 
 
+def _line_colours(pts: np.ndarray, r: np.ndarray, frame: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """The blob's lines across ``r`` (whole pixels from ``r.min()``): that origin, pixels per line and colour sums (nb, 3)."""
+    r0 = float(r.min())
+    bins = np.floor(r - r0).astype(int)
+    nb = int(bins.max()) + 1
+    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
+    counts = np.bincount(bins, minlength=nb)
+    sums = np.stack([np.bincount(bins, colours[:, c], minlength=nb) for c in range(3)], 1)
+    return r0, counts, sums
+
+
+def _jumps(values: np.ndarray) -> np.ndarray:
+    """Per line, the largest change of any channel between the lines two before and two after (0 at the ends)."""
+    jump = np.zeros(len(values))
+    jump[2:-2] = np.abs(values[4:] - values[:-4]).max(axis=1)
+    return jump
+
+
 def _hue_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: float) -> float | None:
     """Place in ``[lo, hi)`` (along ``r``) of the sharpest change of the blob's mean hue, if any.
 
@@ -636,20 +654,12 @@ def _hue_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: 
     mean colour of each line across ``r``: a vehicle's roof and its own
     shaded sides share it, two vehicles of different colours do not.
     """
-    r0 = float(r.min())
-    bins = np.floor(r - r0).astype(int)
-    nb = int(bins.max()) + 1
+    r0, counts, sums = _line_colours(pts, r, frame)
+    nb = len(counts)
     a, b = max(int(math.ceil(lo - r0)), 2), min(int(math.ceil(hi - r0)) - 1, nb - 3)
-    if b < a:
+    if b < a or (counts[max(a - 2, 0) : b + 3] == 0).any():
         return None
-    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
-    counts = np.bincount(bins, minlength=nb)
-    if (counts[max(a - 2, 0) : b + 3] == 0).any():
-        return None
-    total = np.stack([np.bincount(bins, colours[:, c], minlength=nb) for c in range(3)], 1)
-    hue = total / np.maximum(total.sum(axis=1, keepdims=True), 1e-9)
-    jump = np.zeros(nb)
-    jump[2:-2] = np.abs(hue[4:] - hue[:-4]).max(axis=1)
+    jump = _jumps(sums / np.maximum(sums.sum(axis=1, keepdims=True), 1e-9))
     i = a + int(np.argmax(jump[a : b + 1]))
     if jump[i] < _MIN_HUE_EDGE:
         return None
@@ -698,22 +708,17 @@ def _colour_edge(
     at the window's ends), so that the edge between a roof and its own side
     near one end loses to the edge between two vehicles at the middle.
     """
-    r0 = float(r.min())
-    bins = np.floor(r - r0).astype(int)
-    nb = int(bins.max()) + 1
+    r0, counts, mean = _line_colours(pts, r, frame)
+    nb = len(counts)
     if nb < 6:
         return None
-    colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
-    counts = np.bincount(bins, minlength=nb)
     ok = counts > 0
-    mean = np.stack([np.bincount(bins, colours[:, c], minlength=nb) for c in range(3)], 1)
     mean[ok] /= counts[ok, None]
     if not ok.all():
         idx = np.flatnonzero(ok)
         for c in range(3):
             mean[:, c] = np.interp(np.arange(nb), idx, mean[idx, c])
-    jump = np.zeros(nb)
-    jump[2:-2] = np.abs(mean[4:] - mean[:-4]).max(axis=1)
+    jump = _jumps(mean)
     a, b = int(math.ceil(lo - r0)), int(math.floor(hi - r0))
     a, b = max(a, 2), min(b, nb - 3)
     if b < a:
