@@ -309,3 +309,54 @@ def test_a_car_whose_lower_side_is_road_grey_keeps_its_place_below_a_truck() -> 
     assert len(d) == 2
     for t in (car, truck):
         assert max(iou(t, b) for b in d.boxes) >= 0.85
+
+
+NEAR_CAR = ((4.4, 1.8, 1.5), (150, 60, 20), (170, 70, 25))
+FAR_VAN = ((7.0, 2.1, 2.6), (200, 200, 210), (235, 235, 240))
+
+
+def queue(near_x: float = 0.5, van: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A near car and, in the lane behind, a van whose lower part it hides: frame and true boxes."""
+    cam, bg, frame = scene()
+    far = draw(frame, cam, 2.0, 12.0, *FAR_VAN) if van else None
+    near = draw(frame, cam, near_x, 9.4, *NEAR_CAR)
+    return frame, near, far
+
+
+def holding(bg: np.ndarray, cam: Camera) -> MotionDetector:
+    det = detector(bg, cam)
+    det.hold_frames = 900
+    return det
+
+
+def test_a_car_at_rest_is_taken_out_of_the_blob_of_a_van_stopping_behind_it() -> None:
+    cam, bg, _ = scene()
+    alone, near, _ = queue(van=False)
+    both, _, far = queue()
+    # Seen afresh (with the heading known), the pair is one box.
+    fresh = detector(bg, cam, headings=3).detect(both, 0)
+    assert len(fresh) == 1 and iou(near, fresh.boxes[0]) < 0.5
+    det = holding(bg, cam)
+    for i in range(3):  # the car has come to rest on its own
+        assert len(det.detect(alone, i)) == 1
+    for i in range(3, 6):  # the van stops behind it
+        d = det.detect(both, i)
+        assert len(d) == 2
+        assert max(iou(near, b) for b in d.boxes) >= 0.9
+        assert max(iou(far, b) for b in d.boxes) >= 0.9
+    # The car drives off: the van is found on its own, and nothing is held where the car was.
+    cam, _, van_only = scene()
+    far = draw(van_only, cam, 2.0, 12.0, *FAR_VAN)
+    d = det.detect(van_only, 6)
+    assert len(d) == 1 and iou(far, d.boxes[0]) >= 0.9
+
+
+def test_a_car_at_rest_inside_a_larger_blob_is_followed_as_it_creeps() -> None:
+    cam, bg, _ = scene()
+    det = holding(bg, cam)
+    for i in range(3):
+        det.detect(queue(van=False)[0], i)
+    det.detect(queue()[0], 3)
+    for i, x in enumerate((0.6, 0.7, 0.8), start=4):  # 10 cm (2 to 3 px) a frame
+        frame, near, _ = queue(near_x=x)
+        assert max(iou(near, b) for b in det.detect(frame, i).boxes) >= 0.93, x

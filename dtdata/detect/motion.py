@@ -51,6 +51,7 @@ from dtdata.detect.split import (
     nonzero_pixels,
     pixel_range,
 )
+from dtdata.ground import VEHICLE_DIMS_M
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]
@@ -69,6 +70,18 @@ _SHADOW_NCC = 0.5
 _SHADOW_WINDOW = np.ones((5, 5), np.uint8)
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
+# A vehicle at rest is taken out of its blob when the blob has at least this many times its pixels.
+_HOLD_INSIDE_AREA = 1.3
+# The most of a vehicle's pixels (inside its blurred edge, which the kernel strips) that
+# may have turned to road while it is held inside a larger blob.
+_HOLD_LOST = 0.05
+# The least share of a car's silhouette that a vehicle held inside a larger blob covers.
+_WHOLE_SHARE = 0.5
+# How far (px) a vehicle held inside a larger blob is followed from one frame to the next.
+_HOLD_SEARCH_PX = 3
+_HOLD_CORE_KERNEL = np.ones((3, 3), np.uint8)
+# The margin around a vehicle at rest taken out of its blob with it (its blurred edge).
+_HOLD_CUT_KERNEL = np.ones((3, 3), np.uint8)
 # Every grey level in each of three channels: the table of a per-channel product.
 _RAMP3 = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)
 # Pieces at most this far apart (m) in a top-down view are joined without
@@ -206,6 +219,9 @@ class _Held:
     score: float
     still: bool = False  # nearly the same box as in the frame before
     held_frames: int = 0
+    pixels: np.ndarray | None = None  # bool, the box's pixels that were the vehicle's blob
+    whole: bool | None = None  # whether those pixels make a whole vehicle (found when first needed)
+    several: bool = False  # a blob too large for one vehicle that no cut divided
 
 
 class MotionDetector:
@@ -294,6 +310,8 @@ class MotionDetector:
         self.hold_frames = int(hold_frames)
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
+        # The parts that _split could not divide, by id (holding them keeps their ids unique).
+        self._unresolved: dict[int, np.ndarray] = {}
         self._frame: np.ndarray | None = None
         self._mask: np.ndarray | None = None
         self._edge: np.ndarray | None = None
@@ -423,6 +441,7 @@ class MotionDetector:
 
         Parts cut apart from one connected blob share its id; others have -1.
         """
+        self._unresolved = {}
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         out: list[np.ndarray] = []
         comp: list[int] = []
@@ -554,8 +573,10 @@ class MotionDetector:
             return []
         too_wide = width_m > self.max_vehicle_width_m
         too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > 18.0
-        if depth >= 4 or not (too_wide or too_long):
+        if not (too_wide or too_long):
             return [pts]
+        if depth >= 4:
+            return self._unresolved_part(pts)
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) >= 2 and too_wide != too_long:
             # Only too wide: the vehicles lie side by side, so the parts must
@@ -579,8 +600,13 @@ class MotionDetector:
             if len(parts) < 2 and too_long:
                 parts = _cut(pts, along, 2.5 / mpp, colour)
         if len(parts) < 2:
-            return [pts]
+            return self._unresolved_part(pts)
         return [q for p in parts for q in self._split(p, depth + 1)]
+
+    def _unresolved_part(self, pts: np.ndarray) -> list[np.ndarray]:
+        """A part too large for one vehicle that no cut divides: kept, and marked as such."""
+        self._unresolved[id(pts)] = pts
+        return [pts]
 
     def _split_seen(
         self, pts: np.ndarray, sil: Silhouettes, depth: int, fp: Footprint | None = None
@@ -610,7 +636,7 @@ class MotionDetector:
             fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
         )
         if depth >= 4:
-            return [pts]
+            return self._unresolved_part(pts) if too_wide or too_long else [pts]
         if not (too_wide or too_long):
             if fp.length_m <= self.max_car_length_m:
                 return [pts]
@@ -634,7 +660,7 @@ class MotionDetector:
             t, _, _, px_per_m = sil.image_axes(fp)
             parts = _cut(pts, t, 2.5 * px_per_m, self._frame)
         if len(parts) < 2:
-            return [pts]
+            return self._unresolved_part(pts)
         return [q for p in parts for q in self._split_seen(p, sil, depth + 1)]
 
     # -- detection -----------------------------------------------------------------
@@ -672,8 +698,9 @@ class MotionDetector:
             self._edge = edge
         # boxes: each blob's whole-pixel box [x1, x2) x [y1, y2) (patches, matching held
         # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
-        boxes, obbs, scores, labels, edges, blob_ids = [], [], [], [], [], []
-        for pts, blob_id in zip(*self._blobs(mask, diff), strict=True):
+        boxes, obbs, scores, labels, edges, blob_ids, kept = [], [], [], [], [], [], []
+        inside, mask_left = self._hold_inside(grey, mask) if self.silhouettes is not None else ([], mask)
+        for pts, blob_id in zip(*self._blobs(mask_left, diff), strict=True):
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
@@ -701,15 +728,19 @@ class MotionDetector:
             scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
             labels.append(label)
             blob_ids.append(blob_id)
+            kept.append(pts)
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
-        held = self._hold(grey, fresh, index)
+        held = inside + self._hold(grey, fresh, index, inside)
         for h in held:
+            if not h.whole and h.whole is not None:
+                continue  # a piece taken out of a blob with its vehicle, not a vehicle
             edges.append(h.edges)
             obbs.append(h.oriented)
             scores.append(h.score)
             labels.append(h.label)
             blob_ids.append(-1)
-        self._remember(grey, fresh, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
+        self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
+        self._unresolved = {}
         self._update_background(frame_ref, mask, valid)
         if not edges:
             return Detections.empty(index, space="reference")
@@ -724,11 +755,92 @@ class MotionDetector:
             blob=np.array(blob_ids, np.int64) if self.silhouettes is not None else None,
         )
 
-    def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int) -> list[_Held]:
+    def _hold_inside(self, grey: np.ndarray, mask: np.ndarray) -> tuple[list[_Held], np.ndarray]:
+        """Vehicles at rest inside a larger blob, followed as they creep; and the mask without them.
+
+        For oblique views, where vehicles in a queue overlap in the picture.
+
+        A vehicle that came to rest on its own keeps its pixels when others
+        stop beside or behind it (a queue at a light): the blob they form
+        together is then larger than the vehicle. Its remembered patch is
+        matched within ``_HOLD_SEARCH_PX`` of where it was (over the
+        vehicle's own pixels, so a queue creeping on is followed); where it
+        still correlates with how it looked (``hold_ncc``) and nearly all of
+        it still differs from the road, it is held there and its pixels are
+        taken out of the mask, so that the rest of the blob is the newcomers
+        alone. A blob no larger than the vehicle is left to the fresh
+        detection, and a part that was too large for one vehicle when it came
+        to rest (no cut divided it) is not taken out. A piece smaller than
+        ``_WHOLE_SHARE`` of a car's silhouette (a sliver cut off a vehicle) is
+        taken out in the same way but not returned as a vehicle (``whole``).
+        """
+        cands = [
+            h
+            for h in self._held
+            if h.still and not h.several and h.pixels is not None and h.held_frames < self.hold_frames
+        ]
+        if not cands:
+            return [], mask
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        h_img, w_img = grey.shape
+        r = _HOLD_SEARCH_PX
+        out: list[_Held] = []
+        left = mask
+        for h in cands:
+            x1, y1, x2, y2 = (int(v) for v in h.box)
+            if x1 < r or y1 < r or x2 + r > w_img or y2 + r > h_img:
+                continue
+            own = h.pixels
+            own_u8 = own.view(np.uint8)
+            err = cv2.matchTemplate(grey[y1 - r : y2 + r, x1 - r : x2 + r], h.template, cv2.TM_SQDIFF, mask=own_u8)
+            _, _, (mx, my), _ = cv2.minMaxLoc(err)
+            # A flat patch may match as well a pixel off: it stays where it was.
+            dx, dy = (0, 0) if err[r, r] <= 1.01 * err[my, mx] + 1.0 else (mx - r, my - r)
+            x1, y1, x2, y2 = x1 + dx, y1 + dy, x2 + dx, y2 + dy
+            n_own = int(own.sum())
+            lab = labels[y1:y2, x1:x2][own]
+            lab = lab[lab > 0]
+            if len(lab) < 0.5 * n_own:
+                continue  # no longer foreground: the vehicle left, or the plain hold sees to it
+            k = int(np.bincount(lab).argmax())
+            if stats[k, cv2.CC_STAT_AREA] < _HOLD_INSIDE_AREA * n_own:
+                continue
+            if _ncc(grey[y1:y2, x1:x2][own], h.template[own]) < self.hold_ncc:
+                continue
+            # Inside its blurred edge all of it differs from the road; a vehicle
+            # that moved on farther than the search turns to road at one end.
+            core = cv2.erode(own_u8, _HOLD_CORE_KERNEL) > 0
+            if np.count_nonzero(mask[y1:y2, x1:x2][core] == 0) > _HOLD_LOST * np.count_nonzero(core):
+                continue
+            if h.whole is None:
+                ys, xs = nonzero_pixels(own)
+                h.whole = self._whole_vehicle(np.stack([xs + x1, ys + y1], axis=1))
+            if left is mask:
+                left = mask.copy()
+            cut = cv2.dilate(own_u8, _HOLD_CUT_KERNEL) > 0
+            left[y1:y2, x1:x2][cut] = 0
+            if dx or dy:
+                shift = np.array([dx, dy, dx, dy])
+                h.box = h.box + shift
+                h.edges = h.edges + shift
+                h.oriented = h.oriented + np.array([dx, dy, 0.0, 0.0, 0.0])
+            h.held_frames += 1
+            h.score = 0.5 * h.score if h.held_frames == 1 else h.score
+            out.append(h)
+        return out, left
+
+    def _whole_vehicle(self, pts: np.ndarray) -> bool:
+        """Whether an oblique blob covers at least ``_WHOLE_SHARE`` of a car's silhouette where it stands."""
+        assert self.silhouettes is not None
+        fp = self.silhouettes.footprint(pts)[0]
+        return len(pts) >= _WHOLE_SHARE * self.silhouettes.silhouette_area(fp.centre, fp.heading, VEHICLE_DIMS_M["car"])
+
+    def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int, inside: list[_Held] = ()) -> list[_Held]:
         """Remembered vehicles with no fresh blob whose patch has not changed."""
         out = []
+        done = {id(h) for h in inside}
         for h in self._held:
-            if not h.still or h.held_frames >= self.hold_frames:
+            if not h.still or h.held_frames >= self.hold_frames or id(h) in done:
                 continue
             if len(fresh) and _iou(h.box.astype(np.float64), fresh).max() > 0.1:
                 continue
@@ -745,6 +857,7 @@ class MotionDetector:
         self,
         grey: np.ndarray,
         fresh: np.ndarray,
+        blobs: list[np.ndarray],
         obbs: np.ndarray,
         scores: list[float],
         labels: list[str],
@@ -761,7 +874,11 @@ class MotionDetector:
             # Only a vehicle that has come to rest, whole in the picture, is held later.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
             still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
-            mem.append(_Held(b, edges[k], grey[y1:y2, x1:x2].copy(), obbs[k], labels[k], scores[k], still))
+            own = np.zeros((y2 - y1, x2 - x1), bool)
+            own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
+            patch = grey[y1:y2, x1:x2].copy()
+            unresolved = id(blobs[k]) in self._unresolved
+            mem.append(_Held(b, edges[k], patch, obbs[k], labels[k], scores[k], still, pixels=own, several=unresolved))
         self._held = mem
 
 

@@ -467,7 +467,7 @@ class Silhouettes:
         roof_only = False
         if beside and (
             near_part.sum() < 3
-            or far.sum() < max(3.0, _BESIDE_MIN_SHARE * self._silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
+            or far.sum() < max(3.0, _BESIDE_MIN_SHARE * self.silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
         ):
             # Nothing beyond its ends: maybe a far car's roof above it.
             roof = self._roof_above(r, s, near + predicted, slack, ppm)
@@ -608,7 +608,7 @@ class Silhouettes:
         high, _ = self._extent(fp.centre, fp.heading, (length, truck[1], truck[2]), n)
         return float(np.ptp(r)) + 1.0 > 0.5 * (low + high)
 
-    def _silhouette_area(self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float]) -> float:
+    def silhouette_area(self, centre: np.ndarray, heading: np.ndarray, dims: tuple[float, float, float]) -> float:
         """Area (px²) of the silhouette of a cuboid standing on ``centre``."""
         hull = cv2.convexHull(self.cuboid_px(centre, heading, dims).astype(np.float32))
         return float(cv2.contourArea(hull))
