@@ -222,6 +222,7 @@ class _Held:
     pixels: np.ndarray | None = None  # bool, the box's pixels that were the vehicle's blob
     whole: bool | None = None  # whether those pixels make a whole vehicle (found when first needed)
     several: bool = False  # a blob too large for one vehicle that no cut divided
+    rest: bool = False  # still, and no edge of its box moved by more than a pixel
 
 
 class MotionDetector:
@@ -777,7 +778,7 @@ class MotionDetector:
         cands = [
             h
             for h in self._held
-            if h.still and not h.several and h.pixels is not None and h.held_frames < self.hold_frames
+            if h.rest and not h.several and h.pixels is not None and h.held_frames < self.hold_frames
         ]
         if not cands:
             return [], mask
@@ -873,12 +874,21 @@ class MotionDetector:
             x1, y1, x2, y2 = b
             # Only a vehicle that has come to rest, whole in the picture, is held later.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
-            still = bool(inside and len(old) and _iou(b.astype(np.float64), old).max() >= 0.85)
+            still = rest = False
+            if inside and len(old):
+                overlap = _iou(b.astype(np.float64), old)
+                j = int(np.argmax(overlap))
+                still = bool(overlap[j] >= 0.85)
+                # At rest: no edge moved by more than a pixel (a long truck at speed
+                # overlaps its last box by more than 0.85 too).
+                rest = still and float(np.abs(b - old[j]).max()) <= 1.0
             own = np.zeros((y2 - y1, x2 - x1), bool)
             own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
             patch = grey[y1:y2, x1:x2].copy()
             unresolved = id(blobs[k]) in self._unresolved
-            mem.append(_Held(b, edges[k], patch, obbs[k], labels[k], scores[k], still, pixels=own, several=unresolved))
+            mem.append(
+                _Held(b, edges[k], patch, obbs[k], labels[k], scores[k], still, pixels=own, several=unresolved, rest=rest)
+            )
         self._held = mem
 
 
