@@ -79,6 +79,7 @@ _HOLD_LOST = 0.05
 _WHOLE_SHARE = 0.5
 # How far (px) a vehicle held inside a larger blob is followed from one frame to the next.
 _HOLD_SEARCH_PX = 3
+# Strips a vehicle's blurred edge before counting how much of it turned to road.
 _HOLD_CORE_KERNEL = np.ones((3, 3), np.uint8)
 # The margin around a vehicle at rest taken out of its blob with it (its blurred edge).
 _HOLD_CUT_KERNEL = np.ones((3, 3), np.uint8)
@@ -733,7 +734,7 @@ class MotionDetector:
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
         held = inside + self._hold(grey, fresh, index, inside)
         for h in held:
-            if not h.whole and h.whole is not None:
+            if h.whole is False:
                 continue  # a piece taken out of a blob with its vehicle, not a vehicle
             edges.append(h.edges)
             obbs.append(h.oriented)
@@ -836,7 +837,7 @@ class MotionDetector:
         fp = self.silhouettes.footprint(pts)[0]
         return len(pts) >= _WHOLE_SHARE * self.silhouettes.silhouette_area(fp.centre, fp.heading, VEHICLE_DIMS_M["car"])
 
-    def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int, inside: list[_Held] = ()) -> list[_Held]:
+    def _hold(self, grey: np.ndarray, fresh: np.ndarray, index: int, inside: Sequence[_Held] = ()) -> list[_Held]:
         """Remembered vehicles with no fresh blob whose patch has not changed."""
         out = []
         done = {id(h) for h in inside}
