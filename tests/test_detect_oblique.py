@@ -65,7 +65,9 @@ def draw(img: np.ndarray, cam: Camera, x: float, y: float, dims, body, roof) -> 
     return np.r_[px.min(axis=0), px.max(axis=0)]
 
 
-def detector(bg: np.ndarray, cam: Camera, oblique: bool = True, headings: int = 0) -> MotionDetector:
+def detector(
+    bg: np.ndarray, cam: Camera, oblique: bool = True, headings: int = 0, hold_frames: int = 0
+) -> MotionDetector:
     """The built-in detector for the test camera; ``headings``: single vehicles along +x seen before."""
     g = np.array([[-20.0, -5.0], [20.0, -5.0], [20.0, 15.0], [-20.0, 15.0], [0.0, 5.0]])
     cal = fit_homography(cam.project(np.c_[g, np.zeros(len(g))]), g)
@@ -74,7 +76,7 @@ def detector(bg: np.ndarray, cam: Camera, oblique: bool = True, headings: int = 
         geo = camera_from_calibration(cal, SIZE, "oblique", altitude=ALTITUDE)
         sil = Silhouettes(reference_projection(geo, cal.lens), cal.to_ground)
     det = MotionDetector(
-        bg, to_ground=cal.to_ground, update_seconds=0, hold_frames=0, colour_cut=False, silhouettes=sil
+        bg, to_ground=cal.to_ground, update_seconds=0, hold_frames=hold_frames, colour_cut=False, silhouettes=sil
     )
     for _ in range(headings):
         det.silhouettes.note_heading(np.array([1.0, 0.0]))
@@ -323,12 +325,6 @@ def queue(near_x: float = 0.5, van: bool = True) -> tuple[np.ndarray, np.ndarray
     return frame, near, far
 
 
-def holding(bg: np.ndarray, cam: Camera) -> MotionDetector:
-    det = detector(bg, cam)
-    det.hold_frames = 900
-    return det
-
-
 def test_a_car_at_rest_is_taken_out_of_the_blob_of_a_van_stopping_behind_it() -> None:
     cam, bg, _ = scene()
     alone, near, _ = queue(van=False)
@@ -336,7 +332,7 @@ def test_a_car_at_rest_is_taken_out_of_the_blob_of_a_van_stopping_behind_it() ->
     # Seen afresh (with the heading known), the pair is one box.
     fresh = detector(bg, cam, headings=3).detect(both, 0)
     assert len(fresh) == 1 and iou(near, fresh.boxes[0]) < 0.5
-    det = holding(bg, cam)
+    det = detector(bg, cam, hold_frames=900)
     for i in range(3):  # the car has come to rest on its own
         assert len(det.detect(alone, i)) == 1
     for i in range(3, 6):  # the van stops behind it
@@ -353,7 +349,7 @@ def test_a_car_at_rest_is_taken_out_of_the_blob_of_a_van_stopping_behind_it() ->
 
 def test_a_car_at_rest_inside_a_larger_blob_is_followed_as_it_creeps() -> None:
     cam, bg, _ = scene()
-    det = holding(bg, cam)
+    det = detector(bg, cam, hold_frames=900)
     for i in range(3):
         det.detect(queue(van=False)[0], i)
     det.detect(queue()[0], 3)

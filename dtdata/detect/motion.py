@@ -312,7 +312,7 @@ class MotionDetector:
         self.hold_frames = int(hold_frames)
         self.hold_ncc = float(hold_ncc)
         self._held: list[_Held] = []
-        # The parts that _split could not divide, by id (holding them keeps their ids unique).
+        # The oblique parts that _split_seen could not divide, by id (holding them keeps their ids unique).
         self._unresolved: dict[int, np.ndarray] = {}
         self._frame: np.ndarray | None = None
         self._mask: np.ndarray | None = None
@@ -575,10 +575,8 @@ class MotionDetector:
             return []
         too_wide = width_m > self.max_vehicle_width_m
         too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > 18.0
-        if not (too_wide or too_long):
+        if depth >= 4 or not (too_wide or too_long):
             return [pts]
-        if depth >= 4:
-            return self._unresolved_part(pts)
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) >= 2 and too_wide != too_long:
             # Only too wide: the vehicles lie side by side, so the parts must
@@ -602,11 +600,11 @@ class MotionDetector:
             if len(parts) < 2 and too_long:
                 parts = _cut(pts, along, 2.5 / mpp, colour)
         if len(parts) < 2:
-            return self._unresolved_part(pts)
+            return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
 
     def _unresolved_part(self, pts: np.ndarray) -> list[np.ndarray]:
-        """A part too large for one vehicle that no cut divides: kept, and marked as such."""
+        """An oblique part too large for one vehicle that no cut divides: kept, and marked as such."""
         self._unresolved[id(pts)] = pts
         return [pts]
 
@@ -742,7 +740,6 @@ class MotionDetector:
             labels.append(h.label)
             blob_ids.append(-1)
         self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
-        self._unresolved = {}
         self._update_background(frame_ref, mask, valid)
         if not edges:
             return Detections.empty(index, space="reference")
@@ -883,8 +880,11 @@ class MotionDetector:
                 # At rest: no edge moved by more than a pixel (a long truck at speed
                 # overlaps its last box by more than 0.85 too).
                 rest = still and float(np.abs(b - old[j]).max()) <= 1.0
-            own = np.zeros((y2 - y1, x2 - x1), bool)
-            own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
+            own = None
+            if rest and self.silhouettes is not None:
+                # Its own pixels, for holding it inside a larger blob later (oblique views).
+                own = np.zeros((y2 - y1, x2 - x1), bool)
+                own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
             patch = grey[y1:y2, x1:x2].copy()
             unresolved = id(blobs[k]) in self._unresolved
             mem.append(
