@@ -356,3 +356,70 @@ def test_a_car_at_rest_inside_a_larger_blob_is_followed_as_it_creeps() -> None:
     for i, x in enumerate((0.6, 0.7, 0.8), start=4):  # 10 cm (2 to 3 px) a frame
         frame, near, _ = queue(near_x=x)
         assert max(iou(near, b) for b in det.detect(frame, i).boxes) >= 0.93, x
+
+
+
+def pixels(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.stack([xs, ys], axis=1)
+
+
+def box_of(pts: np.ndarray) -> np.ndarray:
+    return np.r_[pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5]
+
+
+def test_a_far_car_reaches_down_behind_the_truck_that_hides_it() -> None:
+    cam, bg, frame = scene()
+    truck_only = bg.copy()
+    tall_truck(truck_only, cam)
+    car = draw(frame, cam, 10.0, 15.0, (4.5, 1.8, 1.5), (20, 20, 20), (30, 30, 30))
+    truck = tall_truck(frame, cam)
+    det = detector(bg, cam)
+    near = det.foreground(truck_only) > 0
+    band = pixels((det.foreground(frame) > 0) & ~near)  # what shows of the car above the truck
+    near = pixels(near)
+    fp = det.silhouettes.footprint(near)[0]
+    assert iou(car, box_of(band)) < 0.6
+    hidden = det.silhouettes.hidden_behind(band, near, fp)
+    assert iou(car, box_of(np.concatenate([band, hidden]))) >= 0.85
+    # Only pixels of the truck, within the car's extent along the road.
+    assert len(hidden) and hidden[:, 0].min() >= car[0] - 2 and hidden[:, 0].max() <= car[2] + 2
+    assert hidden[:, 1].min() >= truck[1]
+    # A car seen whole (in the near lane, in front of the truck) hides nothing.
+    cam, _, frame = scene()
+    tall_truck(frame, cam)
+    draw(frame, cam, 10.0, 6.5, *NEAR_CAR)
+    whole = pixels((det.foreground(frame) > 0) & (det.foreground(truck_only) == 0))
+    assert len(det.silhouettes.hidden_behind(whole, near, fp)) == 0
+
+
+
+def truck_in_a_queue(others: bool = True) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """A truck in the middle lane (4 to 16 m) and, with ``others``, two silver cars in the far
+    lane behind it, each showing only the upper part of it above the truck, and a car in the
+    near lane ahead of it: the frame, the truck's box and the cars' boxes."""
+    cam, _, frame = scene()
+    silver = ((200, 200, 210), (235, 235, 240))
+    behind = [draw(frame, cam, x, 15.0, (4.5, 1.8, 1.5), *silver) for x in (7.0, 13.5)] if others else []
+    truck = draw(frame, cam, 10.0, 10.0, (12.0, 2.5, 3.5), (30, 30, 160), (220, 220, 220))
+    ahead = [draw(frame, cam, 12.0, 6.5, *NEAR_CAR)] if others else []
+    return frame, truck, behind + ahead
+
+
+def test_cars_stopping_behind_a_truck_at_rest_reach_down_behind_it() -> None:
+    # The truck is held inside the blob it forms with the others and taken
+    # out of the mask; what is left of each car behind it is the part that
+    # shows above it, and its box reaches down behind the truck.
+    cam, bg, _ = scene()
+    alone, truck, _ = truck_in_a_queue(others=False)
+    det = detector(bg, cam, headings=1, hold_frames=900)
+    for i in range(3):
+        assert len(det.detect(alone, i)) == 1
+    frame, _, cars = truck_in_a_queue()
+    # Seen afresh, the queue is two boxes.
+    assert len(detector(bg, cam, headings=1).detect(frame, 0)) == 2
+    for i in range(3, 6):
+        d = det.detect(frame, i)
+        assert len(d) == 4
+        for t in (truck, *cars):
+            assert max(iou(t, b) for b in d.boxes) >= 0.85, i

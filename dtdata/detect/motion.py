@@ -655,6 +655,10 @@ class MotionDetector:
                 if len(far_parts) == 1 and len(hidden):
                     # One vehicle behind the near one: its box reaches down behind it.
                     far_parts = [np.concatenate([far_parts[0], hidden])]
+                elif len(hidden):
+                    # Several behind it (two cars beyond a truck): each reaches down
+                    # behind it within its own extent along the heading.
+                    far_parts = [np.concatenate([p, sil.hidden_behind(p, near, fp)]) for p in far_parts]
                 return self._split_seen(near, sil, depth + 1) + far_parts
         if len(parts) < 2 and too_long:
             t, _, _, px_per_m = sil.image_axes(fp)
@@ -700,7 +704,10 @@ class MotionDetector:
         # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
         boxes, obbs, scores, labels, edges, blob_ids, kept = [], [], [], [], [], [], []
         inside, mask_left = self._hold_inside(grey, mask) if self.silhouettes is not None else ([], mask)
-        for pts, blob_id in zip(*self._blobs(mask_left, diff), strict=True):
+        parts, parts_blob = self._blobs(mask_left, diff)
+        if inside:
+            parts = [self._behind_held(p, inside) for p in parts]
+        for pts, blob_id in zip(parts, parts_blob, strict=True):
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
@@ -827,6 +834,27 @@ class MotionDetector:
             h.score = 0.5 * h.score if h.held_frames == 1 else h.score
             out.append(h)
         return out, left
+
+    def _behind_held(self, pts: np.ndarray, inside: Sequence[_Held]) -> np.ndarray:
+        """A part with the pixels of vehicles held inside its blob that hide its lower side.
+
+        Once a vehicle at rest is taken out of the mask, a far vehicle behind
+        it (a car in the lane beyond a truck) is left as the band of it that
+        shows above; its box reaches down behind the held vehicle as its
+        silhouette does (:meth:`Silhouettes.hidden_behind`).
+        """
+        assert self.silhouettes is not None
+        lo, hi = pixel_range(pts)
+        for h in inside:
+            x1, y1, x2, y2 = (int(v) for v in h.box)
+            if x1 > hi[0] + 2 or x2 < lo[0] - 2 or y1 > hi[1] + 2 or y2 < lo[1] - 2:
+                continue
+            ys, xs = nonzero_pixels(h.pixels)
+            near = np.stack([xs + x1, ys + y1], axis=1)
+            extra = self.silhouettes.hidden_behind(pts, near, self.silhouettes.footprint(near)[0])
+            if len(extra):
+                pts = np.concatenate([pts, extra])
+        return pts
 
     def _whole_vehicle(self, pts: np.ndarray) -> bool:
         """Whether an oblique blob covers at least ``_WHOLE_SHARE`` of a car's silhouette where it stands."""

@@ -504,6 +504,34 @@ class Silhouettes:
             near_pts = np.concatenate([near_pts, _unseen_side(near_pts, t, n, road_side, fg)])
         return near_pts, pts[far], pts[hidden]
 
+    def hidden_behind(self, part: np.ndarray, near: np.ndarray, fp: Footprint) -> np.ndarray:
+        """Pixels of ``near`` that hide the lower side of a far vehicle seen as ``part``.
+
+        A far vehicle behind a nearer one shows only its upper side above it;
+        its silhouette reaches down, by the extent of a cuboid of the class
+        its length gives, into the near vehicle's pixels within its own
+        extent along the heading (``fp``'s). Empty where ``part`` shows as
+        much across the heading as a car's silhouette does there (it is
+        whole, or a part cut in the wrong place, whose length says little
+        about its class), or already reaches as far down as its silhouette.
+        """
+        t, n, _, ppm = self.image_axes(fp)
+        r, s = part @ n, part @ t
+        s_lo, s_hi = np.percentile(s, [1.0, 99.0])
+        bottom, top = (float(v) for v in np.percentile(r, [1.0, 99.0]))
+        # Where its lowest visible pixels meet the road plane: the predicted
+        # extents hardly change over the few metres this is off by.
+        ground = self.to_ground(part[r <= bottom + 2.0].mean(axis=0)[None].astype(np.float64))[0]
+        car, _ = self._extent(ground, fp.heading, VEHICLE_DIMS_M["car"], n)
+        if top - bottom + 1.0 >= car:
+            return near[:0]
+        predicted, _ = self._extent(ground, fp.heading, _sized((s_hi - s_lo + 1.0) / ppm), n)
+        reach = top - predicted
+        if reach >= bottom - 1.0:
+            return near[:0]
+        rn, sn = near @ n, near @ t
+        return near[(rn >= reach) & (rn < bottom) & (sn >= s_lo) & (sn <= s_hi)]
+
     @staticmethod
     def _roof_above(r: np.ndarray, s: np.ndarray, top_r: float, slack: float, ppm: float) -> np.ndarray | None:
         """Pixels of a far car's roof showing above the near vehicle's silhouette, if any.
