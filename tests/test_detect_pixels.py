@@ -46,8 +46,17 @@ def test_nonzero_pixels_equal_numpy_nonzero(dtype: type) -> None:
         assert ys.dtype == np.int64 and xs.dtype == np.int64
 
 
-def test_modal_background_is_the_mean_colour_of_the_most_frequent_grey_bins() -> None:
-    """Against a pixel-by-pixel reading of the definition (float64, so a few values may round apart)."""
+def _mode_near(bins: np.ndarray, nb: int, among: np.ndarray) -> np.ndarray:
+    """Samples (of ``among``) within one bin of the most frequent window of three bins."""
+    counts = np.bincount(bins[among], minlength=nb)
+    window = np.convolve(np.pad(counts, 1), [1, 1, 1], "valid")
+    return among & (np.abs(bins - int(np.argmax(window))) <= 1)
+
+
+def test_modal_background_is_the_mean_colour_of_the_most_frequent_bins() -> None:
+    """Against a pixel-by-pixel reading of the definition (float64, so a few values may round apart):
+    the most frequent grey bins, then among their samples the most frequent red-blue and
+    green bins."""
     rng = np.random.default_rng(3)
     road = np.array([90, 100, 110], np.uint8)
     frames = []
@@ -60,16 +69,36 @@ def test_modal_background_is_the_mean_colour_of_the_most_frequent_grey_bins() ->
     got = modal_background(frames)
     stack = np.stack(frames).astype(np.float64)
     bins = np.minimum((stack @ [0.114, 0.587, 0.299] / 8).astype(int), 31)
+    red_blue = np.minimum(((stack[..., 2] - stack[..., 0] + 256) / 32).astype(int), 15)
+    green = np.minimum(((2 * stack[..., 1] - stack[..., 0] - stack[..., 2] + 512) / 64).astype(int), 15)
     want = np.empty_like(got)
     for y in range(10):
         for x in range(70):
-            counts = np.bincount(bins[:, y, x], minlength=32)
-            window = np.convolve(np.pad(counts, 1), [1, 1, 1], "valid")
-            near = np.abs(bins[:, y, x] - int(np.argmax(window))) <= 1
+            near = _mode_near(bins[:, y, x], 32, np.ones(len(frames), bool))
+            near = _mode_near(red_blue[:, y, x], 16, near)
+            near = _mode_near(green[:, y, x], 16, near)
             want[y, x] = np.clip(stack[near, y, x].mean(axis=0) + 0.5, 0, 255).astype(np.uint8)
     assert np.abs(got.astype(int) - want).max() <= 1
     assert (got == want).mean() > 0.99
     assert np.abs(np.median(got.reshape(-1, 3), axis=0) - road).max() <= 2
+
+
+def test_a_vehicle_of_the_roads_grey_does_not_tint_the_modal_background() -> None:
+    # An orange truck as bright as the road stands over the pixels in 40 % of
+    # the samples: its samples fall in the road's grey bins, but not in its colour's.
+    rng = np.random.default_rng(5)
+    road = np.array([100, 100, 100], np.uint8)
+    orange = np.array([0, 84, 196], np.uint8)  # BGR; grey level 108, in the road's window of bins
+    assert abs(float(orange @ [0.114, 0.587, 0.299]) - 100) < 12
+    frames = []
+    for k in range(20):
+        f = np.clip(road + rng.normal(0, 3, (8, 8, 3)), 0, 255).astype(np.uint8)
+        if k % 5 in (1, 3):
+            f[:] = orange
+        frames.append(f)
+    got = modal_background(frames).reshape(-1, 3).astype(int)
+    assert np.abs(got - road).max() <= 4  # the mean of 12 samples with noise of 3 levels
+    # The plain mean over the road's grey bins would be 40 levels off in blue and red.
 
 
 def test_fill_holes_fills_only_what_the_outside_does_not_reach() -> None:

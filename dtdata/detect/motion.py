@@ -58,6 +58,8 @@ __all__ = ["MotionDetector", "median_background", "modal_background", "classify_
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
+# Bins of each colour difference in the modal background.
+_CHROMA_BINS = 16
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
 # Extra margin dropped inside the covered part of a warped frame.
@@ -113,6 +115,22 @@ def _covered(valid: Valid | None, n: int, rows: slice, shape: tuple[int, int]) -
     return ok
 
 
+def _modal_window(b: np.ndarray, nb: int, small: type) -> np.ndarray:
+    """Samples (N, rows, w) within one bin of the most frequent window of three bins.
+
+    ``b``: each sample's bin in ``[0, nb)``, or ``nb + 1`` for samples that
+    do not count (never near the mode).
+    """
+    # Samples per bin and pixel (bins shifted by one: an empty bin on each side).
+    px = b[0].size
+    slot = (b.reshape(len(b), -1) + 1) * px + np.arange(px)
+    counts = np.bincount(slot.ravel(), minlength=(nb + 3) * px).reshape(nb + 3, *b.shape[1:])
+    counts = counts.astype(small)
+    window = counts[:nb] + counts[1 : nb + 1] + counts[2 : nb + 2]  # (nb, rows, w), centred on bin i
+    best = window.argmax(axis=0).astype(small)  # (rows, w)
+    return np.abs(b.astype(small) - best[None]) <= 1
+
+
 def median_background(frames: Sequence[np.ndarray], valid: Valid | None = None) -> np.ndarray:
     """Per-pixel median of frames (same shape, uint8), computed strip by strip.
 
@@ -140,8 +158,12 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Va
     """Per-pixel most frequent colour of frames (uint8 BGR), strip by strip.
 
     The grey level of each sample is binned (``bin_width`` levels); the bin
-    with the most samples, counted with its two neighbours, wins, and the
-    background is the mean colour of the samples in those three bins. Unlike
+    with the most samples, counted with its two neighbours, wins. Among the
+    samples in those three bins the same is done for red against blue, and
+    then among those left for green against both (``_CHROMA_BINS`` bins
+    each), so that a vehicle as bright as the road but of another colour
+    does not tint it; the background is the mean colour of the samples
+    left. Unlike
     the median this holds the road even where vehicles cover a pixel for
     more than half the samples, as long as they are different vehicles
     (queues that move up); only one vehicle standing still longer than the
@@ -167,14 +189,16 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Va
         ok = _covered(valid, len(frames), slice(r, r + _STRIP_ROWS), b.shape[1:])
         if ok is not None:
             b[~ok] = nb + 1  # counted in a bin of their own, beyond the window, and never near the mode
-        # Samples per bin and pixel (bins shifted by one: an empty bin on each side).
-        px = b[0].size
-        slot = (b.reshape(len(frames), -1) + 1) * px + np.arange(px)
-        counts = np.bincount(slot.ravel(), minlength=(nb + 3) * px).reshape(nb + 3, *b.shape[1:])
-        counts = counts.astype(small)
-        window = counts[:nb] + counts[1 : nb + 1] + counts[2 : nb + 2]  # (nb, rows, w), centred on bin i
-        best = window.argmax(axis=0).astype(small)  # (rows, w)
-        near = np.abs(b.astype(small) - best[None]) <= 1  # (N, rows, w)
+        near = _modal_window(b, nb, small)
+        # Then the most frequent colour among those samples: a vehicle of the
+        # road's grey but of another colour (an orange truck) falls in its grey
+        # bins, and would tint the mean. Red against blue, then green against both.
+        red_blue = strip[..., 2] - strip[..., 0] + 256.0  # 1 to 511
+        green = 2.0 * strip[..., 1] - strip[..., 0] - strip[..., 2] + 512.0  # 2 to 1022
+        for ch, width in ((red_blue, 32.0), (green, 64.0)):
+            c = np.minimum((ch / width).astype(np.int32), _CHROMA_BINS - 1)
+            c[~near] = _CHROMA_BINS + 1
+            near = _modal_window(c, _CHROMA_BINS, small)
         # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
         num = np.zeros(strip.shape[1:], np.float32)
         for k, f in enumerate(frames):
