@@ -123,7 +123,7 @@ def _modal_window(b: np.ndarray, nb: int, small: type) -> np.ndarray:
     """
     # Samples per bin and pixel (bins shifted by one: an empty bin on each side).
     px = b[0].size
-    slot = (b.reshape(len(b), -1) + 1) * px + np.arange(px)
+    slot = (b.reshape(len(b), -1).astype(np.intp) + 1) * px + np.arange(px)
     counts = np.bincount(slot.ravel(), minlength=(nb + 3) * px).reshape(nb + 3, *b.shape[1:])
     counts = counts.astype(small)
     window = counts[:nb] + counts[1 : nb + 1] + counts[2 : nb + 2]  # (nb, rows, w), centred on bin i
@@ -183,7 +183,8 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Va
     small = np.int16 if 3 * len(frames) <= np.iinfo(np.int16).max else np.int32
     out = np.empty((h, w, 3), np.uint8)
     for r in range(0, h, _STRIP_ROWS):
-        strip = np.stack([f[r : r + _STRIP_ROWS] for f in frames]).astype(np.float32)  # (N, rows, w, 3)
+        raw = np.stack([f[r : r + _STRIP_ROWS] for f in frames])  # (N, rows, w, 3)
+        strip = raw.astype(np.float32)
         grey = strip @ np.array([0.114, 0.587, 0.299], np.float32)
         b = np.minimum((grey / bin_width).astype(np.int32), nb - 1)  # (N, rows, w)
         ok = _covered(valid, len(frames), slice(r, r + _STRIP_ROWS), b.shape[1:])
@@ -193,10 +194,10 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Va
         # Then the most frequent colour among those samples: a vehicle of the
         # road's grey but of another colour (an orange truck) falls in its grey
         # bins, and would tint the mean. Red against blue, then green against both.
-        red_blue = strip[..., 2] - strip[..., 0] + 256.0  # 1 to 511
-        green = 2.0 * strip[..., 1] - strip[..., 0] - strip[..., 2] + 512.0  # 2 to 1022
-        for ch, width in ((red_blue, 32.0), (green, 64.0)):
-            c = np.minimum((ch / width).astype(np.int32), _CHROMA_BINS - 1)
+        blue, green, red = (raw[..., k].astype(np.int16) for k in range(3))
+        red_blue = (red - blue + 256) >> 5  # bins of 32 from 1 to 511: 0 to 15
+        green = (2 * green - red - blue + 512) >> 6  # bins of 64 from 2 to 1022: 0 to 15
+        for c in (red_blue, green):
             c[~near] = _CHROMA_BINS + 1
             near = _modal_window(c, _CHROMA_BINS, small)
         # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
