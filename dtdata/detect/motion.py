@@ -58,7 +58,8 @@ __all__ = ["MotionDetector", "median_background", "modal_background", "classify_
 
 # Rows per strip when taking the median, to bound memory on 4K frames.
 _STRIP_ROWS = 64
-# Bins of each colour difference in the modal background.
+# Bins of each colour difference in the modal background: red - blue in bins of
+# 32 levels and 2 green - red - blue in bins of 64 (the shifts in modal_background).
 _CHROMA_BINS = 16
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
