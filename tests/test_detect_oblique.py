@@ -358,7 +358,6 @@ def test_a_car_at_rest_inside_a_larger_blob_is_followed_as_it_creeps() -> None:
         assert max(iou(near, b) for b in det.detect(frame, i).boxes) >= 0.93, x
 
 
-
 def pixels(mask: np.ndarray) -> np.ndarray:
     ys, xs = np.nonzero(mask)
     return np.stack([xs, ys], axis=1)
@@ -391,7 +390,6 @@ def test_a_far_car_reaches_down_behind_the_truck_that_hides_it() -> None:
     draw(frame, cam, 10.0, 6.5, *NEAR_CAR)
     whole = pixels((det.foreground(frame) > 0) & (det.foreground(truck_only) == 0))
     assert len(det.silhouettes.hidden_behind(whole, near, fp)) == 0
-
 
 
 def truck_in_a_queue(others: bool = True) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:

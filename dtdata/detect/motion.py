@@ -197,8 +197,8 @@ def modal_background(frames: Sequence[np.ndarray], bin_width: int = 8, valid: Va
         # bins, and would tint the mean. Red against blue, then green against both.
         blue, green, red = (raw[..., k].astype(np.int16) for k in range(3))
         red_blue = (red - blue + 256) >> 5  # bins of 32 from 1 to 511: 0 to 15
-        green = (2 * green - red - blue + 512) >> 6  # bins of 64 from 2 to 1022: 0 to 15
-        for c in (red_blue, green):
+        green_rb = (2 * green - red - blue + 512) >> 6  # bins of 64 from 2 to 1022: 0 to 15
+        for c in (red_blue, green_rb):
             c[~near] = _CHROMA_BINS + 1
             near = _modal_window(c, _CHROMA_BINS, small)
         # Sum of the colours in the winning bins, frame after frame (as summing over the stack).
