@@ -421,3 +421,27 @@ def test_cars_stopping_behind_a_truck_at_rest_reach_down_behind_it() -> None:
         assert len(d) == 4
         for t in (truck, *cars):
             assert max(iou(t, b) for b in d.boxes) >= 0.85, i
+
+
+
+def test_a_moving_car_is_followed_into_the_blob_it_forms_with_a_van_beside_it() -> None:
+    # A car in the near lane (0.4 m a frame, 8 px) draws level with a slower
+    # van in the far lane (0.1 m a frame) whose lower part it hides. Seen
+    # afresh, the pair is cut in the wrong place (the van's box IoU < 0.5).
+    # The car's patch from when it was seen alone, looked for where its last
+    # step takes it, is taken out of the blob; the van is what is left, and
+    # its box reaches down behind the car.
+    cam, bg, _ = scene()
+    van = ((6.0, 2.1, 2.6), (200, 200, 210), (235, 235, 240))
+    det = detector(bg, cam, hold_frames=900)
+    for i in range(16):
+        _, _, frame = scene()
+        far = draw(frame, cam, 2.0 + 0.1 * i, 12.0, *van)
+        near = draw(frame, cam, -6.5 + 0.4 * i, 9.4, *NEAR_CAR)
+        d = det.detect(frame, i)
+        assert len(d) == 2, i
+        if i >= 13:
+            fresh = detector(bg, cam, headings=3).detect(frame, 0)
+            assert max(iou(far, b) for b in fresh.boxes) < 0.5
+            assert max(iou(near, b) for b in d.boxes) >= 0.9, i
+            assert max(iou(far, b) for b in d.boxes) >= 0.9, i

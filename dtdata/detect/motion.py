@@ -82,6 +82,11 @@ _HOLD_LOST = 0.05
 _WHOLE_SHARE = 0.5
 # How far (px) a vehicle held inside a larger blob is followed from one frame to the next.
 _HOLD_SEARCH_PX = 3
+# A moving vehicle seen alone is followed into a larger blob when its box overlaps its
+# box of the frame before by at least this IoU, and neither side changed by more than
+# this many pixels.
+_FOLLOW_IOU = 0.3
+_FOLLOW_RESIZE_PX = 2
 # Strips a vehicle's blurred edge before counting how much of it turned to road.
 _HOLD_CORE_KERNEL = np.ones((3, 3), np.uint8)
 # The margin around a vehicle at rest taken out of its blob with it (its blurred edge).
@@ -250,6 +255,9 @@ class _Held:
     whole: bool | None = None  # whether those pixels make a whole vehicle (found when first needed)
     several: bool = False  # a blob too large for one vehicle that no cut divided
     rest: bool = False  # still, and no edge of its box moved by more than a pixel
+    # Oblique views: how far its box moved since the frame before (px, x and y), for a
+    # moving vehicle seen alone in its blob (or followed inside a larger one); None otherwise.
+    velocity: np.ndarray | None = None
 
 
 class MotionDetector:
@@ -731,9 +739,14 @@ class MotionDetector:
         boxes, obbs, scores, labels, edges, blob_ids, kept = [], [], [], [], [], [], []
         inside, mask_left = self._hold_inside(grey, mask) if self.silhouettes is not None else ([], mask)
         parts, parts_blob = self._blobs(mask_left, diff)
+        # A part that is the whole of its blob and nothing but its pixels: a vehicle seen alone.
+        alone = [b == -1 for b in parts_blob]
         if inside:
-            parts = [self._behind_held(p, inside) for p in parts]
-        for pts, blob_id in zip(parts, parts_blob, strict=True):
+            reached = [self._behind_held(p, inside) for p in parts]
+            alone = [a and q is p for a, p, q in zip(alone, parts, reached, strict=True)]
+            parts = reached
+        seen_alone = []
+        for pts, blob_id, single in zip(parts, parts_blob, alone, strict=True):
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
@@ -762,6 +775,7 @@ class MotionDetector:
             labels.append(label)
             blob_ids.append(blob_id)
             kept.append(pts)
+            seen_alone.append(single)
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
         held = inside + self._hold(grey, fresh, index, inside)
         for h in held:
@@ -772,7 +786,7 @@ class MotionDetector:
             scores.append(h.score)
             labels.append(h.label)
             blob_ids.append(-1)
-        self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges)
+        self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges, seen_alone)
         self._update_background(frame_ref, mask, valid)
         if not edges:
             return Detections.empty(index, space="reference")
@@ -809,7 +823,10 @@ class MotionDetector:
         cands = [
             h
             for h in self._held
-            if h.rest and not h.several and h.pixels is not None and h.held_frames < self.hold_frames
+            if (h.rest or h.velocity is not None)
+            and not h.several
+            and h.pixels is not None
+            and h.held_frames < self.hold_frames
         ]
         if not cands:
             return [], mask
@@ -819,17 +836,25 @@ class MotionDetector:
         out: list[_Held] = []
         left = mask
         for h in cands:
-            x1, y1, x2, y2 = (int(v) for v in h.box)
+            # A moving vehicle is looked for where its last step takes it.
+            ahead = np.zeros(2, int) if h.velocity is None else np.round(h.velocity).astype(int)
+            x1, y1, x2, y2 = (int(v) for v in h.box + np.tile(ahead, 2))
             if x1 < r or y1 < r or x2 + r > w_img or y2 + r > h_img:
                 continue
             own = h.pixels
+            n_own = int(own.sum())
+            if h.velocity is not None:
+                # Moving: only looked for when a larger blob holds it (else the fresh detection sees it).
+                lab = labels[y1:y2, x1:x2][own]
+                lab = lab[lab > 0]
+                if len(lab) < 0.5 * n_own or stats[int(np.bincount(lab).argmax()), cv2.CC_STAT_AREA] < _HOLD_INSIDE_AREA * n_own:
+                    continue
             own_u8 = own.view(np.uint8)
             err = cv2.matchTemplate(grey[y1 - r : y2 + r, x1 - r : x2 + r], h.template, cv2.TM_SQDIFF, mask=own_u8)
             _, _, (mx, my), _ = cv2.minMaxLoc(err)
             # A flat patch may match as well a pixel off: it stays where it was.
             dx, dy = (0, 0) if err[r, r] <= 1.01 * err[my, mx] + 1.0 else (mx - r, my - r)
             x1, y1, x2, y2 = x1 + dx, y1 + dy, x2 + dx, y2 + dy
-            n_own = int(own.sum())
             lab = labels[y1:y2, x1:x2][own]
             lab = lab[lab > 0]
             if len(lab) < 0.5 * n_own:
@@ -847,10 +872,15 @@ class MotionDetector:
             if h.whole is None:
                 ys, xs = nonzero_pixels(own)
                 h.whole = self._whole_vehicle(np.stack([xs + x1, ys + y1], axis=1))
+            if h.velocity is not None and not h.whole:
+                continue  # a moving piece is left to the fresh detection
             if left is mask:
                 left = mask.copy()
             cut = cv2.dilate(own_u8, _HOLD_CUT_KERNEL) > 0
             left[y1:y2, x1:x2][cut] = 0
+            dx, dy = dx + int(ahead[0]), dy + int(ahead[1])
+            if h.velocity is not None:
+                h.velocity = np.array([dx, dy], np.float64)
             if dx or dy:
                 shift = np.array([dx, dy, dx, dy])
                 h.box = h.box + shift
@@ -870,17 +900,25 @@ class MotionDetector:
         silhouette does (:meth:`Silhouettes.hidden_behind`).
         """
         assert self.silhouettes is not None
-        lo, hi = pixel_range(pts)
-        for h in inside:
-            x1, y1, x2, y2 = (int(v) for v in h.box)
-            if x1 > hi[0] + 2 or x2 < lo[0] - 2 or y1 > hi[1] + 2 or y2 < lo[1] - 2:
-                continue
+        for h in self._touching(pts, inside):
+            x1, y1 = (int(v) for v in h.box[:2])
             ys, xs = nonzero_pixels(h.pixels)
             near = np.stack([xs + x1, ys + y1], axis=1)
             extra = self.silhouettes.hidden_behind(pts, near, self.silhouettes.footprint(near)[0])
             if len(extra):
                 pts = np.concatenate([pts, extra])
         return pts
+
+    @staticmethod
+    def _touching(pts: np.ndarray, inside: Sequence[_Held]) -> list[_Held]:
+        """The vehicles held inside a blob whose boxes come within 2 px of a part's pixels' box."""
+        lo, hi = pixel_range(pts)
+        out = []
+        for h in inside:
+            x1, y1, x2, y2 = (int(v) for v in h.box)
+            if not (x1 > hi[0] + 2 or x2 < lo[0] - 2 or y1 > hi[1] + 2 or y2 < lo[1] - 2):
+                out.append(h)
+        return out
 
     def _whole_vehicle(self, pts: np.ndarray) -> bool:
         """Whether an oblique blob covers at least ``_WHOLE_SHARE`` of a car's silhouette where it stands."""
@@ -916,6 +954,7 @@ class MotionDetector:
         labels: list[str],
         held: list[_Held],
         edges: list[np.ndarray],
+        alone: Sequence[bool],
     ) -> None:
         if self.hold_frames <= 0:
             return
@@ -927,6 +966,7 @@ class MotionDetector:
             # Only a vehicle that has come to rest, whole in the picture, is held later.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
             still = rest = False
+            velocity = None
             if inside and len(old):
                 overlap = _iou(b.astype(np.float64), old)
                 j = int(np.argmax(overlap))
@@ -934,15 +974,38 @@ class MotionDetector:
                 # At rest: no edge moved by more than a pixel (a long truck at speed
                 # overlaps its last box by more than 0.85 too).
                 rest = still and float(np.abs(b - old[j]).max()) <= 1.0
+                step = b - old[j]
+                if (
+                    self.silhouettes is not None
+                    and alone[k]
+                    and not rest
+                    and overlap[j] >= _FOLLOW_IOU
+                    and abs(int(step[2] - step[0])) <= _FOLLOW_RESIZE_PX
+                    and abs(int(step[3] - step[1])) <= _FOLLOW_RESIZE_PX
+                ):
+                    # Moving, seen alone, and the same size as its box the frame before.
+                    velocity = np.array([step[0] + step[2], step[1] + step[3]], np.float64) / 2.0
             own = None
-            if rest and self.silhouettes is not None:
+            if (rest or velocity is not None) and self.silhouettes is not None:
                 # Its own pixels, for holding it inside a larger blob later (oblique views).
                 own = np.zeros((y2 - y1, x2 - x1), bool)
                 own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
             patch = grey[y1:y2, x1:x2].copy()
             unresolved = id(blobs[k]) in self._unresolved
             mem.append(
-                _Held(b, edges[k], patch, obbs[k], labels[k], scores[k], still, pixels=own, several=unresolved, rest=rest)
+                _Held(
+                    b,
+                    edges[k],
+                    patch,
+                    obbs[k],
+                    labels[k],
+                    scores[k],
+                    still,
+                    pixels=own,
+                    several=unresolved,
+                    rest=rest,
+                    velocity=velocity,
+                )
             )
         self._held = mem
 
