@@ -424,20 +424,32 @@ def test_cars_stopping_behind_a_truck_at_rest_reach_down_behind_it() -> None:
 
 
 
+
+SLOW_VAN = ((6.0, 2.1, 2.6), (200, 200, 210), (235, 235, 240))
+
+
+def car_passing_a_van(i: int, piece: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frame ``i`` of a car in the near lane (0.4 m a frame, 8 px) drawing level with a slower
+    van in the far lane (0.1 m a frame); with ``piece``, a low 1.2 m piece just behind the car:
+    the frame and the car's and the van's true boxes."""
+    cam, _, frame = scene()
+    far = draw(frame, cam, 2.0 + 0.1 * i, 12.0, *SLOW_VAN)
+    x = -6.5 + 0.4 * i
+    if piece:
+        draw(frame, cam, x - 2.8, 9.4, (1.2, 1.6, 1.2), *NEAR_CAR[1:])
+    return frame, draw(frame, cam, x, 9.4, *NEAR_CAR), far
+
+
 def test_a_moving_car_is_followed_into_the_blob_it_forms_with_a_van_beside_it() -> None:
-    # A car in the near lane (0.4 m a frame, 8 px) draws level with a slower
-    # van in the far lane (0.1 m a frame) whose lower part it hides. Seen
-    # afresh, the pair is cut in the wrong place (the van's box IoU < 0.5).
-    # The car's patch from when it was seen alone, looked for where its last
-    # step takes it, is taken out of the blob; the van is what is left, and
-    # its box reaches down behind the car.
+    # The car hides the van's lower part once they draw level. Seen afresh,
+    # the pair is cut in the wrong place (the van's box IoU < 0.5). The car's
+    # patch from when it was seen alone, looked for where its last step takes
+    # it, is taken out of the blob; the van is what is left, and its box
+    # reaches down behind the car.
     cam, bg, _ = scene()
-    van = ((6.0, 2.1, 2.6), (200, 200, 210), (235, 235, 240))
     det = detector(bg, cam, hold_frames=900)
     for i in range(16):
-        _, _, frame = scene()
-        far = draw(frame, cam, 2.0 + 0.1 * i, 12.0, *van)
-        near = draw(frame, cam, -6.5 + 0.4 * i, 9.4, *NEAR_CAR)
+        frame, near, far = car_passing_a_van(i)
         d = det.detect(frame, i)
         assert len(d) == 2, i
         if i >= 13:
@@ -445,3 +457,17 @@ def test_a_moving_car_is_followed_into_the_blob_it_forms_with_a_van_beside_it() 
             assert max(iou(far, b) for b in fresh.boxes) < 0.5
             assert max(iou(near, b) for b in d.boxes) >= 0.9, i
             assert max(iou(far, b) for b in d.boxes) >= 0.9, i
+
+
+def test_a_piece_left_beside_a_followed_car_is_not_a_vehicle() -> None:
+    # What the followed car's patch does not cover (here a low piece behind
+    # it, first seen once it is followed) is left when the car is taken out
+    # of the blob. Under half a car's silhouette, it is not returned.
+    cam, bg, _ = scene()
+    det = detector(bg, cam, hold_frames=900)
+    for i in range(16):
+        frame, near, far = car_passing_a_van(i, piece=i >= 13)
+        d = det.detect(frame, i)
+        assert len(d) == 2, i
+        assert max(iou(near, b) for b in d.boxes) >= 0.9, i
+        assert max(iou(far, b) for b in d.boxes) >= 0.9, i

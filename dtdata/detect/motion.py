@@ -745,8 +745,15 @@ class MotionDetector:
             reached = [self._behind_held(p, inside) for p in parts]
             alone = [a and q is p for a, p, q in zip(alone, parts, reached, strict=True)]
             parts = reached
-        seen_alone = []
-        for pts, blob_id, single in zip(parts, parts_blob, alone, strict=True):
+            # What is left at a moving vehicle followed into a larger blob, less than a
+            # whole vehicle, is mostly a piece of it that its patch missed: remembered
+            # (it may come to rest as a vehicle of its own) but not returned.
+            moving = [h for h in inside if h.velocity is not None]
+            pieces = [bool(self._touching(p, moving)) and not self._whole_vehicle(p) for p in parts]
+        else:
+            pieces = [False] * len(parts)
+        seen_alone, shown = [], []
+        for pts, blob_id, single, piece in zip(parts, parts_blob, alone, pieces, strict=True):
             lo, hi = pixel_range(pts)
             x1, y1 = lo
             x2, y2 = hi + 1
@@ -776,6 +783,7 @@ class MotionDetector:
             blob_ids.append(blob_id)
             kept.append(pts)
             seen_alone.append(single)
+            shown.append(not piece)
         fresh = np.array(boxes, np.float64).reshape(-1, 4)
         held = inside + self._hold(grey, fresh, index, inside)
         for h in held:
@@ -786,8 +794,13 @@ class MotionDetector:
             scores.append(h.score)
             labels.append(h.label)
             blob_ids.append(-1)
+            shown.append(True)
         self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges, seen_alone)
         self._update_background(frame_ref, mask, valid)
+        if not all(shown):
+            edges, obbs, scores, labels, blob_ids = (
+                [v for v, k in zip(a, shown, strict=True) if k] for a in (edges, obbs, scores, labels, blob_ids)
+            )
         if not edges:
             return Detections.empty(index, space="reference")
         return Detections(
