@@ -832,6 +832,12 @@ class MotionDetector:
         to rest (no cut divided it) is not taken out. A piece smaller than
         ``_WHOLE_SHARE`` of a car's silhouette (a sliver cut off a vehicle) is
         taken out in the same way but not returned as a vehicle (``whole``).
+
+        A moving vehicle seen alone in the frame before (``velocity``) is
+        followed in the same way into a larger blob (drawing level with a
+        vehicle in the next lane): its patch is matched around where its
+        last step takes it, and the step is measured again. Moving pieces
+        smaller than ``_WHOLE_SHARE`` of a car are left to the fresh detection.
         """
         cands = [
             h
@@ -976,7 +982,8 @@ class MotionDetector:
         h_img, w_img = grey.shape
         for k, b in enumerate(fresh.astype(int)):
             x1, y1, x2, y2 = b
-            # Only a vehicle that has come to rest, whole in the picture, is held later.
+            # Only a vehicle whole in the picture is held later: one that has come to
+            # rest, or (oblique views) one moving that its blob shows alone.
             inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
             still = rest = False
             velocity = None
