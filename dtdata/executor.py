@@ -25,8 +25,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from dtdata import __version__
 from dtdata.errors import DtdataError, InputError, UsageError
+from dtdata.resources import code_version
 
 __all__ = ["EXECUTORS", "flight_key", "file_sha256", "default_jobs", "run_tasks", "recorded_key"]
 
@@ -86,8 +86,9 @@ def _plain(value: Any) -> Any:
 def flight_key(recipe: Any, flight: Any, cache_dir: Path | None = None) -> str:
     """Hash of everything that decides a flight's tables.
 
-    Covers dtdata's version, the dataset name, the flight as parsed from
-    the recipe (settings, GCPs, lanes, ROI, time window, location, the
+    Covers dtdata's version and source digest
+    (:func:`dtdata.resources.code_version`), the dataset name, the flight as
+    parsed from the recipe (settings, GCPs, lanes, ROI, time window, location, the
     synthetic block) and the content hash of its video and truth files. The
     position of the flight in the recipe and the recipe's path do not count.
     """
@@ -96,7 +97,7 @@ def flight_key(recipe: Any, flight: Any, cache_dir: Path | None = None) -> str:
     for name in ("video", "truth"):
         p = getattr(flight, name, None)
         d[name] = None if p is None else {"name": Path(p).name, "sha256": file_sha256(Path(p), cache_dir)}
-    blob = json.dumps({"dtdata": __version__, "dataset": recipe.name, "flight": d}, sort_keys=True, default=str)
+    blob = json.dumps({"dtdata": code_version(), "dataset": recipe.name, "flight": d}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

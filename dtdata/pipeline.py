@@ -71,6 +71,7 @@ from dtdata.kinematics import smooth_track, travel_axis
 from dtdata.lanes import LaneMap, PictureSampler, lane_map_for
 from dtdata.output import BuildFolder, write_json_atomic
 from dtdata.recipe import Flight, Recipe, load_recipe
+from dtdata.resources import code_version
 from dtdata.stabilize import Registrar, RegistrationLimits, identity_transform, transforms_table
 from dtdata.tables import TrackInput, classify_size, tracks_meta_table, tracks_table
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
@@ -626,7 +627,7 @@ def _tracking_key(flight: Flight, video: Path, folder: BuildFolder) -> str:
     """Hash of what registration, detection and tracking depend on."""
     settings = flight.settings.to_dict()
     parts = {
-        "dtdata": __version__,
+        "dtdata": code_version(),
         "video": file_sha256(video, folder.cache),
         "window": [flight.start, flight.end, flight.reference_frame],
         "roi": flight.roi,

@@ -1,11 +1,12 @@
-"""Files that ship with dtdata: the JSON Schemas in ``schemas/``.
+"""Files that ship with dtdata: the JSON Schemas in ``schemas/``, and its own source.
 
-In a source checkout they live in the top-level ``schemas/`` folder; an
+In a source checkout the schemas live in the top-level ``schemas/`` folder; an
 installed wheel carries the same files as package data of ``dtdata.schemas``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from functools import cache
 from importlib import resources
@@ -41,3 +42,28 @@ def load_json_schema(name: str) -> dict[str, Any]:
         return json.loads(_load(name))
     except json.JSONDecodeError as exc:
         raise SchemaError(f"{schema_file(name)}: invalid JSON: {exc}") from None
+
+
+@cache
+def _source_digest() -> str:
+    """SHA-256 (first 12 hex digits) of every Python source file of the installed package."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()[:12]
+
+
+def code_version() -> str:
+    """dtdata's version and a digest of its source, for the keys of build caches.
+
+    Two checkouts of the same version at different commits (a detector
+    changed in between) differ here, so a cache that one left is not read by
+    the other.
+    """
+    import dtdata
+
+    return f"{dtdata.__version__}+src.{_source_digest()}"

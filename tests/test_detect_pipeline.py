@@ -144,13 +144,32 @@ def test_cache_folder_of_another_version_is_not_read(
 
     recipe = still_flight / "recipe.yaml"
     first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
-    from dtdata import executor
-
-    for module in (dtdata, pipeline, executor):
-        monkeypatch.setattr(module, "__version__", "0.0.0+other")
+    monkeypatch.setattr(dtdata, "__version__", "0.0.0+other")
     again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
     # Neither the tracking stage nor the detections of the other version are reused:
     # the flight is rebuilt and its detections are stored under a second key.
+    assert not again.skipped and again.reused == ()
+    with h5py.File(tmp_path / "o" / ".cache" / "detections" / "synth.h5", "r") as f:
+        assert len(f) == 2
+    assert again.num_tracks == first.num_tracks
+
+
+
+def test_cache_of_another_checkout_of_the_same_version_is_not_read(
+    still_flight: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Two checkouts of one version at different commits (the detector changed in
+    # between) differ in their source's digest: the second does not read the first's cache.
+    import h5py
+
+    from dtdata import resources
+
+    recipe = still_flight / "recipe.yaml"
+    first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    same = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    assert same.skipped
+    monkeypatch.setattr(resources, "_source_digest", lambda: "0" * 12)
+    again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
     assert not again.skipped and again.reused == ()
     with h5py.File(tmp_path / "o" / ".cache" / "detections" / "synth.h5", "r") as f:
         assert len(f) == 2

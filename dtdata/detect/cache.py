@@ -41,12 +41,14 @@ def video_hash(path: str | Path) -> str:
 def cache_key(video_sha256: str, settings: dict[str, Any]) -> str:
     """The cache key of a video and the settings that shape its detections.
 
-    The dtdata version is part of the key: a cache folder left by another
-    version (whose detector may differ) is never read, only replaced.
+    dtdata's version and a digest of its source are part of the key
+    (:func:`dtdata.resources.code_version`): a cache folder left by another
+    version or another checkout (whose detector may differ) is never read,
+    only replaced.
     """
-    from dtdata import __version__
+    from dtdata.resources import code_version
 
-    blob = json.dumps({"dtdata": __version__, "video": video_sha256, "settings": settings}, sort_keys=True, default=str)
+    blob = json.dumps({"dtdata": code_version(), "video": video_sha256, "settings": settings}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
