@@ -742,7 +742,8 @@ class MotionDetector:
         # A part that is the whole of its blob and nothing but its pixels: a vehicle seen alone.
         alone = [b == -1 for b in parts_blob]
         if inside:
-            reached = [self._behind_held(p, inside) for p in parts]
+            feet: dict[int, tuple[np.ndarray, Footprint]] = {}
+            reached = [self._behind_held(p, inside, feet) for p in parts]
             alone = [a and q is p for a, p, q in zip(alone, parts, reached, strict=True)]
             parts = reached
             # What is left at a moving vehicle followed into a larger blob, less than a
@@ -861,25 +862,17 @@ class MotionDetector:
             if x1 < r or y1 < r or x2 + r > w_img or y2 + r > h_img:
                 continue
             own = h.pixels
-            n_own = int(own.sum())
-            if h.velocity is not None:
-                # Moving: only looked for when a larger blob holds it (else the fresh detection sees it).
-                lab = labels[y1:y2, x1:x2][own]
-                lab = lab[lab > 0]
-                if len(lab) < 0.5 * n_own or stats[int(np.bincount(lab).argmax()), cv2.CC_STAT_AREA] < _HOLD_INSIDE_AREA * n_own:
-                    continue
+            if h.velocity is not None and (h.whole is False or not _in_larger_blob(labels, stats, own, x1, y1)):
+                # Moving: only a whole vehicle, and only looked for when a larger blob
+                # holds it (else the fresh detection sees it).
+                continue
             own_u8 = own.view(np.uint8)
             err = cv2.matchTemplate(grey[y1 - r : y2 + r, x1 - r : x2 + r], h.template, cv2.TM_SQDIFF, mask=own_u8)
             _, _, (mx, my), _ = cv2.minMaxLoc(err)
             # A flat patch may match as well a pixel off: it stays where it was.
             dx, dy = (0, 0) if err[r, r] <= 1.01 * err[my, mx] + 1.0 else (mx - r, my - r)
             x1, y1, x2, y2 = x1 + dx, y1 + dy, x2 + dx, y2 + dy
-            lab = labels[y1:y2, x1:x2][own]
-            lab = lab[lab > 0]
-            if len(lab) < 0.5 * n_own:
-                continue  # no longer foreground: the vehicle left, or the plain hold sees to it
-            k = int(np.bincount(lab).argmax())
-            if stats[k, cv2.CC_STAT_AREA] < _HOLD_INSIDE_AREA * n_own:
+            if not _in_larger_blob(labels, stats, own, x1, y1):
                 continue
             if _ncc(grey[y1:y2, x1:x2][own], h.template[own]) < self.hold_ncc:
                 continue
@@ -892,7 +885,7 @@ class MotionDetector:
                 ys, xs = nonzero_pixels(own)
                 h.whole = self._whole_vehicle(np.stack([xs + x1, ys + y1], axis=1))
             if h.velocity is not None and not h.whole:
-                continue  # a moving piece is left to the fresh detection
+                continue  # a moving piece is left to the fresh detection (and skipped from now on)
             if left is mask:
                 left = mask.copy()
             cut = cv2.dilate(own_u8, _HOLD_CUT_KERNEL) > 0
@@ -910,20 +903,26 @@ class MotionDetector:
             out.append(h)
         return out, left
 
-    def _behind_held(self, pts: np.ndarray, inside: Sequence[_Held]) -> np.ndarray:
+    def _behind_held(
+        self, pts: np.ndarray, inside: Sequence[_Held], feet: dict[int, tuple[np.ndarray, Footprint]]
+    ) -> np.ndarray:
         """A part with the pixels of vehicles held inside its blob that hide its lower side.
 
         Once a vehicle at rest is taken out of the mask, a far vehicle behind
         it (a car in the lane beyond a truck) is left as the band of it that
         shows above; its box reaches down behind the held vehicle as its
-        silhouette does (:meth:`Silhouettes.hidden_behind`).
+        silhouette does (:meth:`Silhouettes.hidden_behind`). ``feet`` keeps
+        each held vehicle's pixels and footprint for the frame (by ``id``).
         """
         assert self.silhouettes is not None
         for h in self._touching(pts, inside):
-            x1, y1 = (int(v) for v in h.box[:2])
-            ys, xs = nonzero_pixels(h.pixels)
-            near = np.stack([xs + x1, ys + y1], axis=1)
-            extra = self.silhouettes.hidden_behind(pts, near, self.silhouettes.footprint(near)[0])
+            if id(h) not in feet:
+                x1, y1 = (int(v) for v in h.box[:2])
+                ys, xs = nonzero_pixels(h.pixels)
+                own = np.stack([xs + x1, ys + y1], axis=1)
+                feet[id(h)] = (own, self.silhouettes.footprint(own)[0])
+            near, fp = feet[id(h)]
+            extra = self.silhouettes.hidden_behind(pts, near, fp)
             if len(extra):
                 pts = np.concatenate([pts, extra])
         return pts
@@ -1028,6 +1027,21 @@ class MotionDetector:
                 )
             )
         self._held = mem
+
+
+def _in_larger_blob(labels: np.ndarray, stats: np.ndarray, own: np.ndarray, x: int, y: int) -> bool:
+    """Whether a vehicle's pixels ``own`` placed at ``(x, y)`` lie in a blob larger than it.
+
+    At least half of them must still be foreground (else the vehicle left,
+    or the plain hold sees to it), and the blob most of them fall in must
+    hold at least ``_HOLD_INSIDE_AREA`` times as many pixels.
+    """
+    lab = labels[y : y + own.shape[0], x : x + own.shape[1]][own]
+    lab = lab[lab > 0]
+    n_own = int(np.count_nonzero(own))
+    if len(lab) < 0.5 * n_own:
+        return False
+    return bool(stats[int(np.bincount(lab).argmax()), cv2.CC_STAT_AREA] >= _HOLD_INSIDE_AREA * n_own)
 
 
 def _channel_min(a: np.ndarray) -> np.ndarray:
