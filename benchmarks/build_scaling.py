@@ -8,7 +8,7 @@ prints Markdown table rows for docs/benchmarks.md:
     python benchmarks/build_scaling.py jobs --flights 4 --seconds 4
 
 ``decode`` times decoding the rendered video to BGR frames (PyAV,
-``dtdata.video.iter_frames``) and the whole build of it, side by side and
+``dtdata.video.decode.iter_frames``) and the whole build of it, side by side and
 alternating (``--repeat`` rounds; medians), with the CPU time of each
 (all threads; the build's from its process), then prints the per-stage
 timings of the last build (manifest.json). ``memory`` runs
@@ -86,7 +86,7 @@ def _render(recipe: Path) -> Path:
 
 
 def decode(args: argparse.Namespace) -> None:
-    from dtdata.video import iter_frames
+    from dtdata.video.decode import iter_frames
 
     recipe = _recipe(args.work, "decode", [_flight("d1", args.resolution, args.seconds, 1)])
     out = _render(recipe)

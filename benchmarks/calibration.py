@@ -40,14 +40,14 @@ import pandas as pd
 import yaml
 
 import dtdata
-from dtdata.calib_report import calibration_report
-from dtdata.calibrate import box_anchor, fit_homography, parallax_scale
 from dtdata.evaluate import match_rows
-from dtdata.ground import VEHICLE_DIMS_M, camera_from_calibration, footprint_centres
-from dtdata.stabilize import Registrar
+from dtdata.geometry.calibrate import box_anchor, fit_homography, parallax_scale
+from dtdata.geometry.ground import VEHICLE_DIMS_M, camera_from_calibration, footprint_centres
+from dtdata.geometry.report import calibration_report
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
-from dtdata.video import iter_frames, probe
+from dtdata.video.decode import iter_frames, probe
+from dtdata.video.stabilize import Registrar
 
 CASES = [(a, v) for v in ("top-down", "oblique") for a in (30, 50, 80)]
 DRIFT = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "drift" / "od_small.mp4"
@@ -198,9 +198,9 @@ def gcp_noise(spec: SynthSpec, trials: int = 200, noise_m: float = 0.3) -> dict:
 
 def lens_run(root: Path, seconds: float, resolution: tuple[int, int]) -> None:
     """A flight seen through a barrel-distorting lens, built with and without the lens model."""
-    from dtdata.lens import Lens
+    from dtdata.geometry.lens import Lens
     from dtdata.synth.encode import VideoWriter
-    from dtdata.video import iter_frames as frames_of
+    from dtdata.video.decode import iter_frames as frames_of
 
     spec = SynthSpec(altitude=50, view="oblique", seconds=seconds, resolution=resolution, seed=7, jitter=1.0)
     src = root / "lens-ideal"

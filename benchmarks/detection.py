@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dtdata import pipeline
-from dtdata.calibrate import fit_homography
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
+from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import load_recipe
+from dtdata.stages.detection import iter_detections
+from dtdata.stages.frames import background_image, frame_range, register_frames
 from dtdata.synth import SynthSpec, render_flight
-from dtdata.video import probe
+from dtdata.video.decode import probe
+from dtdata.video.warp import box_to_frame
 
 STOP_SPEED = 0.5
 
@@ -75,19 +77,19 @@ def run_flight(name: str, spec: SynthSpec, work: Path, overrides: dict | None = 
         flight = dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
     assert flight.video is not None
     info = probe(flight.video)
-    first, stop = pipeline._frame_range(flight, info)
+    first, stop = frame_range(flight, info)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     t0 = time.perf_counter()
-    transforms, samples, valid = pipeline._register(flight, flight.video, info, first, stop, lambda *a: None, cal)
-    background = pipeline.background_image(flight, samples, valid)
+    transforms, samples, valid = register_frames(flight, flight.video, info, first, stop, lambda *a: None, cal)
+    background = background_image(flight, samples, valid)
     del samples, valid
     t1 = time.perf_counter()
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     frames_all, frames_moving, frames_stopped = [], [], []
-    for i, dets in pipeline.iter_detections(flight, flight.video, info, transforms, background, None, first, cal):
+    for i, dets in iter_detections(flight, flight.video, info, transforms, background, None, first, cal):
         H = transforms[i - first].H
-        boxes = np.array([pipeline._box_to_frame(b, H) for b in dets.boxes]).reshape(-1, 4)
+        boxes = np.array([box_to_frame(b, H) for b in dets.boxes]).reshape(-1, 4)
         labels = np.full(len(boxes), "vehicle", object)
         g = by_frame.get(i)
         if g is None:

@@ -26,10 +26,12 @@ from pathlib import Path
 
 import cv2
 
-from dtdata import pipeline
 from dtdata.detect.motion import MotionDetector
 from dtdata.recipe import DetectorSettings, Flight, Settings
-from dtdata.video import iter_frames, probe
+from dtdata.stages.detection import detect_frames, make_detector
+from dtdata.stages.frames import background_image, background_samples, register_frames
+from dtdata.video.decode import iter_frames, probe
+from dtdata.video.warp import scaled_size, valid_mask, warp
 
 VIDEO = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "drift" / "od_small.mp4"
 
@@ -52,23 +54,23 @@ def main(argv: list[str] | None = None) -> int:
         id="drift", index=0, altitude=100.0, view="top-down", settings=Settings(detector=det_settings), video=args.video
     )
     t0 = time.perf_counter()
-    transforms, samples, valid = pipeline._register(flight, args.video, info, 0, info.num_frames, lambda *a: None)
-    background = pipeline.background_image(flight, samples, valid)
+    transforms, samples, valid = register_frames(flight, args.video, info, 0, info.num_frames, lambda *a: None)
+    background = background_image(flight, samples, valid)
     del samples, valid
     print(f"registration + background: {time.perf_counter() - t0:.1f} s for {len(transforms)} frames")
     wanted = {int(x) for x in args.frames.split(",") if x}
     size = (info.width, info.height)
 
     def detector() -> MotionDetector:
-        return pipeline._make_detector(flight, info, background, None, None)
+        return make_detector(flight, info, background, None, None)
 
     det = detector()
     print("| frame | detections |")
     print("|---|---|")
     for i, img in iter_frames(args.video, 0, info.num_frames):
         t = transforms[i]
-        warped = pipeline._warp(img, t, size)
-        d = det.detect(warped, i, pipeline._valid_mask(t, size))
+        warped = warp(img, t, size)
+        d = det.detect(warped, i, valid_mask(t, size))
         if i in wanted:
             print(f"| {i} | {len(d)} |")
             if args.save:
@@ -101,13 +103,13 @@ def _throughput(
         flight, settings=dataclasses.replace(flight.settings, detector=dataclasses.replace(flight.settings.detector, scale=scale))
     )
     if scale < 1.0:
-        samples, valid = pipeline._background_samples(f, video, info, 0, info.num_frames, pipeline._scaled_size(info, scale))
-        bg = pipeline.background_image(f, samples, valid)
+        samples, valid = background_samples(f, video, info, 0, info.num_frames, scaled_size(info, scale))
+        bg = background_image(f, samples, valid)
     else:
         bg = background
-    det = pipeline._make_detector(f, info, bg, None, None)
+    det = make_detector(f, info, bg, None, None)
     t0 = time.perf_counter()
-    for _ in pipeline._detect_frames(det, video, info, transforms[:n], 0):
+    for _ in detect_frames(det, video, info, transforms[:n], 0):
         pass
     total = time.perf_counter() - t0
     detect = total - decode

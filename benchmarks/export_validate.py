@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import schema
-from dtdata.drops import validate_drop
+from dtdata.building.output import MARKER
 from dtdata.formats._common import export_build
-from dtdata.output import MARKER
 from dtdata.registry import resolve
+from dtdata.validation import schema
+from dtdata.validation.drops import validate_drop
 
 FPS = 25.0
 ROAD = 400.0  # m in view

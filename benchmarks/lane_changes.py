@@ -2,7 +2,7 @@
 
 A car at 25 m/s moves 3.5 m across in a smooth S (lateral acceleration a
 cosine) within an 8 s track at 30 fps; its positions get Gaussian noise and
-are smoothed with the default settings (`dtdata.kinematics.smooth_track`,
+are smoothed with the default settings (`dtdata.dataset.kinematics.smooth_track`,
 position noise 0.15 m, jerk 0.1 m/s³) and each lateral jerk asked for. One
 Markdown row per lane-change duration and noise, with the RMSE of the
 lateral acceleration over the track (median over noise seeds). The trade-off
@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from dtdata.kinematics import smooth_track
+from dtdata.dataset.kinematics import smooth_track
 from dtdata.synth.traffic import cosine_lane_change
 
 FPS = 30.0

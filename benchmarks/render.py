@@ -1,7 +1,7 @@
 """Rendering speed against decoding speed of the same video.
 
 Decodes a recording's source video (PyAV, frame threads, no conversion;
-and, for comparison, with ``dtdata.video.iter_frames``, which also turns
+and, for comparison, with ``dtdata.video.decode.iter_frames``, which also turns
 each frame into a BGR array as the build reads it) and renders it with
 every default layer at the given output sizes, alternating the runs
 ``--rounds`` times so that a busy machine slows all of them alike. Prints,
@@ -48,7 +48,7 @@ from dtdata.render.canvas import YuvCanvas
 from dtdata.render.overlay import Overlay
 from dtdata.render.recording import open_recording
 from dtdata.render.video import DEFAULT_LAYERS, _draw, _frames, _planes, output_size, render_video
-from dtdata.video import iter_frames
+from dtdata.video.decode import iter_frames
 
 
 def decode_run(video: Path, frames: int) -> tuple[float, float]:
@@ -66,7 +66,7 @@ def decode_run(video: Path, frames: int) -> tuple[float, float]:
 
 
 def iter_frames_run(video: Path, frames: int) -> tuple[float, float]:
-    """(frames per second, CPU ms per frame) of ``dtdata.video.iter_frames``: decode to BGR arrays."""
+    """(frames per second, CPU ms per frame) of ``dtdata.video.decode.iter_frames``: decode to BGR arrays."""
     c0, t0 = time.process_time(), time.perf_counter()
     n = 0
     for _ in iter_frames(video, 0, frames):

@@ -33,13 +33,16 @@ from typing import Any
 
 import numpy as np
 
-from dtdata.calibrate import fit_homography
 from dtdata.detect.motion import MotionDetector, median_background
+from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import load_recipe
+from dtdata.stages.common import noop
+from dtdata.stages.frames import frame_range, register_frames
 from dtdata.track import make_tracker
 from dtdata.track.evaluation import evaluate_tracks
 from dtdata.track.readers import TrackRows, read_tracks
-from dtdata.video import iter_frames, probe
+from dtdata.video.decode import iter_frames, probe
+from dtdata.video.warp import box_to_frame, valid_mask, warp
 
 TRACKERS: dict[str, dict[str, Any]] = {
     "sort": {},
@@ -70,16 +73,14 @@ def track_flight(
     """
     import dataclasses
 
-    from dtdata import pipeline as P  # the build's own registration and warping
-
     flight = load_recipe(folder / "recipe.yaml").flights[0]
     if detector:
         det = dataclasses.replace(flight.settings.detector, **detector)
         flight = dataclasses.replace(flight, settings=dataclasses.replace(flight.settings, detector=det))
     video = folder / "video.mp4"
     info = probe(video)
-    first, stop = P._frame_range(flight, info)
-    transforms, samples, valid = P._register(flight, video, info, first, stop, P._noop)
+    first, stop = frame_range(flight, info)
+    transforms, samples, valid = register_frames(flight, video, info, first, stop, noop)
     background = median_background(samples, valid)
     del samples, valid
     d = flight.settings.detector
@@ -92,8 +93,8 @@ def track_flight(
     n_dets = 0
     for i, img in iter_frames(video, first, stop):
         t = transforms[i - first]
-        ref = P._warp(img, t, size)
-        dets = detector.detect(ref, i, P._valid_mask(t, size))
+        ref = warp(img, t, size)
+        dets = detector.detect(ref, i, valid_mask(t, size))
         n_dets += len(dets)
         for n, tr in inst.items():
             t0 = time.perf_counter()
@@ -102,7 +103,7 @@ def track_flight(
     out = {}
     for n, rs in rows.items():
         # Back to each frame's own pixels, where gt.txt is.
-        framed = [(r[0], r[1], P._box_to_frame(r[2], transforms[r[0] - first].H), r[3]) for r in rs]
+        framed = [(r[0], r[1], box_to_frame(r[2], transforms[r[0] - first].H), r[3]) for r in rs]
         out[n] = TrackRows.from_tracker(framed, n)
     return out, secs, n_dets
 

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
     from dtdata.io import Tables
     from dtdata.pipeline import BuildResult, Progress
-    from dtdata.validation import Report
+    from dtdata.validation.engine import Report
 
 
 def build(recipe: Any, out: str | Path | None = None, progress: Progress | None = None, **options: Any) -> BuildResult:
@@ -44,7 +44,7 @@ def load(path: str | Path) -> Tables:
 
 
 def validate(path: str | Path) -> Report:
-    """Validate a recording or dataset folder; see :func:`dtdata.validation.validate_path`."""
-    from dtdata.validation import validate_path
+    """Validate a recording or dataset folder; see :func:`dtdata.validation.engine.validate_path`."""
+    from dtdata.validation.engine import validate_path
 
     return validate_path(path)

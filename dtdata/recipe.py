@@ -28,10 +28,10 @@ import jsonschema
 import numpy as np
 import yaml
 
-from dtdata.calibrate import gcp_geometry_problems
 from dtdata.errors import CalibrationError, RecipeError
-from dtdata.gcps import GeoFrame, layout_from_distances, mirrored
-from dtdata.lens import Lens
+from dtdata.geometry.calibrate import gcp_geometry_problems
+from dtdata.geometry.gcps import GeoFrame, layout_from_distances, mirrored
+from dtdata.geometry.lens import Lens
 from dtdata.resources import load_json_schema
 from dtdata.synth.spec import SynthSpec
 
@@ -688,7 +688,7 @@ def _swap_residuals(pixels: np.ndarray, lat: list[float], lon: list[float]) -> s
     """Residual RMS as given and with lat/lon swapped, when there are enough points to tell."""
     if len(pixels) < 5:
         return ""
-    from dtdata.calibrate import fit_homography
+    from dtdata.geometry.calibrate import fit_homography
 
     try:
         given = fit_homography(pixels, GeoFrame.around(lat, lon).to_local(lat, lon)).rmse_m

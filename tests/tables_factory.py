@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import schema
-from dtdata.output import MARKER
+from dtdata.building.output import MARKER
+from dtdata.validation import schema
 
 FPS = 25.0
 FRAMES = 50

@@ -65,15 +65,15 @@ def test_lanes_and_preceding_vehicles_match_the_truth(built: Path) -> None:
 
 
 def test_an_unused_lane_is_read_from_the_lane_lines_of_the_reference_frame(built: Path) -> None:
-    from dtdata.calibrate import Calibration
-    from dtdata.lanes import infer_lanes
-    from dtdata.pipeline import _picture_sampler
-    from dtdata.video import iter_frames
+    from dtdata.dataset.lanes import infer_lanes
+    from dtdata.geometry.calibrate import Calibration
+    from dtdata.stages.tables import picture_sampler
+    from dtdata.video.decode import iter_frames
 
     manifest = json.loads((built / "f1" / "manifest.json").read_text())
     H = np.array(json.loads((built / "f1" / "calibration.json").read_text())["homography"])
     cal = Calibration(H, np.zeros((4, 2)), np.zeros((4, 2)), np.zeros(4))
-    picture = _picture_sampler(next(iter_frames(manifest["inputs"]["video"]["path"], 0, 1))[1], cal)
+    picture = picture_sampler(next(iter_frames(manifest["inputs"]["video"]["path"], 0, 1))[1], cal)
     tracks = dtdata.load(built / "f1").tracks
     # As if nobody had driven in lane 4, the inner lane of the -x carriageway.
     rest = tracks[tracks["laneId"] != 4]

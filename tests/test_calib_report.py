@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from dtdata.calib_report import calibrate_flight, calibration_report, leave_one_out_errors
-from dtdata.calibrate import fit_homography
 from dtdata.cli import main
 from dtdata.errors import CalibrationError, RecipeError
-from dtdata.gcps import GeoFrame
-from dtdata.lens import Lens
+from dtdata.geometry.calibrate import fit_homography
+from dtdata.geometry.gcps import GeoFrame
+from dtdata.geometry.lens import Lens
+from dtdata.geometry.report import calibrate_flight, calibration_report, leave_one_out_errors
 from dtdata.recipe import load_recipe
 from dtdata.synth.camera import Camera
 from tests.conftest import write_recipe

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dtdata.calibrate import box_anchor, fit_homography, gcp_geometry_problems
 from dtdata.errors import CalibrationError
+from dtdata.geometry.calibrate import box_anchor, fit_homography, gcp_geometry_problems
 
 
 def _true_h() -> np.ndarray:

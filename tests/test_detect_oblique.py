@@ -9,10 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
-from dtdata.calibrate import fit_homography
 from dtdata.detect.motion import MotionDetector
 from dtdata.detect.split import Silhouettes, reference_projection
-from dtdata.ground import camera_from_calibration
+from dtdata.geometry.calibrate import fit_homography
+from dtdata.geometry.ground import camera_from_calibration
+from dtdata.stages.detection import make_detector
 from dtdata.synth.camera import Camera
 
 SIZE = (960, 540)
@@ -156,10 +157,9 @@ def test_usual_heading_is_the_mean_of_single_vehicles() -> None:
 
 
 def test_build_gives_oblique_flights_silhouettes(tmp_path) -> None:
-    from dtdata import pipeline
     from dtdata.recipe import load_recipe
     from dtdata.synth import SynthSpec, render_flight
-    from dtdata.video import probe
+    from dtdata.video.decode import probe
 
     made = {}
     for view in ("oblique", "top-down"):
@@ -169,7 +169,7 @@ def test_build_gives_oblique_flights_silhouettes(tmp_path) -> None:
         info = probe(flight.video)
         cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
         bg = np.zeros((info.height, info.width, 3), np.uint8)
-        made[view] = (pipeline._make_detector(flight, info, bg, None, cal), cal)
+        made[view] = (make_detector(flight, info, bg, None, cal), cal)
     assert made["top-down"][0].silhouettes is None
     det, cal = made["oblique"]
     assert det.silhouettes is not None

@@ -15,6 +15,7 @@ from onnx import TensorProto, helper  # noqa: E402
 
 from dtdata.detect.onnx import OnnxDetector, letterbox, nms, tiles  # noqa: E402
 from dtdata.errors import InputError, MissingDependencyError, RecipeError  # noqa: E402
+from dtdata.stages.detection import make_detector  # noqa: E402
 
 NAMES = "{0: 'pedestrian', 1: 'car', 2: 'tricycle', 3: 'bus'}"
 
@@ -193,10 +194,9 @@ def test_recipe_errors_name_the_field(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump(recipe))
     flight = load_recipe(path).flights[0]
     assert flight.settings.detector.model == str(tmp_path / "m.onnx")
-    from dtdata import pipeline
 
     with pytest.raises(RecipeError, match=r"flights\[0\]\.detector\.class_map\.lorry: the model has no class"):
-        pipeline._make_detector(flight, None, None, None, None)  # type: ignore[arg-type]
+        make_detector(flight, None, None, None, None)  # type: ignore[arg-type]
 
 
 def test_import_dtdata_does_not_load_onnxruntime() -> None:

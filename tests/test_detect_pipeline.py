@@ -12,15 +12,17 @@ import pytest
 import yaml
 
 import dtdata
-from dtdata import pipeline
-from dtdata.calibrate import fit_homography
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
 from dtdata.detect.motion import modal_background
 from dtdata.errors import InputError
 from dtdata.evaluate import evaluate_kinematics
+from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import load_recipe
+from dtdata.stages.detection import iter_detections
+from dtdata.stages.frames import register_frames
 from dtdata.synth import SynthSpec, render_flight
-from dtdata.video import probe
+from dtdata.video.decode import probe
+from dtdata.video.warp import box_to_frame
 
 
 @pytest.fixture(scope="module")
@@ -58,13 +60,13 @@ def _detect(folder: Path) -> list[FrameBoxes]:
     flight = load_recipe(folder / "recipe.yaml").flights[0]
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    transforms, samples, valid = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
+    transforms, samples, valid = register_frames(flight, flight.video, info, 0, info.num_frames, lambda *a: None)
     bg = modal_background(samples, valid=valid)
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     out = []
-    for i, d in pipeline.iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
-        boxes = np.array([pipeline._box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
+    for i, d in iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
+        boxes = np.array([box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
         g = by_frame[i]
         gt = np.stack([g.bboxLeft, g.bboxTop, g.bboxLeft + g.bboxWidth, g.bboxTop + g.bboxHeight], 1)
         stopped = g.speed.to_numpy() < 0.5

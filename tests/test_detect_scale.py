@@ -9,16 +9,30 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dtdata import pipeline
-from dtdata.calibrate import fit_homography
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
 from dtdata.detect.motion import modal_background
 from dtdata.errors import RecipeError
+from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import Flight, load_recipe
-from dtdata.stabilize import Registrar
+from dtdata.stages.detection import (
+    AUTO_CAR_PX,
+    coarsest_metres_per_px,
+    detection_scale,
+    iter_detections,
+)
+from dtdata.stages.frames import background_samples, register_frames
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
-from dtdata.video import View, iter_frame_views, iter_frames, iter_sparse_frames, prefetch, probe
+from dtdata.video.decode import (
+    View,
+    iter_frame_views,
+    iter_frames,
+    iter_sparse_frames,
+    prefetch,
+    probe,
+)
+from dtdata.video.stabilize import Registrar
+from dtdata.video.warp import box_to_frame
 
 SPEC = SynthSpec(altitude=30, seconds=3, fps=10, resolution=(1280, 720), seed=7, jitter=3.0)
 
@@ -42,13 +56,13 @@ def _score(folder: Path, flight: Flight) -> tuple[float, float, list[np.ndarray]
     """(precision, recall, boxes per frame, background shape) of the built-in detector on the flight."""
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    transforms, samples, valid = pipeline._register(flight, flight.video, info, 0, info.num_frames, lambda *a: None, cal)
+    transforms, samples, valid = register_frames(flight, flight.video, info, 0, info.num_frames, lambda *a: None, cal)
     bg = modal_background(samples, valid=valid)
     truth = pd.read_parquet(folder / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     frames, all_boxes = [], []
-    for i, d in pipeline.iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
-        boxes = np.array([pipeline._box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
+    for i, d in iter_detections(flight, flight.video, info, transforms, bg, None, 0, cal):
+        boxes = np.array([box_to_frame(b, transforms[i].H) for b in d.boxes]).reshape(-1, 4)
         all_boxes.append(d.boxes)
         g = by_frame[i]
         gt = np.stack([g.bboxLeft, g.bboxTop, g.bboxLeft + g.bboxWidth, g.bboxTop + g.bboxHeight], 1)
@@ -76,22 +90,22 @@ def test_auto_scale_follows_the_size_of_a_car_in_pixels(flight_dir: Path) -> Non
     flight = _flight(flight_dir)
     info = probe(flight.video)
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
-    mpp = pipeline._coarsest_metres_per_px(flight, info, cal)
+    mpp = coarsest_metres_per_px(flight, info, cal)
     car_px = 4.5 / mpp
     assert 110 < car_px < 140  # 30 m at 1280 px wide
-    auto = pipeline.detection_scale(flight, info, cal)
-    assert auto == np.ceil(pipeline._AUTO_CAR_PX / car_px * 8) / 8
-    assert auto * car_px >= pipeline._AUTO_CAR_PX
+    auto = detection_scale(flight, info, cal)
+    assert auto == np.ceil(AUTO_CAR_PX / car_px * 8) / 8
+    assert auto * car_px >= AUTO_CAR_PX
     # Without a calibration, with another detector and with deepsort: full resolution.
-    assert pipeline.detection_scale(flight, info, None) == 1.0
-    assert pipeline.detection_scale(_flight(flight_dir, name="onnx"), info, cal) == 1.0
+    assert detection_scale(flight, info, None) == 1.0
+    assert detection_scale(_flight(flight_dir, name="onnx"), info, cal) == 1.0
     deep = dataclasses.replace(
         flight, settings=dataclasses.replace(flight.settings, tracker=dataclasses.replace(flight.settings.tracker, name="deepsort"))
     )
-    assert pipeline.detection_scale(deep, info, cal) == 1.0
-    assert pipeline.detection_scale(_flight(flight_dir, scale=0.25), info, cal) == 0.25
+    assert detection_scale(deep, info, cal) == 1.0
+    assert detection_scale(_flight(flight_dir, scale=0.25), info, cal) == 0.25
     with pytest.raises(RecipeError, match=r"detector\.scale"):
-        pipeline.detection_scale(
+        detection_scale(
             dataclasses.replace(deep, settings=dataclasses.replace(deep.settings, detector=_flight(flight_dir, scale=0.5).settings.detector)),
             info,
             cal,
@@ -104,7 +118,7 @@ def test_auto_scale_is_one_where_cars_are_small(flight_dir: Path) -> None:
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     # The same ground seen with a third of the pixels: cars of about 30 px.
     coarse = dataclasses.replace(cal, H=cal.H @ np.diag([3.0, 3.0, 1.0]))
-    assert pipeline.detection_scale(flight, info, coarse) == 1.0
+    assert detection_scale(flight, info, coarse) == 1.0
 
 
 def test_reduced_registration_matches_the_true_motion(flight_dir: Path) -> None:
@@ -168,9 +182,9 @@ def test_background_samples_fall_back_to_every_frame_on_a_short_clip(flight_dir:
     # 30 frames: the I- and P-frames alone (about every fourth) give fewer than 12 distinct samples.
     sparse = [i for i, _ in iter_sparse_frames(flight.video, 0, 30, "BIDIR")]
     assert len(sparse) < 12
-    samples, valid = pipeline._background_samples(flight, flight.video, info, 0, 30, (640, 360))
+    samples, valid = background_samples(flight, flight.video, info, 0, 30, (640, 360))
     assert len(samples) == 12 and all(s.shape == (360, 640, 3) for s in samples)
     assert len(valid) == 12 and all(v is None or v.shape == (360, 640) for v in valid)
     # On the whole clip with 5 samples, the sparse frames are enough.
-    few, _ = pipeline._background_samples(_flight(flight_dir, background_frames=5), flight.video, info, 0, 30, (320, 180))
+    few, _ = background_samples(_flight(flight_dir, background_frames=5), flight.video, info, 0, 30, (320, 180))
     assert len(few) == 5 and few[0].shape == (180, 320, 3)

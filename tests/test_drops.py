@@ -12,11 +12,11 @@ import pytest
 from click.testing import CliRunner
 
 from dtdata.cli import main
-from dtdata.drops import validate_drop
 from dtdata.formats._common import export_build
 from dtdata.formats.highd import HighdExporter
 from dtdata.formats.ind import IndExporter
 from dtdata.formats.ngsim import NgsimExporter
+from dtdata.validation.drops import validate_drop
 from tests.conftest import SHARED_DATA
 from tests.tables_factory import make_build
 
@@ -199,7 +199,7 @@ def test_dtdata_neighbour_mismatch(tmp_path: Path) -> None:
     path = b / "rec1" / "tracks.parquet"
     t = pq.read_table(path).to_pandas()
     t.loc[(t.trackId == 3) & (t.frame == 20), "followingId"] = 1
-    from dtdata import schema
+    from dtdata.validation import schema
 
     pq.write_table(schema.to_arrow("tracks", t).replace_schema_metadata(pq.read_schema(path).metadata), path)
     report = validate_drop(b, "dtdata")
@@ -221,7 +221,7 @@ def test_unreadable_parquet_is_a_finding(tmp_path: Path) -> None:
 
 
 def test_every_reason_code_is_documented_with_its_severity() -> None:
-    from dtdata.schema import RULES, WARNING_RULES
+    from dtdata.validation.schema import RULES, WARNING_RULES
     from tests.conftest import REPO
 
     text = (REPO / "docs" / "validation.md").read_text(encoding="utf-8")

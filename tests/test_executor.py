@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 import dtdata
+from dtdata.building.executor import run_tasks
 from dtdata.errors import UsageError
-from dtdata.executor import run_tasks
 from tests.conftest import write_recipe
 
 TABLES = ("tracks", "tracksMeta", "recordingMeta")

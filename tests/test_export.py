@@ -283,7 +283,7 @@ def test_real_build_exports_to_every_format(tmp_path: Path) -> None:
     t = pq.read_table(b / "rec1" / "tracks.parquet").to_pandas()
     for name in ("laneId", "dhw", "thw", "ttc", *highd.NEIGHBOURS):
         t[name] = np.nan
-    from dtdata import schema
+    from dtdata.validation import schema
 
     pq.write_table(schema.to_arrow("tracks", t), b / "rec1" / "tracks.parquet")
     for fmt in ("highd", "ind", "ngsim", "mot", "csv"):
@@ -345,7 +345,7 @@ def test_recording_without_tracks_exports_and_reads_back(tmp_path: Path) -> None
     b = make_build(tmp_path / "b")
     for t in ("tracks", "tracksMeta"):
         pq.write_table(pq.read_table(b / "rec1" / f"{t}.parquet").slice(0, 0), b / "rec1" / f"{t}.parquet")
-    from dtdata import schema
+    from dtdata.validation import schema
 
     rec = pq.read_table(b / "rec1" / "recordingMeta.parquet").to_pandas()
     rec[["numTracks", "numCars", "numVans", "numTrucks", "totalDrivenDistance", "totalDrivenTime"]] = 0
@@ -357,7 +357,7 @@ def test_recording_without_tracks_exports_and_reads_back(tmp_path: Path) -> None
 
 
 def test_a_build_that_breaks_its_schema_is_not_exported(tmp_path: Path) -> None:
-    from dtdata import schema
+    from dtdata.validation import schema
 
     b = make_build(tmp_path / "b")
     t = pq.read_table(b / "rec1" / "tracks.parquet").to_pandas()

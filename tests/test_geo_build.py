@@ -10,7 +10,7 @@ import pytest
 
 import dtdata
 from dtdata.evaluate import evaluate_kinematics
-from dtdata.gcps import GeoFrame
+from dtdata.geometry.gcps import GeoFrame
 from dtdata.recipe import load_recipe
 from dtdata.synth import SynthResult, SynthSpec, render_flight
 from tests.conftest import write_recipe

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dtdata.calibrate import box_anchor, fit_homography
-from dtdata.ground import (
+from dtdata.geometry.calibrate import box_anchor, fit_homography
+from dtdata.geometry.ground import (
     VEHICLE_DIMS_M,
     camera_from_calibration,
     cuboid_boxes,
@@ -156,7 +156,7 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
     """Oblique view, two cars in neighbouring lanes: the far car's box takes a strip
     of the near car's roof. Its bottom edge, which reaches into the near car's box,
     is left out; without such evidence all four edges are kept."""
-    from dtdata.pipeline import _reaches_below, _resolve_edges
+    from dtdata.geometry.edges import reaches_below, resolve_edges
     from dtdata.types import TrackedBoxes
 
     cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
@@ -181,7 +181,7 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
         boxes_frame=np.r_[joined, near_boxes],
     )
     sel = tracked.track_id == 1
-    reaches = _reaches_below(tracked)
+    reaches = reaches_below(tracked)
     below = reaches[sel]
     assert below.all()
     assert not reaches[~sel].any()  # the near car's box is not suspect
@@ -189,12 +189,12 @@ def test_a_neighbours_strip_is_left_out_by_the_edge_that_reaches_into_its_box() 
     start = cal.to_ground(box_anchor(joined, "center", "oblique"))
     fits = footprint_candidates(geo, joined, heading, prior, start)
     assert np.all(fits.best != 0)  # one edge is off: a variant without an edge wins
-    xy, sizes = _resolve_edges(fits, below)
+    xy, sizes = resolve_edges(fits, below)
     assert np.max(np.linalg.norm(xy - far, axis=1)) < 0.15
     assert np.max(np.abs(sizes[:, 0] - dims[:, 0])) < 0.3
     # Without the near car's box there is no telling which edge is off: all four
     # count, never the wrong edge's fit (a vehicle's height away).
-    alone, _ = _resolve_edges(fits, np.zeros(n, bool))
+    alone, _ = resolve_edges(fits, np.zeros(n, bool))
     np.testing.assert_allclose(alone, fits.xy[:, 0])
     wrong = np.linalg.norm(fits.xy[:, 1] - far, axis=1)
     assert np.all(np.linalg.norm(alone - far, axis=1) < wrong)
@@ -204,7 +204,7 @@ def test_a_box_that_loses_its_bottom_is_fitted_without_it_by_the_tracks_whole_bo
     """Oblique view, one car: for part of the track its box loses its lower third
     (the car's side as grey as the road). Its top edge stays where the track's whole
     boxes put it, its bottom does not: the fit without the bottom edge is used."""
-    from dtdata.pipeline import _resolve_edges
+    from dtdata.geometry.edges import resolve_edges
 
     cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
     cal = _cal(cam)
@@ -221,14 +221,14 @@ def test_a_box_that_loses_its_bottom_is_fitted_without_it_by_the_tracks_whole_bo
     fits = footprint_candidates(geo, boxes, heading, dims, start)
     assert np.all(fits.best[cut] != 0) and np.all(fits.best[~cut] == 0)
     frames = np.arange(n)
-    xy, _ = _resolve_edges(fits, np.zeros(n, bool), boxes, frames)
+    xy, _ = resolve_edges(fits, np.zeros(n, bool), boxes, frames)
     err = np.linalg.norm(xy - truth, axis=1)
     four = np.linalg.norm(fits.xy[:, 0] - truth, axis=1)
     top = np.linalg.norm(fits.xy[:, 1] - truth, axis=1)
     assert np.all(err[cut] < four[cut]) and np.all(err[cut] < top[cut])
     np.testing.assert_allclose(xy[~cut], fits.xy[~cut, 0])
     # Without the track's boxes nothing tells which edge is off: all four count.
-    alone, _ = _resolve_edges(fits, np.zeros(n, bool))
+    alone, _ = resolve_edges(fits, np.zeros(n, bool))
     np.testing.assert_allclose(alone, fits.xy[:, 0])
 
 
@@ -236,7 +236,7 @@ def test_a_box_that_a_neighbours_piece_makes_too_long_is_refitted_with_the_track
     """Oblique view, one car driving +x: for 15 frames a piece of the car ahead joins
     the front of its box. The fit with all four edges takes it for a longer vehicle;
     the track's usual length and the rear edge place it again."""
-    from dtdata.pipeline import _resolve_edges, _resolve_lengths
+    from dtdata.geometry.edges import resolve_edges, resolve_lengths
 
     cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
     cal = _cal(cam)
@@ -253,8 +253,8 @@ def test_a_box_that_a_neighbours_piece_makes_too_long_is_refitted_with_the_track
     frames = np.arange(n)
     start = cal.to_ground(box_anchor(boxes, "center", "oblique"))
     fits = footprint_candidates(geo, boxes, heading, dims, start)
-    xy0, dims0 = _resolve_edges(fits, np.zeros(n, bool), boxes, frames)
-    xy, fitted = _resolve_lengths(geo, boxes, boxes, frames, heading, xy0, dims0)
+    xy0, dims0 = resolve_edges(fits, np.zeros(n, bool), boxes, frames)
+    xy, fitted = resolve_lengths(geo, boxes, boxes, frames, heading, xy0, dims0)
     before = np.linalg.norm(xy0 - truth, axis=1)
     after = np.linalg.norm(xy - truth, axis=1)
     assert before[joined].min() > 0.5
@@ -268,6 +268,6 @@ def test_a_box_that_a_neighbours_piece_makes_too_long_is_refitted_with_the_track
     long_boxes = cuboid_boxes(geo, truth, heading, dims)
     long_boxes[most, front] += 25.0 if front == 2 else -25.0
     fits = footprint_candidates(geo, long_boxes, heading, dims, start)
-    xy0, dims0 = _resolve_edges(fits, np.zeros(n, bool), long_boxes, frames)
-    xy, _ = _resolve_lengths(geo, long_boxes, long_boxes, frames, heading, xy0, dims0)
+    xy0, dims0 = resolve_edges(fits, np.zeros(n, bool), long_boxes, frames)
+    xy, _ = resolve_lengths(geo, long_boxes, long_boxes, frames, heading, xy0, dims0)
     np.testing.assert_array_equal(xy, xy0)

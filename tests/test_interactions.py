@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dtdata.interactions import annotate, overlapping_tracks
-from dtdata.lanes import Lane, LaneMap
+from dtdata.dataset.interactions import annotate, overlapping_tracks
+from dtdata.dataset.lanes import Lane, LaneMap
 
 LANES = LaneMap(
     [

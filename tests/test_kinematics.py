@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dtdata.kinematics import heading_deg, sideways_steps, smooth_track
+from dtdata.dataset.kinematics import heading_deg, sideways_steps, smooth_track
 from dtdata.synth.traffic import cosine_lane_change
 
 

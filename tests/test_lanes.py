@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dtdata.errors import RecipeError
-from dtdata.lanes import (
+from dtdata.dataset.lanes import (
     Lane,
     LaneMap,
     infer_lanes,
@@ -14,6 +13,7 @@ from dtdata.lanes import (
     lane_sequence,
     lanes_from_markings,
 )
+from dtdata.errors import RecipeError
 from dtdata.recipe import parse_recipe
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from dtdata.building.output import MARKER, BuildFolder
 from dtdata.errors import UsageError
-from dtdata.output import MARKER, BuildFolder
 
 
 def test_failed_recording_leaves_the_earlier_one_untouched(tmp_path: Path) -> None:

@@ -39,7 +39,7 @@ def test_installed_wheel_finds_its_schemas(wheel: Path, tmp_path: Path) -> None:
         capture_output=True,
     )
     code = (
-        "import dtdata.resources as r, dtdata.schema as s;"
+        "import dtdata.resources as r, dtdata.validation.schema as s;"
         f"p = r.schema_file('recipe'); assert str(p).startswith({str(target)!r}), p;"
         "print(len(s.columns('tracks')))"
     )

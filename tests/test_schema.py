@@ -1,4 +1,4 @@
-"""Tests of dtdata.schema: schema files, Arrow conversion, validation and generated docs."""
+"""Tests of dtdata.validation.schema: schema files, Arrow conversion, validation and generated docs."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from dtdata import schema
-from dtdata import validation as validate
 from dtdata.errors import SchemaError
+from dtdata.validation import engine as validate
+from dtdata.validation import schema
 
 REPO = Path(__file__).resolve().parent.parent
 FRAME_RATE = 10.0
@@ -195,7 +195,7 @@ def test_units_and_ranges_of_key_columns() -> None:
 def test_docs_tables_md_is_the_generated_markdown() -> None:
     docs = (REPO / "docs" / "tables.md").read_text(encoding="utf-8")
     assert docs == schema.markdown(), (
-        "docs/tables.md is stale: run python -m dtdata.schema --markdown -o docs/tables.md"
+        "docs/tables.md is stale: run python -m dtdata.validation.schema --markdown -o docs/tables.md"
     )
 
 

@@ -10,11 +10,11 @@ import pytest
 
 import dtdata
 from dtdata.errors import InputError
-from dtdata.stabilize import Registrar, RegistrationLimits, transforms_table
 from dtdata.synth import SynthResult, SynthSpec, render_flight
 from dtdata.synth.encode import VideoWriter
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
-from dtdata.video import iter_frames
+from dtdata.video.decode import iter_frames
+from dtdata.video.stabilize import Registrar, RegistrationLimits, transforms_table
 from tests.conftest import square_gcps, write_recipe
 
 DRIFT = SynthSpec(seconds=6.0, fps=10, resolution=(480, 270), seed=2, jitter=10.0, altitude=30.0)

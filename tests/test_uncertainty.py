@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdata.calibrate import fit_homography
+from dtdata.geometry.calibrate import fit_homography
+from dtdata.geometry.uncertainty import calibration_std, homography_covariance, registration_std_px
 from dtdata.synth.camera import Camera
-from dtdata.uncertainty import calibration_std, homography_covariance, registration_std_px
 
 CAM = Camera.from_pose((1920, 1080), (0.0, -40.0, 50.0), pitch=50.0)
 

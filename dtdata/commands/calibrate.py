@@ -24,7 +24,7 @@ def calibrate(ctx: click.Context, recipe: Path, flight_id: str, json_out: Path |
     the region of interest the GCPs span, the conditioning of the fit and
     warnings. Exits 1 when the GCPs cannot give a calibration.
     """
-    from dtdata.calib_report import calibrate_flight, report_text, write_report_png
+    from dtdata.geometry.report import calibrate_flight, report_text, write_report_png
     from dtdata.pipeline import reference_image, resolve_flight
 
     flight, video, info = resolve_flight(recipe, flight_id)

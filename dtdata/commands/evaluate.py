@@ -86,8 +86,8 @@ def evaluate_tracks(
     Frames are matched by number: MOTChallenge files count from 1, CVAT and
     dtdata tables from 0, and dtdata converts each to 0-based frames.
     """
+    from dtdata.building.output import write_json_atomic
     from dtdata.errors import UsageError
-    from dtdata.output import write_json_atomic
     from dtdata.track.evaluation import evaluate_many
     from dtdata.track.readers import read_tracks
 

@@ -24,7 +24,7 @@ def reference_frame(ctx: click.Context, recipe: Path, flight_id: str, out: Path,
     to read them.
     """
     from dtdata.pipeline import reference_image, resolve_flight
-    from dtdata.reference import write_reference_image
+    from dtdata.video.reference import write_reference_image
 
     flight, video, _ = resolve_flight(recipe, flight_id)
     write_reference_image(out, reference_image(flight, video), grid)

@@ -39,7 +39,7 @@ def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, st
     Prints every failure (file or table, column, row, reason code) and
     exits 1 when any error is found; warnings alone exit 0 (1 with --strict).
     """
-    from dtdata.drops import validate_drop
+    from dtdata.validation.drops import validate_drop
 
     report = validate_drop(path, fmt)
     passed = report.count == 0 if strict else report.ok

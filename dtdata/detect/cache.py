@@ -32,8 +32,8 @@ log = logging.getLogger(__name__)
 
 
 def video_hash(path: str | Path) -> str:
-    """SHA-256 of a file's bytes (see :func:`dtdata.executor.file_sha256`)."""
-    from dtdata.executor import file_sha256
+    """SHA-256 of a file's bytes (see :func:`dtdata.building.executor.file_sha256`)."""
+    from dtdata.building.executor import file_sha256
 
     return file_sha256(Path(path))
 

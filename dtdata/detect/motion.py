@@ -41,7 +41,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dtdata.calibrate import metres_per_px
 from dtdata.detect.split import (
     Footprint,
     Silhouettes,
@@ -51,7 +50,8 @@ from dtdata.detect.split import (
     nonzero_pixels,
     pixel_range,
 )
-from dtdata.ground import VEHICLE_DIMS_M
+from dtdata.geometry.calibrate import metres_per_px
+from dtdata.geometry.ground import VEHICLE_DIMS_M
 from dtdata.types import Detections
 
 __all__ = ["MotionDetector", "median_background", "modal_background", "classify_metric_size"]

@@ -11,9 +11,9 @@ For a cuboid, the silhouette is the footprint swept along the image vector
 ``v`` from a ground point to the point ``height`` above it (Minkowski sum),
 so eroding the blob along that segment gives back the footprint (exact for
 a convex vehicle). :class:`Silhouettes` does this with the reference camera
-recovered from the calibration (:func:`dtdata.ground.camera_from_calibration`)
+recovered from the calibration (:func:`dtdata.geometry.ground.camera_from_calibration`)
 and the class-typical height of a vehicle as long as the blob
-(:data:`dtdata.ground.VEHICLE_DIMS_M`): the footprint, mapped to the ground
+(:data:`dtdata.geometry.ground.VEHICLE_DIMS_M`): the footprint, mapped to the ground
 pixel by pixel, gives the blob's length and width in metres without the
 height in them. A blob whose footprint is too wide for one vehicle is cut
 along the direction of travel where the silhouette of the near vehicle
@@ -29,7 +29,7 @@ row of vehicles nose to tail; pieces of one vehicle are joined when they fit
 in one silhouette (:meth:`Silhouettes.fits_one`).
 
 Example:
-    >>> from dtdata.ground import camera_from_calibration  # doctest: +SKIP
+    >>> from dtdata.geometry.ground import camera_from_calibration  # doctest: +SKIP
     >>> cam = camera_from_calibration(cal, (1920, 1080), "oblique", altitude=50.0)  # doctest: +SKIP
     >>> sil = Silhouettes(reference_projection(cam, cal.lens), cal.to_ground)  # doctest: +SKIP
     >>> fp = sil.footprint(blob_pixels)  # doctest: +SKIP
@@ -46,9 +46,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dtdata.calibrate import metres_per_px
-from dtdata.ground import VEHICLE_DIMS_M, CameraGeometry
-from dtdata.lens import Lens
+from dtdata.geometry.calibrate import metres_per_px
+from dtdata.geometry.ground import VEHICLE_DIMS_M, CameraGeometry
+from dtdata.geometry.lens import Lens
 
 __all__ = ["Footprint", "Silhouettes", "reference_projection"]
 

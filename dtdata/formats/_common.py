@@ -29,11 +29,11 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__
+from dtdata.building.output import swap_into_place
 from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.io import recording_folders
-from dtdata.output import swap_into_place
-from dtdata.schema import TABLES, columns, schema_version
-from dtdata.validation import validate_path
+from dtdata.validation.engine import validate_path
+from dtdata.validation.schema import TABLES, columns, schema_version
 
 __all__ = [
     "Recording",
@@ -196,7 +196,7 @@ def reference_image(rec: Recording) -> np.ndarray | None:
     video = _video_path(rec)
     if video is None:
         return None
-    from dtdata.video import iter_frames
+    from dtdata.video.decode import iter_frames
 
     r = rec.recordingMeta.iloc[0]
     start = int(round(float(r.get("videoStart") or 0.0) * float(r["frameRate"])))

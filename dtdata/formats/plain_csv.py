@@ -21,7 +21,7 @@ import pandas as pd
 
 from dtdata.errors import InputError
 from dtdata.formats._common import Exporter, Recording, write_csv
-from dtdata.schema import TABLES, columns
+from dtdata.validation.schema import TABLES, columns
 
 __all__ = ["CsvExporter", "read_table_csv"]
 

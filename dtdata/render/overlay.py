@@ -11,7 +11,7 @@ stay on the vehicles while the drone drifts.
 
 In a top-down view a vehicle's roof is seen farther from the nadir than its
 footprint; the build moves box centres towards the nadir to land on the
-footprint (:func:`dtdata.calibrate.parallax_scale`). The overlay undoes
+footprint (:func:`dtdata.geometry.calibrate.parallax_scale`). The overlay undoes
 that move so the drawn box sits on the vehicle as it is seen.
 
 Example:
@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from dtdata.calibrate import CLASS_HEIGHT_M, parallax_scale
+from dtdata.geometry.calibrate import CLASS_HEIGHT_M, parallax_scale
 from dtdata.render.recording import Recording, registration_homographies
 
 __all__ = ["Overlay", "FrameShapes", "CLASS_COLORS", "LAYERS", "lane_centre_lines"]

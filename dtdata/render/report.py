@@ -318,7 +318,7 @@ def write_report(
         InputError: ``build`` is not a build folder or holds no recording.
         OutputError: ``out`` cannot be written.
     """
-    from dtdata.validation import validate_recording
+    from dtdata.validation.engine import validate_recording
 
     build = Path(build)
     recs = dataset_recordings(build)

@@ -46,7 +46,7 @@ from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.render.canvas import YuvCanvas
 from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
 from dtdata.render.recording import Recording, open_recording
-from dtdata.video import VideoInfo, _open, _stream_info, prefetch
+from dtdata.video.decode import VideoInfo, _open, _stream_info, prefetch
 
 __all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "DEFAULT_MAX_WIDTH", "output_size", "parse_layers"]
 

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from dtdata.errors import CalibrationError
-from dtdata.lens import Lens
+from dtdata.geometry.lens import Lens
 
 __all__ = [
     "Calibration",
@@ -222,7 +222,7 @@ def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:
         anchor: ``center``, ``bottom-center`` or ``auto`` (centre for a
             top-down view, bottom centre for an oblique one). The recipe's
             height-aware ``footprint`` anchor (its ``auto``) is
-            :func:`dtdata.ground.footprint_centres`, which starts from these.
+            :func:`dtdata.geometry.ground.footprint_centres`, which starts from these.
         view: ``top-down`` or ``oblique``.
 
     Returns:

@@ -20,7 +20,7 @@ heading    rad      footprint direction (NaN: 0, axis-aligned)
 
 Example:
     >>> import pandas as pd
-    >>> from dtdata.validation import Report
+    >>> from dtdata.validation.engine import Report
     >>> c = pd.DataFrame({"row": [0, 1, 2], "trackId": 1, "frame": [0, 1, 2], "time": [0, .1, .2],
     ...                   "x": [0, 1, 2.0], "y": 0.0, "speed": 10.0})
     >>> r = Report(); check_motion(r, "t.csv", c, speed_column="v"); r.ok
@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from dtdata.validation import Report
+from dtdata.validation.engine import Report
 
 __all__ = [
     "check_motion",

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from dtdata.kinematics import Kinematics
+from dtdata.dataset.kinematics import Kinematics
 
 __all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "classify_size", "NEIGHBOUR_COLUMNS"]
 
@@ -159,7 +159,7 @@ def tracks_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
 
 
 def _empty_tracks() -> pd.DataFrame:
-    from dtdata.schema import arrow_schema
+    from dtdata.validation.schema import arrow_schema
 
     return arrow_schema("tracks").empty_table().to_pandas()
 
@@ -200,7 +200,7 @@ def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                 "flagOverlap": False,
             }
         )
-    from dtdata.schema import arrow_schema
+    from dtdata.validation.schema import arrow_schema
 
     cols = arrow_schema("tracksMeta").names
     return pd.DataFrame(rows, columns=cols)

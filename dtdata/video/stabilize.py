@@ -350,7 +350,7 @@ def transforms_table(transforms: list[FrameTransform], fps: float, first: int = 
         first: Video frame index of the recording's frame 0.
 
     Returns:
-        Column name -> array, ready for :func:`dtdata.schema.to_arrow`.
+        Column name -> array, ready for :func:`dtdata.validation.schema.to_arrow`.
     """
     n = len(transforms)
     H = np.array([t.H for t in transforms]).reshape(n, 9) if n else np.zeros((0, 9))

@@ -19,7 +19,7 @@ those).
 
 Example:
     >>> import numpy as np
-    >>> from dtdata.calibrate import fit_homography
+    >>> from dtdata.geometry.calibrate import fit_homography
     >>> rng = np.random.default_rng(0)
     >>> px = rng.uniform(0, 1000, (10, 2))
     >>> cal = fit_homography(px, px * [0.05, -0.05] + rng.normal(0, 0.2, (10, 2)))
@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdata.calibrate import Calibration
+from dtdata.geometry.calibrate import Calibration
 
 __all__ = ["calibration_std", "homography_covariance", "registration_std_px"]
 

@@ -16,7 +16,7 @@ it?":
 * warnings, each naming the flight and the GCP.
 
 Example:
-    >>> from dtdata.calibrate import fit_homography
+    >>> from dtdata.geometry.calibrate import fit_homography
     >>> px = [(100, 100), (1800, 100), (1800, 1000), (100, 1000), (900, 500)]
     >>> cal = fit_homography(px, [(u / 20, -v / 20) for u, v in px])
     >>> rep = calibration_report("f1", "flights[0]", cal, None, (1920, 1080))
@@ -34,10 +34,10 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from dtdata.calibrate import Calibration, fit_homography
 from dtdata.errors import CalibrationError
-from dtdata.gcps import mirrored
-from dtdata.lens import Lens
+from dtdata.geometry.calibrate import Calibration, fit_homography
+from dtdata.geometry.gcps import mirrored
+from dtdata.geometry.lens import Lens
 
 if TYPE_CHECKING:
     from dtdata.recipe import Flight
@@ -390,7 +390,7 @@ def _camera_check(
     flight: Flight, cal: Calibration, size: tuple[int, int], warnings: list[str], where: str
 ) -> dict[str, Any]:
     """The recovered camera, and a warning when the GCPs contradict the altitude."""
-    from dtdata.ground import camera_from_calibration, camera_height_from_gcps
+    from dtdata.geometry.ground import camera_from_calibration, camera_height_from_gcps
 
     cam = camera_from_calibration(cal, size, flight.view, flight.altitude, flight.pitch)
     implied = camera_height_from_gcps(cal, size) if flight.view == "oblique" else None

@@ -4,9 +4,9 @@ The JSON Schema files in ``schemas/`` (one per table, each describing one
 row) are the one place where a column is defined. This module turns them
 into :class:`Column` records and a :class:`pyarrow.Schema`, converts pandas
 DataFrames to schema-conforming Arrow tables (:func:`to_arrow`) and renders
-the column reference in ``docs/tables.md`` (``python -m dtdata.schema
+the column reference in ``docs/tables.md`` (``python -m dtdata.validation.schema
 --markdown``). Validation against the same files lives in
-:mod:`dtdata.validation`.
+:mod:`dtdata.validation.engine`.
 """
 
 from __future__ import annotations
@@ -407,7 +407,7 @@ def to_arrow(table: str, df: pd.DataFrame) -> pa.Table:
     Columns are selected and ordered as in the schema (others are dropped) and
     cast to their Arrow types. NaN, None and pandas NA become null; a float
     column cast to an integer type must hold whole numbers. Ranges and enums
-    are not checked here: use :func:`dtdata.validation.validate_table` for that.
+    are not checked here: use :func:`dtdata.validation.engine.validate_table` for that.
 
     Args:
         table: One of :data:`TABLES`.
@@ -512,7 +512,7 @@ def markdown() -> str:
         "",
         "This page is generated from the JSON Schema files in `schemas/`, the one place where a "
         "column is defined; do not edit it by hand, but edit the schema and regenerate it with "
-        "`python -m dtdata.schema --markdown -o docs/tables.md`. Each recording is a folder of "
+        "`python -m dtdata.validation.schema --markdown -o docs/tables.md`. Each recording is a folder of "
         "Parquet files, one per table below (`frames` is written by every build and validated "
         "when present). Conventions: SI units; the ground frame is "
         "metric, with x and y on the road plane, right-handed, z up; pixels follow OpenCV (origin "
@@ -555,7 +555,7 @@ def markdown() -> str:
         "",
         "## Validation rules",
         "",
-        "`dtdata.validation.validate_path` (and `validate_recording`, `validate_table`) report every "
+        "`dtdata.validation.engine.validate_path` (and `validate_recording`, `validate_table`) report every "
         "failure with its table, column, 0-based row and one of these reason codes. When one rule "
         f"fails on many rows of a column, the first {MAX_ROWS} rows are listed and the rest counted; "
         "`Report.rows(table, column, rule)` returns every failing row.",
@@ -568,7 +568,7 @@ def markdown() -> str:
 
 
 def main(argv: Iterable[str] | None = None) -> int:
-    """Command line: ``python -m dtdata.schema --markdown [-o FILE]``.
+    """Command line: ``python -m dtdata.validation.schema --markdown [-o FILE]``.
 
     Returns:
         The exit status (0; argument errors exit with 2).
@@ -576,10 +576,10 @@ def main(argv: Iterable[str] | None = None) -> int:
     Example:
         Regenerate the column reference::
 
-            python -m dtdata.schema --markdown -o docs/tables.md
+            python -m dtdata.validation.schema --markdown -o docs/tables.md
     """
     parser = argparse.ArgumentParser(
-        prog="python -m dtdata.schema", description=__doc__.splitlines()[0]
+        prog="python -m dtdata.validation.schema", description=__doc__.splitlines()[0]
     )
     parser.add_argument(
         "--markdown", action="store_true", help="print the column tables as Markdown"

@@ -19,7 +19,7 @@ altitude-free estimate so the report can check the altitude against it.
 
 Example:
     >>> import numpy as np
-    >>> from dtdata.calibrate import fit_homography
+    >>> from dtdata.geometry.calibrate import fit_homography
     >>> from dtdata.synth.camera import Camera
     >>> cam = Camera.from_pose((1280, 720), (0.0, -30.0, 40.0), pitch=55.0)
     >>> px = np.array([[100, 300], [1200, 300], [1200, 700], [100, 700], [640, 500.0]])
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dtdata.calibrate import Calibration
+from dtdata.geometry.calibrate import Calibration
 
 __all__ = [
     "VEHICLE_DIMS_M",
@@ -363,7 +363,7 @@ def fit_class(
 
     Args:
         cam, boxes, heading_deg, start_xy: As for :func:`footprint_candidates`.
-        by_size: The class from the measured size (:func:`dtdata.tables.classify_size`).
+        by_size: The class from the measured size (:func:`dtdata.dataset.tables.classify_size`).
     """
     best_cls, best_fits, best_cost = by_size, None, np.inf
     for cls in (by_size, *_RIVAL_CLASSES.get(by_size, ())):

@@ -2,7 +2,7 @@
 
 Validation collects every failure into a :class:`Report` instead of stopping
 at the first. Each :class:`Failure` carries a reason code from
-:data:`dtdata.schema.RULES`; :data:`dtdata.schema.RULE_DESCRIPTIONS` says
+:data:`dtdata.validation.schema.RULES`; :data:`dtdata.validation.schema.RULE_DESCRIPTIONS` says
 what each means, and ``docs/tables.md`` lists them.
 
 Rows are 0-based positions in the table as stored. When one rule fails on
@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from dtdata.schema import (
+from dtdata.validation.schema import (
     _ARROW_ERRORS,
     _CLASS_COUNTS,
     EXTRA_TABLES,
@@ -79,7 +79,7 @@ class Failure:
 
     @property
     def severity(self) -> str:
-        """``"warning"`` for the rules in :data:`dtdata.schema.WARNING_RULES`, else ``"error"``."""
+        """``"warning"`` for the rules in :data:`dtdata.validation.schema.WARNING_RULES`, else ``"error"``."""
         return "warning" if self.rule in WARNING_RULES else "error"
 
     def __str__(self) -> str:
@@ -117,7 +117,7 @@ class Report:
 
     @property
     def ok(self) -> bool:
-        """True when nothing failed, or only warnings (:data:`dtdata.schema.WARNING_RULES`)."""
+        """True when nothing failed, or only warnings (:data:`dtdata.validation.schema.WARNING_RULES`)."""
         return self.errors == 0
 
     @property

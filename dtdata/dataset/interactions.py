@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from dtdata.lanes import LaneMap, lane_sequence
+from dtdata.dataset.lanes import LaneMap, lane_sequence
 
 __all__ = ["annotate", "overlapping_tracks", "HYSTERESIS_MARGIN_M", "HYSTERESIS_SECONDS"]
 

@@ -8,7 +8,7 @@ without raising on bad input:
 2. across tables: unique ids, row counts against ``numFrames``, frame
    ranges, class counts, sizes that agree between tracks and tracksMeta,
    neighbour ids that exist and preceding/following that agree;
-3. physical plausibility (:mod:`dtdata.plausibility`): speed against the
+3. physical plausibility (:mod:`dtdata.dataset.plausibility`): speed against the
    derivative of position, acceleration and jerk bounds, overlapping
    vehicles.
 
@@ -33,9 +33,9 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from dtdata import plausibility
-from dtdata.schema import TABLES, columns, schema_version
-from dtdata.validation import MAX_ROWS, Failure, Report, validate_path, validate_tables
+from dtdata.dataset import plausibility
+from dtdata.validation.engine import MAX_ROWS, Failure, Report, validate_path, validate_tables
+from dtdata.validation.schema import TABLES, columns, schema_version
 
 logger = logging.getLogger(__name__)
 
@@ -1041,7 +1041,7 @@ def validate_drop(path: str | Path, fmt: str = "dtdata", *, max_rows: int = MAX_
         max_rows: Failing rows listed per (file, column, rule); the rest are counted.
 
     Returns:
-        A :class:`~dtdata.validation.Report`; ``report.ok`` is False when any
+        A :class:`~dtdata.validation.engine.Report`; ``report.ok`` is False when any
         error (not warning) was found.
 
     Raises:
