@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from dtdata.detect.motion import median_background, modal_background
+from dtdata.video.background import median_background, modal_background
 
 
 def main(argv: list[str] | None = None) -> int:

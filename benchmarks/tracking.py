@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from dtdata.detect.motion import MotionDetector, median_background
+from dtdata.detect.motion import MotionDetector
 from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import load_recipe
 from dtdata.stages.common import noop
@@ -41,6 +41,7 @@ from dtdata.stages.frames import frame_range, register_frames
 from dtdata.track import make_tracker
 from dtdata.track.evaluation import evaluate_tracks
 from dtdata.track.readers import TrackRows, read_tracks
+from dtdata.video.background import median_background
 from dtdata.video.decode import iter_frames, probe
 from dtdata.video.warp import box_to_frame, valid_mask, warp
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dtdata.detect.motion import MotionDetector
-from dtdata.detect.split import Silhouettes, reference_projection
+from dtdata.detect.motion.split import Silhouettes, reference_projection
 from dtdata.geometry.calibrate import fit_homography
 from dtdata.geometry.ground import camera_from_calibration
 from dtdata.stages.detection import make_detector

@@ -13,7 +13,6 @@ import yaml
 
 import dtdata
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
-from dtdata.detect.motion import modal_background
 from dtdata.errors import InputError
 from dtdata.evaluate import evaluate_kinematics
 from dtdata.geometry.calibrate import fit_homography
@@ -21,6 +20,7 @@ from dtdata.recipe import load_recipe
 from dtdata.stages.detection import iter_detections
 from dtdata.stages.frames import register_frames
 from dtdata.synth import SynthSpec, render_flight
+from dtdata.video.background import modal_background
 from dtdata.video.decode import probe
 from dtdata.video.warp import box_to_frame
 

@@ -6,8 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from dtdata.detect.motion import median_background, modal_background
-from dtdata.detect.split import _unseen_side, fill_holes, min_area_rect, nonzero_pixels, pixel_range
+from dtdata.detect.motion.split import (
+    _unseen_side,
+    fill_holes,
+    min_area_rect,
+    nonzero_pixels,
+    pixel_range,
+)
+from dtdata.video.background import median_background, modal_background
 
 
 def _blob(rng: np.random.Generator) -> np.ndarray:

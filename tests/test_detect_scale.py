@@ -10,7 +10,6 @@ import pandas as pd
 import pytest
 
 from dtdata.detect.metrics import FrameBoxes, evaluate_detections
-from dtdata.detect.motion import modal_background
 from dtdata.errors import RecipeError
 from dtdata.geometry.calibrate import fit_homography
 from dtdata.recipe import Flight, load_recipe
@@ -23,6 +22,7 @@ from dtdata.stages.detection import (
 from dtdata.stages.frames import background_samples, register_frames
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
+from dtdata.video.background import modal_background
 from dtdata.video.decode import (
     View,
     iter_frame_views,

@@ -14,7 +14,7 @@ import numpy as np
 from dtdata import registry
 from dtdata.building.executor import file_sha256
 from dtdata.detect.motion import MotionDetector
-from dtdata.detect.split import Silhouettes, reference_projection
+from dtdata.detect.motion.split import Silhouettes, reference_projection
 from dtdata.errors import RecipeError
 from dtdata.geometry.calibrate import (
     Calibration,

@@ -10,7 +10,6 @@ from typing import Any
 import cv2
 import numpy as np
 
-from dtdata.detect.motion import median_background, modal_background
 from dtdata.errors import InputError
 from dtdata.geometry.calibrate import (
     Calibration,
@@ -19,6 +18,7 @@ from dtdata.recipe import Flight
 from dtdata.stages.common import PREFETCH, Progress
 from dtdata.stages.detection import detection_scale
 from dtdata.types import FrameTransform
+from dtdata.video.background import median_background, modal_background
 from dtdata.video.decode import (
     SKIP_LEVELS,
     VideoInfo,

@@ -1,0 +1,355 @@
+"""The built-in weight-free detector: a background model plus blobs.
+
+The background lives in reference pixels (frames are stabilised first), so
+camera drift does not smear it. It starts as the per-pixel median of frames
+sampled across the whole flight (a long horizon: a vehicle that stops for
+less than half the flight is not part of it) and is then updated slowly,
+only where a frame shows road, so a slow change of light is followed while
+stopped vehicles never melt into it. Each frame is corrected for a global
+change of brightness (clouds, auto exposure) before it is compared, and
+pixels that are a darker copy of the background with the same colour
+(shadows) are not counted as foreground.
+
+Connected blobs of foreground become vehicles. With a ground mapping
+(``to_ground``, reference pixels -> metres, from the calibration) each blob
+gets its size in metres: blobs too wide or too long for one vehicle are
+split where the foreground is thinnest, too small ones are dropped, and the
+class follows from length and width. In oblique views (``silhouettes``) the
+sizes are those of the blob's footprint, without the height of the roof and
+sides, and vehicles side by side are cut where the near one's silhouette
+ends (:mod:`dtdata.detect.motion.split`). Every detection carries an oriented
+box (``cv2.minAreaRect``) and a confidence from its contrast and fill.
+
+A vehicle whose blob vanishes while it still looks as it did when last seen
+(normalised cross-correlation of its patch) is kept as a held detection, so
+a vehicle that has stopped long enough to blend into the background is
+still reported until it drives off.
+
+Example:
+    >>> det = MotionDetector(background, to_ground=cal.to_ground)  # doctest: +SKIP
+    >>> d = det.detect(reference_aligned_frame, index=12)  # doctest: +SKIP
+    >>> d.labels  # doctest: +SKIP
+    array(['car', 'car', 'truck'], dtype=object)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from dtdata.detect.motion.blobs import Blobs
+from dtdata.detect.motion.foreground import Foreground
+from dtdata.detect.motion.hold import Holding, _Held
+from dtdata.detect.motion.split import (
+    Footprint,
+    Silhouettes,
+    min_area_rect,
+    pixel_range,
+)
+from dtdata.types import Detections
+
+# Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
+_MAX_ASPECT = 8.0
+
+
+# Extra margin dropped inside the covered part of a warped frame.
+_EDGE_KERNEL = np.ones((15, 15), np.uint8)
+
+
+ToGround = Callable[[np.ndarray], np.ndarray]
+
+
+def classify_metric_size(length_m: float, width_m: float) -> str:
+    """Vehicle class from its footprint in metres.
+
+    Motorcycle: shorter than 3 m and narrower than 1.3 m; car: up to 5.4 m;
+    van: up to 7.5 m; bus: 10.5 to 13.5 m long and at least 2.3 m wide;
+    truck: any other longer vehicle. ``unknown`` without a finite size.
+
+    Example:
+        >>> classify_metric_size(4.5, 1.8), classify_metric_size(12.0, 2.5)
+        ('car', 'bus')
+    """
+    if not (np.isfinite(length_m) and np.isfinite(width_m)):
+        return "unknown"
+    if length_m < 3.0 and width_m < 1.3:
+        return "motorcycle"
+    if length_m < 5.4:
+        return "car"
+    if length_m < 7.5:
+        return "van"
+    if 10.5 <= length_m <= 13.5 and width_m >= 2.3:
+        return "bus"
+    return "truck"
+
+
+def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> np.ndarray:
+    """``cv2.minAreaRect`` output as ``cx, cy, length, width, angle`` (length >= width)."""
+    (cx, cy), (w, h), ang = rect
+    if h > w:
+        w, h, ang = h, w, ang + 90.0
+    ang = (ang + 90.0) % 180.0 - 90.0
+    if ang <= -90.0:
+        ang += 180.0
+    return np.array([cx, cy, w, h, ang], np.float64)
+
+
+def _half_contrast_edges(pts: np.ndarray, diff: np.ndarray, reach: int = 3) -> np.ndarray:
+    """A blob's box with each edge where the difference falls to half the vehicle's contrast.
+
+    The blob holds every pixel whose difference from the background passes
+    the low threshold, which under the camera's blur reaches a pixel or two
+    beyond the vehicle. Across each edge, on the pixel lines where the blob
+    reaches farthest, the profile of ``diff`` is followed from outside the
+    blob inward to where it first reaches half the largest difference within
+    ``reach`` pixels inside (interpolated between pixel centres); the edge
+    is the median over those lines. An edge whose outside is itself above
+    half (a neighbour, the border) keeps the blob's outer pixel boundary.
+
+    Returns ``x1, y1, x2, y2`` in pixel coordinates with pixel centres at
+    integers.
+    """
+    h, w = diff.shape
+    lo, hi = pixel_range(pts)
+    out = np.array([lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5])
+    k = np.arange(-2, reach + 1)
+    for axis in (0, 1):
+        along, line = pts[:, axis], pts[:, 1 - axis]
+        n_lines = int(line.max() - line.min() + 1)
+        for o, slot in ((-1, axis), (1, axis + 2)):
+            ext = np.full(n_lines, np.iinfo(np.int64).max if o < 0 else np.iinfo(np.int64).min, np.int64)
+            (np.minimum if o < 0 else np.maximum).at(ext, line - line.min(), along)
+            lines = np.flatnonzero(np.abs(ext) < np.iinfo(np.int64).max)
+            e = ext[lines]
+            far = e.min() if o < 0 else e.max()
+            keep = np.abs(e - far) <= 1
+            lines, e = lines[keep] + line.min(), e[keep]
+            pos = e[:, None] - o * k[None, :]  # outside (k < 0) to inside
+            size = w if axis == 0 else h
+            if pos.min() < 0 or pos.max() >= size:
+                continue
+            v = (diff[lines[:, None], pos] if axis == 0 else diff[pos, lines[:, None]]).astype(np.float64)
+            half = 0.5 * v[:, 2:].max(axis=1)
+            above = v >= half[:, None]
+            ok = ~above[:, 0]
+            j = np.argmax(above, axis=1)
+            ok &= j > 0
+            if not ok.any():
+                continue
+            j, v, half, e = j[ok], v[ok], half[ok], e[ok]
+            r = np.arange(len(j))
+            a, b = v[r, j - 1], v[r, j]
+            frac = np.where(b > a, (half - a) / np.maximum(b - a, 1e-9), 0.0)
+            cross = k[j - 1] + frac
+            out[slot] = float(np.median(e - o * cross))
+    return out
+
+
+class MotionDetector(Foreground, Blobs, Holding):
+    """Finds vehicles as blobs that differ from a background in reference pixels.
+
+    Args:
+        background: Background image in reference pixels (BGR uint8).
+        threshold: Grey-level difference (0-255) that counts as foreground.
+        min_area_px: Smallest blob area kept, in pixels.
+        max_area_fraction: Largest blob area kept, as a fraction of the frame.
+        morph_kernel_px: Size of the opening that removes speckle noise.
+        roi_mask: Optional uint8 mask in reference pixels (non-zero = inside).
+        to_ground: Optional mapping of (N, 2) reference pixels to (N, 2)
+            ground metres; enables metric size filtering, splitting and classes.
+        min_area_m2: Smallest blob footprint kept, m² (with ``to_ground``).
+        max_vehicle_width_m: Blobs wider than this (m) are split across.
+        max_car_length_m: Narrow blobs (under 2.2 m wide, so not a truck or
+            bus) longer than this (m) are split along.
+        update_seconds: Time constant (s) of the background update on road
+            pixels; 0 turns the update off.
+        fps: Frame rate, for ``update_seconds``.
+        shadow_ratio: ``(low, high)`` brightness ratio to the background in
+            which a pixel of unchanged colour is taken for shadow; ``None``
+            turns shadow suppression off.
+        hold_frames: Frames a vehicle that no longer differs from the
+            background is held while its patch is unchanged; 0 turns it off.
+        hold_ncc: Normalised cross-correlation (0-1) above which a held
+            patch counts as unchanged.
+        low_threshold: Weaker grey-level difference that still counts as
+            foreground where it is connected to a pixel above ``threshold``
+            (hysteresis), so vehicles of nearly the road's colour stay whole;
+            ``None`` uses ``threshold`` alone.
+        colour_cut: Split a too-long or too-wide blob with no thin place at
+            the sharpest change of colour (vehicles touching nose to tail or
+            side by side). Right for top-down views; off for oblique ones,
+            where a vehicle's roof and sides differ in colour.
+        silhouettes: Optional camera model of vehicle silhouettes
+            (:class:`dtdata.detect.split.Silhouettes`, for oblique views):
+            blobs are then sized by their footprint, without the height that
+            the roof and sides add in the picture, and blobs of vehicles side
+            by side are cut where the near vehicle's silhouette ends.
+    """
+
+    def __init__(
+        self,
+        background: np.ndarray,
+        threshold: float = 30.0,
+        min_area_px: float = 60.0,
+        max_area_fraction: float = 0.05,
+        morph_kernel_px: int = 3,
+        roi_mask: np.ndarray | None = None,
+        *,
+        to_ground: ToGround | None = None,
+        min_area_m2: float = 1.0,
+        max_vehicle_width_m: float = 3.0,
+        max_car_length_m: float = 6.5,
+        update_seconds: float = 60.0,
+        fps: float = 30.0,
+        shadow_ratio: tuple[float, float] | None = (0.45, 0.9),
+        hold_frames: int = 900,
+        hold_ncc: float = 0.8,
+        low_threshold: float | None = 12.0,
+        colour_cut: bool = True,
+        silhouettes: Silhouettes | None = None,
+    ) -> None:
+        self.background = background.astype(np.float32)
+        self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
+        self._since_update = 0
+        self.threshold = float(threshold)
+        self.low_threshold = self.threshold if low_threshold is None else min(float(low_threshold), self.threshold)
+        self.min_area_px = float(min_area_px)
+        h, w = background.shape[:2]
+        self.size = (w, h)
+        self.max_area_px = max_area_fraction * h * w
+        k = max(1, int(morph_kernel_px))
+        self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        c = max(3, k)
+        self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c, c))
+        self.roi_mask = roi_mask
+        self.to_ground = to_ground
+        self.min_area_m2 = float(min_area_m2)
+        self.max_vehicle_width_m = float(max_vehicle_width_m)
+        self.max_car_length_m = float(max_car_length_m)
+        self.alpha = 0.0 if update_seconds <= 0 else min(1.0, 1.0 / (update_seconds * fps))
+        self.shadow_ratio = shadow_ratio
+        self.hold_frames = int(hold_frames)
+        self.hold_ncc = float(hold_ncc)
+        self._held: list[_Held] = []
+        # The oblique parts that _split_seen could not divide, by id (holding them keeps their ids unique).
+        self._unresolved: dict[int, np.ndarray] = {}
+        self._frame: np.ndarray | None = None
+        self._mask: np.ndarray | None = None
+        self._edge: np.ndarray | None = None
+        self.colour_cut = colour_cut
+        self.silhouettes = silhouettes
+        self.gain = np.ones(3, np.float32)
+
+    def detect(
+        self, frame_ref: np.ndarray, index: int, valid: np.ndarray | None = None
+    ) -> Detections:
+        """Detect vehicles in one reference-aligned frame.
+
+        Args:
+            frame_ref: The frame warped into reference pixels (BGR uint8).
+            index: Its frame index.
+            valid: Optional uint8 mask of pixels that the warped frame covers.
+
+        Returns:
+            Detections in reference pixels with oriented boxes, labels (from
+            metric size; ``unknown`` without ``to_ground``) and scores in
+            [0, 1] from contrast and fill.
+        """
+        if valid is not None:
+            # Near the edge of what a warped frame covers the background is unreliable.
+            valid = cv2.erode(valid, _EDGE_KERNEL)
+        mask, diff = self._foreground(frame_ref, valid)
+        grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
+        self._frame = frame_ref
+        self._mask = mask
+        self._edge = None
+        if self.silhouettes is None and self.to_ground is not None:
+            # Where the picture ends (its border, or the edge of what a warped
+            # frame covers): top-down blobs that reach it are not split.
+            edge = np.zeros(mask.shape, np.uint8)
+            edge[:2], edge[-2:], edge[:, :2], edge[:, -2:] = 1, 1, 1, 1
+            if valid is not None:
+                edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
+            self._edge = edge
+        # boxes: each blob's whole-pixel box [x1, x2) x [y1, y2) (patches, matching held
+        # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
+        boxes, obbs, scores, labels, edges, blob_ids, kept = [], [], [], [], [], [], []
+        inside, mask_left = self._hold_inside(grey, mask) if self.silhouettes is not None else ([], mask)
+        parts, parts_blob = self._blobs(mask_left, diff)
+        # A part that is the whole of its blob and nothing but its pixels: a vehicle seen alone.
+        alone = [b == -1 for b in parts_blob]
+        if inside:
+            feet: dict[int, tuple[np.ndarray, Footprint]] = {}
+            reached = [self._behind_held(p, inside, feet) for p in parts]
+            alone = [a and q is p for a, p, q in zip(alone, parts, reached, strict=True)]
+            parts = reached
+            # What is left at a moving vehicle followed into a larger blob, less than a
+            # whole vehicle, is mostly a piece of it that its patch missed: remembered
+            # (it may come to rest as a vehicle of its own) but not returned.
+            moving = [h for h in inside if h.velocity is not None]
+            pieces = [bool(self._touching(p, moving)) and not self._whole_vehicle(p) for p in parts]
+        else:
+            pieces = [False] * len(parts)
+        seen_alone, shown = [], []
+        for pts, blob_id, single, piece in zip(parts, parts_blob, alone, pieces, strict=True):
+            lo, hi = pixel_range(pts)
+            x1, y1 = lo
+            x2, y2 = hi + 1
+            rect = min_area_rect(pts)
+            obb = _oriented(rect)
+            if obb[2] > _MAX_ASPECT * max(obb[3], 1.0):
+                continue  # a thin streak (misregistered road marking, border), not a vehicle
+            # Over the pixels that differ from the background (a part may also hold
+            # the road-coloured side of its vehicle).
+            seen = pts[mask[pts[:, 1], pts[:, 0]] > 0]
+            contrast = float(diff[seen[:, 1], seen[:, 0]].mean()) / (3.0 * self.threshold) if len(seen) else 0.0
+            fill = len(pts) / max(obb[2] * obb[3], 1.0)
+            label = "unknown"
+            if self.to_ground is not None:
+                mpp = self._metres_per_px(obb[0], obb[1])
+                label = classify_metric_size(obb[2] * mpp, obb[3] * mpp)
+            boxes.append([x1, y1, x2, y2])
+            if self.silhouettes is not None:
+                # Seen obliquely, the footprint fit reads each edge on its own.
+                edges.append(_half_contrast_edges(pts, diff))
+            else:
+                # From above the sides lie evenly around the footprint: a blur margin hardly moves its centre.
+                edges.append(np.array([x1 - 0.5, y1 - 0.5, x2 - 0.5, y2 - 0.5], np.float64))
+            obbs.append(obb)
+            scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
+            labels.append(label)
+            blob_ids.append(blob_id)
+            kept.append(pts)
+            seen_alone.append(single)
+            shown.append(not piece)
+        fresh = np.array(boxes, np.float64).reshape(-1, 4)
+        held = inside + self._hold(grey, fresh, index, inside)
+        for h in held:
+            if h.whole is False:
+                continue  # a piece taken out of a blob with its vehicle, not a vehicle
+            edges.append(h.edges)
+            obbs.append(h.oriented)
+            scores.append(h.score)
+            labels.append(h.label)
+            blob_ids.append(-1)
+            shown.append(True)
+        self._remember(grey, fresh, kept, np.array(obbs).reshape(-1, 5), scores, labels, held, edges, seen_alone)
+        self._update_background(frame_ref, mask, valid)
+        if not all(shown):
+            edges, obbs, scores, labels, blob_ids = (
+                [v for v, k in zip(a, shown, strict=True) if k] for a in (edges, obbs, scores, labels, blob_ids)
+            )
+        if not edges:
+            return Detections.empty(index, space="reference")
+        return Detections(
+            frame=index,
+            boxes=np.array(edges, np.float64),
+            scores=np.array(scores),
+            space="reference",
+            oriented=np.array(obbs, np.float64),
+            labels=np.array(labels, dtype=object),
+            # Seen obliquely, vehicles overlap in the picture: parts the silhouettes cut apart stay apart.
+            blob=np.array(blob_ids, np.int64) if self.silhouettes is not None else None,
+        )
