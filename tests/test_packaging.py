@@ -31,6 +31,16 @@ def test_wheel_ships_every_schema(wheel: Path) -> None:
         assert f"dtdata/schemas/{f.name}" in names
 
 
+def test_wheel_ships_every_package(wheel: Path) -> None:
+    # A package folder missing from pyproject.toml's list would install without its modules.
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for init in (REPO / "dtdata").rglob("__init__.py"):
+        rel = init.relative_to(REPO).as_posix()
+        assert rel in names, f"{rel} is not in the wheel: add its package to [tool.setuptools] packages"
+        for module in init.parent.glob("*.py"):
+            assert module.relative_to(REPO).as_posix() in names
+
+
 def test_installed_wheel_finds_its_schemas(wheel: Path, tmp_path: Path) -> None:
     target = tmp_path / "site"
     subprocess.run(
