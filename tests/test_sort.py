@@ -4,14 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdata.track.sort import SortTracker, iou_matrix
+from dtdata.track.sort import SortTracker
 from dtdata.types import Detections
-
-
-def test_iou_matrix() -> None:
-    a = np.array([[0, 0, 10, 10.0]])
-    b = np.array([[0, 0, 10, 10.0], [5, 0, 15, 10], [20, 20, 30, 30]])
-    np.testing.assert_allclose(iou_matrix(a, b), [[1.0, 50 / 150, 0.0]])
 
 
 def _run(tracker: SortTracker, n: int, gap: set[int] = frozenset()):

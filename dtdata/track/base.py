@@ -35,10 +35,11 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from dtdata.boxes import iou_matrix
 from dtdata.track.kalman import KalmanBank, to_z
 from dtdata.types import Detections
 
-__all__ = ["Tracker", "Track", "Row", "assign", "iou_matrix", "GroundMap"]
+__all__ = ["Tracker", "Track", "Row", "assign", "GroundMap"]
 
 #: ``(frame, track id, box x1 y1 x2 y2 in reference pixels, score)``.
 Row = tuple[int, int, np.ndarray, float]
@@ -49,19 +50,6 @@ GroundMap = Callable[[np.ndarray], np.ndarray]
 _INF = 1e6
 
 
-def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise IoU of boxes ``x1, y1, x2, y2``: shape (len(a), len(b))."""
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
-    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
-    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
-    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
-    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
-    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.maximum(x2 - x1, 0.0) * np.maximum(y2 - y1, 0.0)
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    union = area_a[:, None] + area_b[None, :] - inter
-    return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
 
 
 def assign(cost: np.ndarray, feasible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -35,11 +35,12 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
+from dtdata.boxes import iou_matrix
 from dtdata.errors import InputError, UsageError
 from dtdata.track.hota import hota_arrays, summarize
 from dtdata.track.readers import TrackRows
 
-__all__ = ["evaluate_tracks", "evaluate_many", "METRICS", "box_iou"]
+__all__ = ["evaluate_tracks", "evaluate_many", "METRICS"]
 
 #: Metric keys in the order they are printed; ``id_switch_frames`` follows.
 METRICS = [
@@ -92,22 +93,6 @@ _MM_KEYS = {
 }
 
 
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise IoU of boxes ``x1, y1, x2, y2`` (pixels): shape (len(a), len(b)).
-
-    Computed the way py-motmetrics does (degenerate boxes give 0), so the
-    threshold decisions agree with its reference values.
-    """
-    a = np.asarray(a, np.float64).reshape(-1, 4)[:, None, :]
-    b = np.asarray(b, np.float64).reshape(-1, 4)[None, :, :]
-    i_size = np.maximum(np.minimum(a[..., 2:], b[..., 2:]) - np.maximum(a[..., :2], b[..., :2]), 0)
-    inter = i_size.prod(-1)
-    area_a = np.maximum(a[..., 2:] - a[..., :2], 0).prod(-1)
-    area_b = np.maximum(b[..., 2:] - b[..., :2], 0).prod(-1)
-    union = area_a + area_b - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iou = np.where(inter == 0, 0.0, inter / np.where(union > 0, union, 1.0))
-    return iou
 
 
 class _Space:
@@ -128,7 +113,7 @@ class _Space:
     def similarity(self, g: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(HOTA similarity in [0, 1], CLEAR distance with NaN beyond the threshold)."""
         if self.space == "image":
-            iou = box_iou(g, p)
+            iou = iou_matrix(g, p)
             dist = 1.0 - iou
             return iou, np.where(iou < self.threshold, np.nan, dist)
         d = np.linalg.norm(g[:, None, :] - p[None, :, :], axis=2)

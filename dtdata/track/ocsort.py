@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdata.track.base import GroundMap, Tracker, assign, iou_matrix
+from dtdata.boxes import iou_matrix
+from dtdata.track.base import GroundMap, Tracker, assign
 from dtdata.track.kalman import KalmanBank, to_z
 from dtdata.types import Detections
 

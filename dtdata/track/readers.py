@@ -38,9 +38,10 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
+from dtdata.boxes import xywh_to_xyxy
 from dtdata.errors import InputError
 
-__all__ = ["TrackRows", "read_tracks", "read_mot_txt", "read_cvat_xml", "read_dtdata", "COLUMNS"]
+__all__ = ["TrackRows", "read_tracks", "read_mot_txt", "read_cvat_xml", "read_dtdata", "rows_from_table", "COLUMNS"]
 
 COLUMNS = ["frame", "id", "x1", "y1", "x2", "y2", "gx", "gy", "visibility", "ignore", "row"]
 
@@ -318,16 +319,6 @@ def read_dtdata(path: str | Path) -> TrackRows:
         df = pq.read_table(table).to_pandas()
     except Exception as exc:  # pyarrow raises several types
         raise InputError(f"{table}: not a readable Parquet table: {exc}") from None
-    missing = [c for c in ("frame", "trackId") if c not in df.columns]
-    if missing:
-        raise InputError(f"{table}: missing column(s) {', '.join(missing)}; expected a dtdata tracks table")
-    boxes = ground = None
-    if {"bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"} <= set(df.columns):
-        b = df[["bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"]].to_numpy(np.float64)
-        boxes = np.stack([b[:, 0], b[:, 1], b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]], 1)
-    if {"xCenter", "yCenter"} <= set(df.columns):
-        ground = df[["xCenter", "yCenter"]].to_numpy(np.float64)
-    vis = df["visibility"].to_numpy(np.float64) if "visibility" in df.columns else None
     n = None
     meta = table.parent / "recordingMeta.parquet"
     if meta.is_file():
@@ -336,10 +327,33 @@ def read_dtdata(path: str | Path) -> TrackRows:
             n = int(rec["numFrames"].iloc[0])
     if n is None and table.name == "truth.parquet":
         n = _truth_frames(table)
+    return rows_from_table(df, table, n)
+
+
+def rows_from_table(df: pd.DataFrame, source: str | Path = "<table>", num_frames: int | None = None) -> TrackRows:
+    """A dtdata tracks table, or a synthetic flight's truth table, as :class:`TrackRows`.
+
+    Boxes are the frame-pixel ``bboxLeft, bboxTop, bboxWidth, bboxHeight``;
+    the ground position is ``xCenter, yCenter`` (m); ``visibility`` is kept
+    where the table has it.
+
+    Raises:
+        InputError: ``frame`` or ``trackId`` is missing.
+    """
+    source = Path(source)
+    missing = [c for c in ("frame", "trackId") if c not in df.columns]
+    if missing:
+        raise InputError(f"{source}: missing column(s) {', '.join(missing)}; expected a dtdata tracks table")
+    boxes = ground = None
+    if {"bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"} <= set(df.columns):
+        boxes = xywh_to_xyxy(df[["bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"]].to_numpy(np.float64))
+    if {"xCenter", "yCenter"} <= set(df.columns):
+        ground = df[["xCenter", "yCenter"]].to_numpy(np.float64)
+    vis = df["visibility"].to_numpy(np.float64) if "visibility" in df.columns else None
     out = _frame(
-        table, df["frame"].to_numpy(), df["trackId"].to_numpy(), boxes, ground, vis, None, np.arange(1, len(df) + 1)
+        source, df["frame"].to_numpy(), df["trackId"].to_numpy(), boxes, ground, vis, None, np.arange(1, len(df) + 1)
     )
-    return TrackRows(table, out, n)
+    return TrackRows(source, out, num_frames)
 
 
 def _truth_frames(table: Path) -> int | None:

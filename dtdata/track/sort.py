@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dtdata.track.base import GroundMap, Tracker, iou_matrix
+from dtdata.track.base import GroundMap, Tracker
 from dtdata.types import Detections
 
-__all__ = ["SortTracker", "iou_matrix"]
+__all__ = ["SortTracker"]
 
 
 class SortTracker(Tracker):

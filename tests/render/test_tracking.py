@@ -4,21 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from dtdata.render.recording import open_recording
-from dtdata.render.tracking import box_tracking_metrics, iou_matrix
+from dtdata.render.tracking import box_tracking_metrics
 
 
 def _as_tracks(truth: pd.DataFrame) -> pd.DataFrame:
     t = truth[truth.visibility >= 0.99][["frame", "trackId", "bboxLeft", "bboxTop", "bboxWidth", "bboxHeight"]]
     return t.assign(atBorder=False).reset_index(drop=True)
-
-
-def test_iou_matrix() -> None:
-    iou = iou_matrix(np.array([[0, 0, 10, 10]]), np.array([[0, 0, 10, 10], [5, 0, 10, 10], [20, 20, 5, 5]]))
-    assert np.allclose(iou, [[1.0, 50 / 150, 0.0]])
 
 
 def test_truth_as_tracks_is_perfect_and_an_id_swap_is_counted(small_build: Path) -> None:

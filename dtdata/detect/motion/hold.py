@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from dtdata.boxes import iou_matrix
 from dtdata.detect.motion.split import (
     Footprint,
     nonzero_pixels,
@@ -103,15 +104,6 @@ def _ncc(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum() / d) if d > 1e-6 else 0.0
 
 
-def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    x1 = np.maximum(box[0], boxes[:, 0])
-    y1 = np.maximum(box[1], boxes[:, 1])
-    x2 = np.minimum(box[2], boxes[:, 2])
-    y2 = np.minimum(box[3], boxes[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    a = (box[2] - box[0]) * (box[3] - box[1])
-    b = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    return inter / np.maximum(a + b - inter, 1e-9)
 
 
 class Holding:
@@ -253,7 +245,7 @@ class Holding:
         for h in self._held:
             if not h.still or h.held_frames >= self.hold_frames or id(h) in done:
                 continue
-            if len(fresh) and _iou(h.box.astype(np.float64), fresh).max() > 0.1:
+            if len(fresh) and iou_matrix(h.box, fresh)[0].max() > 0.1:
                 continue
             x1, y1, x2, y2 = h.box
             patch = grey[y1:y2, x1:x2]
@@ -289,7 +281,7 @@ class Holding:
             still = rest = False
             velocity = None
             if inside and len(old):
-                overlap = _iou(b.astype(np.float64), old)
+                overlap = iou_matrix(b, old)[0]
                 j = int(np.argmax(overlap))
                 still = bool(overlap[j] >= 0.85)
                 # At rest: no edge moved by more than a pixel (a long truck at speed
