@@ -42,10 +42,11 @@ import yaml
 import dtdata
 from dtdata.evaluate import match_rows
 from dtdata.geometry.calibrate import box_anchor, fit_homography, parallax_scale
-from dtdata.geometry.ground import VEHICLE_DIMS_M, camera_from_calibration, footprint_centres
+from dtdata.geometry.ground import camera_from_calibration, footprint_centres
 from dtdata.geometry.report import calibration_report
 from dtdata.synth import SynthSpec, render_flight
 from dtdata.synth.registration import registration_error_px, true_frame_homographies
+from dtdata.vehicles import VEHICLE_DIMS_M
 from dtdata.video.decode import iter_frames, probe
 from dtdata.video.stabilize import Registrar
 

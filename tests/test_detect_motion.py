@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dtdata.detect.motion import MotionDetector, classify_metric_size
+from dtdata.detect.motion import MotionDetector
 
 H, W = 240, 320
 MPP = 0.1  # metres per pixel of the made-up ground mapping
@@ -157,15 +157,6 @@ def test_oriented_box_follows_the_vehicle() -> None:
     assert (cx, cy) == pytest.approx((160, 120), abs=1.5)
     assert length == pytest.approx(50, abs=3) and width == pytest.approx(20, abs=3)
     assert angle == pytest.approx(30, abs=3)
-
-
-def test_classes_from_metric_size() -> None:
-    assert classify_metric_size(2.1, 0.8) == "motorcycle"
-    assert classify_metric_size(4.5, 1.8) == "car"
-    assert classify_metric_size(5.8, 2.0) == "van"
-    assert classify_metric_size(12.0, 2.5) == "bus"
-    assert classify_metric_size(15.0, 2.5) == "truck"
-    assert classify_metric_size(float("nan"), 2.0) == "unknown"
 
 
 def _blurred_rectangle(x1: float, y1: float, x2: float, y2: float, contrast: float = 120.0) -> np.ndarray:

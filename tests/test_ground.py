@@ -8,7 +8,6 @@ import pytest
 
 from dtdata.geometry.calibrate import box_anchor, fit_homography
 from dtdata.geometry.ground import (
-    VEHICLE_DIMS_M,
     camera_from_calibration,
     cuboid_boxes,
     fit_class,
@@ -17,6 +16,7 @@ from dtdata.geometry.ground import (
 )
 from dtdata.synth import SynthResult, SynthSpec, render_flight
 from dtdata.synth.camera import Camera
+from dtdata.vehicles import VEHICLE_DIMS_M
 
 SIZE = (1920, 1080)
 

@@ -16,8 +16,9 @@ import numpy as np
 import pandas as pd
 
 from dtdata.dataset.kinematics import Kinematics
+from dtdata.vehicles import classify_size
 
-__all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "classify_size", "NEIGHBOUR_COLUMNS"]
+__all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "NEIGHBOUR_COLUMNS"]
 
 NEIGHBOUR_COLUMNS = (
     "precedingId",
@@ -63,22 +64,6 @@ class TrackInput:
     vehicle_class: str | None = None
 
 
-def classify_size(length: float, width: float) -> str:
-    """Vehicle class from its size on the ground (metres).
-
-    A rough rule for the built-in detector, which sees no appearance:
-    motorcycle under 3 m long and 1.3 m wide, car up to 5.4 m, van up to
-    7.5 m, longer vehicles are trucks (buses are not told apart from trucks).
-    """
-    if not np.isfinite(length):
-        return "unknown"
-    if length < 3.0 and (not np.isfinite(width) or width < 1.3):
-        return "motorcycle"
-    if length < 5.4:
-        return "car"
-    if length < 7.5:
-        return "van"
-    return "truck"
 
 
 #: Row-level plausibility limits (road vehicles): |acceleration| in m/s², |jerk| in m/s³.

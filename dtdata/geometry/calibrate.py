@@ -31,20 +31,8 @@ __all__ = [
     "gcp_geometry_problems",
     "box_anchor",
     "parallax_scale",
-    "CLASS_HEIGHT_M",
 ]
 
-#: Typical vehicle height by class, in metres, for the parallax correction.
-CLASS_HEIGHT_M = {
-    "car": 1.5,
-    "van": 2.1,
-    "truck": 3.5,
-    "bus": 3.2,
-    "motorcycle": 1.3,
-    "bicycle": 1.6,
-    "person": 1.7,
-    "unknown": 1.5,
-}
 
 # Points closer than this (pixels or metres) count as the same point.
 _SAME_POINT = 1e-6

@@ -37,9 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dtdata.geometry.calibrate import Calibration
+from dtdata.vehicles import VEHICLE_DIMS_M
 
 __all__ = [
-    "VEHICLE_DIMS_M",
     "CameraGeometry",
     "camera_from_calibration",
     "camera_height_from_gcps",
@@ -51,15 +51,6 @@ __all__ = [
     "refit_without_edge",
 ]
 
-#: Typical (length, width, height) in metres by class: the priors of the footprint fit.
-VEHICLE_DIMS_M = {
-    "car": (4.5, 1.8, 1.5),
-    "van": (5.3, 2.0, 2.2),
-    "truck": (12.0, 2.5, 3.5),
-    "bus": (12.2, 2.55, 3.2),
-    "motorcycle": (2.1, 0.8, 1.4),
-    "unknown": (4.5, 1.8, 1.5),
-}
 # Prior standard deviations of (length as a share, width m, height m) and
 # of an observed box edge in pixels.
 _PRIOR_SD = (0.2, 0.15, 0.2)
@@ -363,7 +354,7 @@ def fit_class(
 
     Args:
         cam, boxes, heading_deg, start_xy: As for :func:`footprint_candidates`.
-        by_size: The class from the measured size (:func:`dtdata.dataset.tables.classify_size`).
+        by_size: The class from the measured size (:func:`dtdata.vehicles.classify_size`).
     """
     best_cls, best_fits, best_cost = by_size, None, np.inf
     for cls in (by_size, *_RIVAL_CLASSES.get(by_size, ())):

@@ -30,8 +30,9 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from dtdata.geometry.calibrate import CLASS_HEIGHT_M, parallax_scale
+from dtdata.geometry.calibrate import parallax_scale
 from dtdata.render.recording import Recording, registration_homographies
+from dtdata.vehicles import CLASS_HEIGHT_M
 
 __all__ = ["Overlay", "FrameShapes", "CLASS_COLORS", "LAYERS", "lane_centre_lines"]
 

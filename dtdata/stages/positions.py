@@ -8,16 +8,10 @@ import numpy as np
 import pandas as pd
 
 from dtdata.dataset.kinematics import smooth_track, travel_axis
-from dtdata.dataset.tables import TrackInput, classify_size
-from dtdata.geometry.calibrate import (
-    CLASS_HEIGHT_M,
-    Calibration,
-    box_anchor,
-    top_down_footprint,
-)
+from dtdata.dataset.tables import TrackInput
+from dtdata.geometry.calibrate import Calibration, box_anchor, top_down_footprint
 from dtdata.geometry.edges import reaches_below, resolve_edges, resolve_lengths, size_noise
 from dtdata.geometry.ground import (
-    VEHICLE_DIMS_M,
     CameraGeometry,
     fit_class,
     footprint_candidates,
@@ -25,6 +19,7 @@ from dtdata.geometry.ground import (
 )
 from dtdata.recipe import Flight
 from dtdata.types import FrameTransform, TrackedBoxes
+from dtdata.vehicles import CLASS_HEIGHT_M, VEHICLE_DIMS_M, classify_size
 from dtdata.video.decode import (
     VideoInfo,
 )

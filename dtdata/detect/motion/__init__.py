@@ -17,6 +17,6 @@ The background itself is made before detection, from frames sampled over the
 flight (:mod:`dtdata.video.background`).
 """
 
-from dtdata.detect.motion.detector import MotionDetector, classify_metric_size
+from dtdata.detect.motion.detector import MotionDetector
 
-__all__ = ["MotionDetector", "classify_metric_size"]
+__all__ = ["MotionDetector"]

@@ -24,6 +24,7 @@ from dtdata.detect.motion.split import (
     pixel_range,
 )
 from dtdata.geometry.calibrate import metres_per_px
+from dtdata.vehicles import MAX_VEHICLE_LENGTH_M
 
 # Pieces at most this far apart (m) in a top-down view are joined without
 # evidence between them: a band of a roof as grey as the road, not the gap
@@ -247,7 +248,7 @@ class Blobs:
                     (ux, uy), (rw, rh), _ = min_area_rect(union)
                     m = self._metres_per_px(ux, uy)
                     widest = self.max_vehicle_width_m + (1.0 if touching else 0.0)
-                    if min(rw, rh) * m > widest or max(rw, rh) * m > 18.0:
+                    if min(rw, rh) * m > widest or max(rw, rh) * m > MAX_VEHICLE_LENGTH_M:
                         continue
                 if not touching and _gap_evidence(union, diff) < 0.75 * self.low_threshold:
                     continue
@@ -270,7 +271,7 @@ class Blobs:
         if len(pts) * mpp * mpp < self.min_area_m2:
             return []
         too_wide = width_m > self.max_vehicle_width_m
-        too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > 18.0
+        too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > MAX_VEHICLE_LENGTH_M
         if depth >= 4 or not (too_wide or too_long):
             return [pts]
         parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
@@ -328,7 +329,7 @@ class Blobs:
             # cars side by side come out wider.)
             too_wide = not sil.fits_one(pts)
         # Longer than a car: a truck or bus stands taller in the picture than a row of cars.
-        too_long = fp.length_m > 18.0 or (
+        too_long = fp.length_m > MAX_VEHICLE_LENGTH_M or (
             fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
         )
         if depth >= 4:

@@ -49,6 +49,7 @@ from dtdata.detect.motion.split import (
     pixel_range,
 )
 from dtdata.types import Detections
+from dtdata.vehicles import classify_size
 
 # Longest length / width of a vehicle's blob (a 16 m truck is 6.4).
 _MAX_ASPECT = 8.0
@@ -61,28 +62,6 @@ _EDGE_KERNEL = np.ones((15, 15), np.uint8)
 ToGround = Callable[[np.ndarray], np.ndarray]
 
 
-def classify_metric_size(length_m: float, width_m: float) -> str:
-    """Vehicle class from its footprint in metres.
-
-    Motorcycle: shorter than 3 m and narrower than 1.3 m; car: up to 5.4 m;
-    van: up to 7.5 m; bus: 10.5 to 13.5 m long and at least 2.3 m wide;
-    truck: any other longer vehicle. ``unknown`` without a finite size.
-
-    Example:
-        >>> classify_metric_size(4.5, 1.8), classify_metric_size(12.0, 2.5)
-        ('car', 'bus')
-    """
-    if not (np.isfinite(length_m) and np.isfinite(width_m)):
-        return "unknown"
-    if length_m < 3.0 and width_m < 1.3:
-        return "motorcycle"
-    if length_m < 5.4:
-        return "car"
-    if length_m < 7.5:
-        return "van"
-    if 10.5 <= length_m <= 13.5 and width_m >= 2.3:
-        return "bus"
-    return "truck"
 
 
 def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> np.ndarray:
@@ -309,7 +288,7 @@ class MotionDetector(Foreground, Blobs, Holding):
             label = "unknown"
             if self.to_ground is not None:
                 mpp = self._metres_per_px(obb[0], obb[1])
-                label = classify_metric_size(obb[2] * mpp, obb[3] * mpp)
+                label = classify_size(obb[2] * mpp, obb[3] * mpp)
             boxes.append([x1, y1, x2, y2])
             if self.silhouettes is not None:
                 # Seen obliquely, the footprint fit reads each edge on its own.

@@ -21,7 +21,7 @@ from dtdata.detect.motion.split import (
     nonzero_pixels,
     pixel_range,
 )
-from dtdata.geometry.ground import VEHICLE_DIMS_M
+from dtdata.vehicles import VEHICLE_DIMS_M
 
 # A vehicle at rest is taken out of its blob when the blob has at least this many times its pixels.
 _HOLD_INSIDE_AREA = 1.3

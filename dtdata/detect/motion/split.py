@@ -13,7 +13,7 @@ so eroding the blob along that segment gives back the footprint (exact for
 a convex vehicle). :class:`Silhouettes` does this with the reference camera
 recovered from the calibration (:func:`dtdata.geometry.ground.camera_from_calibration`)
 and the class-typical height of a vehicle as long as the blob
-(:data:`dtdata.geometry.ground.VEHICLE_DIMS_M`): the footprint, mapped to the ground
+(:data:`dtdata.vehicles.VEHICLE_DIMS_M`): the footprint, mapped to the ground
 pixel by pixel, gives the blob's length and width in metres without the
 height in them. A blob whose footprint is too wide for one vehicle is cut
 along the direction of travel where the silhouette of the near vehicle
@@ -47,8 +47,9 @@ import cv2
 import numpy as np
 
 from dtdata.geometry.calibrate import metres_per_px
-from dtdata.geometry.ground import VEHICLE_DIMS_M, CameraGeometry
+from dtdata.geometry.ground import CameraGeometry
 from dtdata.geometry.lens import Lens
+from dtdata.vehicles import MAX_VEHICLE_LENGTH_M, VEHICLE_DIMS_M, class_by_length
 
 __all__ = ["Footprint", "Silhouettes", "reference_projection"]
 
@@ -165,11 +166,7 @@ def reference_projection(camera: CameraGeometry, lens: Lens | None = None) -> Pr
 
 def class_dims(length_m: float) -> tuple[float, float, float]:
     """Typical (length, width, height) in metres of a vehicle whose footprint is ``length_m`` long."""
-    if length_m < 5.4:
-        return VEHICLE_DIMS_M["car"]
-    if length_m < 7.5:
-        return VEHICLE_DIMS_M["van"]
-    return VEHICLE_DIMS_M["truck"]
+    return VEHICLE_DIMS_M[class_by_length(length_m)]
 
 
 @dataclass(frozen=True)
@@ -597,7 +594,7 @@ class Silhouettes:
         move = far & (s >= b_lo) & (s <= b_hi) & (r <= band_top + 1.0)
         return near_part | move, far & ~move
 
-    def fits_one(self, pts: np.ndarray, max_length_m: float = 18.0) -> bool:
+    def fits_one(self, pts: np.ndarray, max_length_m: float = MAX_VEHICLE_LENGTH_M) -> bool:
         """Whether a blob fits in the silhouette of one vehicle as long as it is.
 
         Its extent across the (usual) heading in the picture is at most
