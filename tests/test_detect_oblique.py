@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from dtdata.detect.motion import MotionDetector
-from dtdata.detect.motion.split import Silhouettes, reference_projection
+from dtdata.detect.motion.split import Silhouettes
 from dtdata.geometry.calibrate import fit_homography
-from dtdata.geometry.ground import camera_from_calibration
+from dtdata.geometry.ground import camera_from_calibration, reference_projection
 from dtdata.stages.detection import make_detector
 from dtdata.synth.camera import Camera
 

@@ -16,7 +16,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -188,18 +188,6 @@ def _refine_exact(H: np.ndarray, px: np.ndarray, wd: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError:
         return H
     return np.append(h, 1.0).reshape(3, 3)
-
-
-def metres_per_px(to_ground: Callable[[np.ndarray], np.ndarray], px: np.ndarray) -> np.ndarray:
-    """Ground size (m) of one pixel at each point of ``px`` (N, 2): the square
-    root of the area that the pixel's unit square covers on the road, from
-    the finite differences of ``to_ground`` (pixels (N, 2) -> metres (N, 2)).
-    """
-    p = np.asarray(px, np.float64).reshape(-1, 2)
-    n = len(p)
-    g = to_ground(np.concatenate([p, p + (1.0, 0.0), p + (0.0, 1.0)]))
-    a, b = g[n : 2 * n] - g[:n], g[2 * n :] - g[:n]
-    return np.sqrt(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
 
 
 def box_anchor(boxes_xyxy: np.ndarray, anchor: str, view: str) -> np.ndarray:

@@ -32,11 +32,13 @@ Example:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from dtdata.geometry.calibrate import Calibration
+from dtdata.geometry.lens import Lens
 from dtdata.vehicles import VEHICLE_DIMS_M
 
 __all__ = [
@@ -49,6 +51,7 @@ __all__ = [
     "footprint_centres",
     "fit_class",
     "refit_without_edge",
+    "reference_projection",
 ]
 
 # Prior standard deviations of (length as a share, width m, height m) and
@@ -440,3 +443,18 @@ def _fit(
         theta[:, 2:] = np.maximum(theta[:, 2:], 0.05)
     r = residuals(theta)
     return theta, np.sum(r**2, axis=1)
+
+
+
+def reference_projection(camera: CameraGeometry, lens: Lens | None = None) -> Callable[[np.ndarray], np.ndarray]:
+    """Reference pixels (N, 2) of ground points (N, 3) in metres (z up), seen by ``camera``.
+
+    With a lens model the undistorted projection is distorted again, as the
+    reference frame's pixels are.
+    """
+
+    def project(points: np.ndarray) -> np.ndarray:
+        px = camera.project(np.asarray(points, np.float64).reshape(-1, 3))
+        return px if lens is None else lens.distort(px)
+
+    return project

@@ -14,15 +14,14 @@ import numpy as np
 from dtdata import registry
 from dtdata.building.executor import file_sha256
 from dtdata.detect.motion import MotionDetector
-from dtdata.detect.motion.split import Silhouettes, reference_projection
+from dtdata.detect.motion.split import Silhouettes
 from dtdata.errors import RecipeError
-from dtdata.geometry.calibrate import (
-    Calibration,
-    metres_per_px,
-)
+from dtdata.geometry.calibrate import Calibration
 from dtdata.geometry.ground import (
     camera_from_calibration,
+    reference_projection,
 )
+from dtdata.ground_map import metres_per_px
 from dtdata.recipe import Flight
 from dtdata.stages.common import PREFETCH
 from dtdata.types import Detections, FrameTransform

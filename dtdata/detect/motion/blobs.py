@@ -23,7 +23,7 @@ from dtdata.detect.motion.split import (
     nonzero_pixels,
     pixel_range,
 )
-from dtdata.geometry.calibrate import metres_per_px
+from dtdata.ground_map import metres_per_px
 from dtdata.vehicles import MAX_VEHICLE_LENGTH_M
 
 # Pieces at most this far apart (m) in a top-down view are joined without

@@ -46,12 +46,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dtdata.geometry.calibrate import metres_per_px
-from dtdata.geometry.ground import CameraGeometry
-from dtdata.geometry.lens import Lens
+from dtdata.ground_map import metres_per_px
 from dtdata.vehicles import MAX_VEHICLE_LENGTH_M, VEHICLE_DIMS_M, class_by_length
 
-__all__ = ["Footprint", "Silhouettes", "reference_projection"]
+__all__ = ["Footprint", "Silhouettes"]
 
 Project3d = Callable[[np.ndarray], np.ndarray]
 ToGround = Callable[[np.ndarray], np.ndarray]
@@ -150,20 +148,6 @@ def min_area_rect(pts: np.ndarray) -> tuple[tuple[float, float], tuple[float, fl
 
 
 
-def reference_projection(camera: CameraGeometry, lens: Lens | None = None) -> Project3d:
-    """Reference pixels (N, 2) of ground points (N, 3) in metres (z up), seen by ``camera``.
-
-    With a lens model the undistorted projection is distorted again, as the
-    reference frame's pixels are.
-    """
-
-    def project(points: np.ndarray) -> np.ndarray:
-        px = camera.project(np.asarray(points, np.float64).reshape(-1, 3))
-        return px if lens is None else lens.distort(px)
-
-    return project
-
-
 def class_dims(length_m: float) -> tuple[float, float, float]:
     """Typical (length, width, height) in metres of a vehicle whose footprint is ``length_m`` long."""
     return VEHICLE_DIMS_M[class_by_length(length_m)]
@@ -198,7 +182,7 @@ class Silhouettes:
 
     Args:
         project: Ground points (N, 3) in metres to reference pixels (N, 2)
-            (:func:`reference_projection`).
+            (:func:`dtdata.geometry.ground.reference_projection`).
         to_ground: Reference pixels (N, 2) to ground metres (N, 2).
         max_width_m: Widest footprint of one vehicle, m: a blob wider than
             this across its own long axis takes the usual heading instead.
