@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
     from dtdata.io import Tables
     from dtdata.pipeline import BuildResult, Progress
-    from dtdata.validation.engine import Report
+    from dtdata.validation.report import Report
 
 
 def build(recipe: Any, out: str | Path | None = None, progress: Progress | None = None, **options: Any) -> BuildResult:
@@ -43,8 +43,29 @@ def load(path: str | Path) -> Tables:
     return _load(path)
 
 
-def validate(path: str | Path) -> Report:
-    """Validate a recording or dataset folder; see :func:`dtdata.validation.engine.validate_path`."""
+def validate(path: str | Path, fmt: str = "dtdata") -> Report:
+    """Validate a recording, build or dataset, or a highD, inD or NGSIM drop, as ``dtdata validate`` does.
+
+    The same engine as the command line (:func:`dtdata.validation.engine.validate_path`):
+    the same checks and the same report for every input.
+
+    Args:
+        path: A recording folder, a build or dataset folder, a table file,
+            or the folder (file) of a drop.
+        fmt: ``dtdata``, ``highd``, ``ind`` or ``ngsim`` (``--format``).
+
+    Returns:
+        A :class:`~dtdata.validation.report.Report` of every failure;
+        ``report.ok`` is False when any error (not warning) was found.
+
+    Raises:
+        ValueError: ``fmt`` is not one of those.
+
+    Example:
+        >>> report = dtdata.validate("build/demo")  # doctest: +SKIP
+        >>> report.ok, report.by_rule()  # doctest: +SKIP
+        (True, {})
+    """
     from dtdata.validation.engine import validate_path
 
-    return validate_path(path)
+    return validate_path(path, fmt)

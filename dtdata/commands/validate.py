@@ -10,6 +10,8 @@ import click
 
 from dtdata.commands._common import handle_errors
 
+#: The layouts of ``--format``; the same as :data:`dtdata.validation.engine.FORMATS`
+#: (kept here so that ``--help`` does not import the engine).
 FORMATS = ("dtdata", "highd", "ind", "ngsim")
 
 
@@ -39,9 +41,9 @@ def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, st
     Prints every failure (file or table, column, row, reason code) and
     exits 1 when any error is found; warnings alone exit 0 (1 with --strict).
     """
-    from dtdata.validation.drops import validate_drop
+    from dtdata.validation.engine import validate_path
 
-    report = validate_drop(path, fmt)
+    report = validate_path(path, fmt)
     passed = report.count == 0 if strict else report.ok
     if json_out is not None:
         text = json.dumps(report.to_dict(), indent=2) + "\n"
