@@ -40,6 +40,7 @@ from dtdata.errors import InputError, OutputError, SchemaError
 from dtdata.geometry.ground import camera_from_calibration
 from dtdata.geometry.report import calibrate_flight
 from dtdata.recipe import Flight, Recipe, load_recipe
+from dtdata.resources import synth_version
 from dtdata.stages.common import Progress, Timer, noop
 from dtdata.stages.frames import frame_range, reference_image, region_mask
 from dtdata.stages.manifest import flight_manifest
@@ -327,7 +328,9 @@ def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> t
     from dtdata.synth import render_flight
 
     spec = flight.synthetic
-    key = hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+    # A render of another dtdata version or renderer is not reused.
+    made_by = {"spec": spec.to_dict(), "renderer": synth_version()}
+    key = hashlib.sha256(json.dumps(made_by, sort_keys=True).encode()).hexdigest()[:12]
     cache = folder.cache / "synth" / f"{flight.id}-{key}"
     done = cache / "done.json"
     if not done.is_file():

@@ -45,9 +45,9 @@ def load_json_schema(name: str) -> dict[str, Any]:
 
 
 @cache
-def _source_digest() -> str:
-    """SHA-256 (first 12 hex digits) of every Python source file of the installed package."""
-    root = Path(__file__).resolve().parent
+def _source_digest(subpackage: str = "") -> str:
+    """SHA-256 (first 12 hex digits) of every Python source file of the installed package (or one subpackage)."""
+    root = Path(__file__).resolve().parent / subpackage
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         h.update(path.relative_to(root).as_posix().encode())
@@ -67,3 +67,14 @@ def code_version() -> str:
     import dtdata
 
     return f"{dtdata.__version__}+src.{_source_digest()}"
+
+
+def synth_version() -> str:
+    """dtdata's version and a digest of the synthetic renderer's source, for the key of rendered flights.
+
+    A rendered flight is reused while neither changes; a change anywhere
+    else in dtdata does not render it again.
+    """
+    import dtdata
+
+    return f"{dtdata.__version__}+synth.{_source_digest('synth')}"

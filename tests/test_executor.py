@@ -171,3 +171,42 @@ def test_a_full_disk_names_the_flight_and_keeps_finished_recordings(
     # f1 was rebuilt (same bytes), f2 keeps its earlier recording, nothing is left half-written.
     assert _table_bytes(out) == before
     assert not [p.name for p in out.iterdir() if p.name.startswith((".staging", ".old"))]
+
+
+def test_a_recording_of_another_dtdata_version_is_rebuilt_not_skipped(serial: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from dtdata.building.executor import flight_key, recorded_key
+    from dtdata.recipe import load_recipe
+    from dtdata.resources import synth_version
+
+    recipe = load_recipe(serial.parent / "serial.yaml")
+    flight = recipe.flights[0]
+    now, renderer = flight_key(recipe, flight, serial / ".cache"), synth_version()
+    assert recorded_key(serial / "f1") == now
+    # The same recipe under another version: the recorded key no longer matches, so the
+    # flight is built again, and its synthetic flight is rendered again.
+    monkeypatch.setattr(dtdata, "__version__", "0.1.0")
+    assert flight_key(recipe, flight, serial / ".cache") != now and synth_version() != renderer
+
+
+def test_recordings_of_another_dtdata_version_stay_out_of_the_dataset(
+    serial: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    import json
+
+    out = tmp_path / "mixed"
+    shutil.copytree(serial, out)
+    # A recording left by dtdata 0.1.0 for a flight the recipe no longer names, and a
+    # build marker of that version.
+    shutil.copytree(out / "f2", out / "gone")
+    manifest = json.loads((out / "gone" / "manifest.json").read_text())
+    (out / "gone" / "manifest.json").write_text(json.dumps({**manifest, "dtdataVersion": "0.1.0"}))
+    marker = json.loads((out / ".dtdata-build.json").read_text())
+    (out / ".dtdata-build.json").write_text(json.dumps({**marker, "dtdataVersion": "0.1.0"}))
+    with caplog.at_level("WARNING", logger="dtdata.building.output"):
+        res = dtdata.build(_recipe(tmp_path, "mixed"), jobs=1)
+    assert [r.skipped for r in res.recordings] == [True, True]
+    parts = sorted(p.name for p in (out / "_dataset" / "tracks").iterdir())
+    assert parts == ["recording=f1", "recording=f2"]
+    assert any("gone" in r.getMessage() and "0.1.0" in r.getMessage() for r in caplog.records)
+    marker = json.loads((out / ".dtdata-build.json").read_text())
+    assert marker["dtdataVersion"] == dtdata.__version__ and marker["createdBy"] == "0.1.0"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import shutil
 import uuid
@@ -27,12 +28,23 @@ from typing import Any
 from dtdata import __version__
 from dtdata.errors import OutputError, UsageError
 
+log = logging.getLogger(__name__)
+
 __all__ = ["BuildFolder", "write_json_atomic", "swap_into_place", "MARKER"]
 
 MARKER = ".dtdata-build.json"
 RECORDING_MARKER = "manifest.json"
 #: Folder of the build that exposes all recordings as partitioned Parquet datasets.
 DATASET_VIEW = "_dataset"
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``; None where it is unreadable or not an object."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -96,18 +108,24 @@ class BuildFolder:
             )
 
     def ensure(self) -> None:
-        """Create the folder and its marker file."""
+        """Create the folder and its marker file; a marker of another dtdata version is brought up to date.
+
+        The marker keeps the version that created the folder and names the
+        version that last built into it (``dtdataVersion``).
+        """
         try:
             self.path.mkdir(parents=True, exist_ok=True)
-            if not (self.path / MARKER).is_file():
-                write_json_atomic(
-                    self.path / MARKER,
-                    {
-                        "dataset": self.dataset,
-                        "dtdataVersion": __version__,
-                        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-                    },
-                )
+            marker = self.path / MARKER
+            info = _read_json(marker) if marker.is_file() else None
+            if info is None:
+                info = {"dataset": self.dataset, "created": datetime.now(UTC).isoformat(timespec="seconds")}
+            elif info.get("dtdataVersion") == __version__:
+                return
+            else:
+                log.info("%s: built by dtdata %s before; now %s", self.path, info.get("dtdataVersion"), __version__)
+                info.setdefault("createdBy", info.get("dtdataVersion"))
+            info["dtdataVersion"] = __version__
+            write_json_atomic(marker, info)
         except OSError as exc:
             raise OutputError(f"{self.path}: cannot create the output folder: {exc.strerror}") from None
 
@@ -157,10 +175,19 @@ class BuildFolder:
         """
         view = self.path / DATASET_VIEW
         tmp = self.path / f".{DATASET_VIEW}-{uuid.uuid4().hex[:8]}"
-        recordings = sorted(
-            d for d in self.path.iterdir()
-            if d.is_dir() and not d.name.startswith((".", "_")) and (d / RECORDING_MARKER).is_file()
-        )
+        recordings = []
+        for d in sorted(self.path.iterdir()):
+            if not d.is_dir() or d.name.startswith((".", "_")) or not (d / RECORDING_MARKER).is_file():
+                continue
+            version = (_read_json(d / RECORDING_MARKER) or {}).get("dtdataVersion")
+            if version != __version__:
+                # Its tables may follow other schemas or rules: never mix them into one dataset.
+                log.warning(
+                    "%s: written by dtdata %s, not %s; left out of %s/ (rebuild it with a recipe "
+                    "that names it, or remove it)", d, version or "unknown", __version__, DATASET_VIEW,
+                )
+                continue
+            recordings.append(d)
         try:
             for table in tables:
                 for rec in recordings:
