@@ -169,7 +169,7 @@ def _blurred_rectangle(x1: float, y1: float, x2: float, y2: float, contrast: flo
 
 
 def test_box_edges_sit_at_half_contrast_not_at_the_blur_margin() -> None:
-    from dtdata.detect.motion.detector import _half_contrast_edges
+    from dtdata.detect.motion.views import half_contrast_edges as _half_contrast_edges
 
     truth = (20.3, 15.2, 50.7, 35.9)
     diff = _blurred_rectangle(*truth)
@@ -187,7 +187,7 @@ def test_box_edges_sit_at_half_contrast_not_at_the_blur_margin() -> None:
 
 
 def test_an_edge_against_a_neighbour_keeps_the_blob_boundary() -> None:
-    from dtdata.detect.motion.detector import _half_contrast_edges
+    from dtdata.detect.motion.views import half_contrast_edges as _half_contrast_edges
 
     diff = _blurred_rectangle(20.3, 15.2, 50.7, 35.9)
     diff[:, 51:60] = 120  # a neighbour touching the right edge

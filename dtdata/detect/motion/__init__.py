@@ -10,6 +10,8 @@ Its steps are modules of one idea each:
   silhouettes of vehicles seen obliquely;
 - :mod:`~dtdata.detect.motion.hold`: vehicles held at rest, inside a queue's
   blob, or followed into a blob with a neighbour;
+- :mod:`~dtdata.detect.motion.views`: the rules that differ between a view
+  from straight above and an oblique view with a camera model;
 - :mod:`~dtdata.detect.motion.detector`: :class:`MotionDetector`, which runs
   them frame by frame.
 

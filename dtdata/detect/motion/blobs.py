@@ -26,12 +26,6 @@ from dtdata.detect.motion.split import (
 from dtdata.ground_map import metres_per_px
 from dtdata.vehicles import MAX_VEHICLE_LENGTH_M
 
-# Pieces at most this far apart (m) in a top-down view are joined without
-# evidence between them: a band of a roof as grey as the road, not the gap
-# between two queued vehicles (a metre or more).
-_TOUCH_M = 0.4
-
-
 # Shortest footprint (m) that is split as vehicles side by side in an oblique view: half a
 # car. A shorter piece (a truck's cab set off by a row of road-coloured pixels) is left
 # whole for the joining of pieces.
@@ -153,15 +147,7 @@ class Blobs:
             w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
             ys, xs = nonzero_pixels(labels[y : y + h, x : x + w] == k)
             blobs.append((k, np.stack([xs + x, ys + y], axis=1)))
-        footprints: list[Footprint | None] = [None] * len(blobs)
-        if self.silhouettes is not None and self.to_ground is not None:
-            # Headings of the single vehicles first: they set the heading of
-            # blobs whose own shape does not tell it (two cars side by side).
-            for b, (_, pts) in enumerate(blobs):
-                footprints[b] = fp = self.silhouettes.footprint(pts)[0]
-                whole = 1.2 <= fp.width_m <= self.max_vehicle_width_m and 3.0 <= fp.length_m <= self.max_car_length_m
-                if fp.elongated and whole:
-                    self.silhouettes.note_heading(fp.heading)
+        footprints = self.view.footprints(self, blobs)
         merging = self.to_ground is not None and diff is not None
         for (k, pts), fp in zip(blobs, footprints, strict=True):
             if self.to_ground is None:
@@ -175,10 +161,8 @@ class Blobs:
                 # nothing about how many it holds, and it is not split into pieces.
                 # (Seen obliquely, such a blob often holds a neighbour too.)
                 parts = [pts]
-            elif self.silhouettes is not None:
-                parts = self._split_seen(pts, self.silhouettes, 0, fp)
             else:
-                parts = self._split(pts)
+                parts = self.view.split(self, pts, fp)
             out.extend(parts)
             comp.extend([k] * len(parts))
         if merging:
@@ -204,7 +188,7 @@ class Blobs:
         union is no wider than one vehicle and no longer than 18 m, and the
         pixels between them still differ from the background by 3/4 of
         ``low_threshold`` on average (road between two queued cars does
-        not). In top-down views blobs no more than ``_TOUCH_M`` apart need no
+        not). In top-down views blobs no more than ``views.TOUCH_M`` apart need no
         such evidence, and may be up to 1 m wider than ``max_vehicle_width_m``
         together. Blobs too small for a vehicle take part too, and are
         dropped when still too small after the joining.
@@ -228,28 +212,16 @@ class Blobs:
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
-                cut_apart = (self.colour_cut or self.silhouettes is not None) and comp[i] == comp[j]
+                cut_apart = self.view.keeps_cuts_apart and comp[i] == comp[j]
                 if j <= i or find(i) == find(int(j)) or cut_apart:
                     continue
                 a, b = find(i), find(int(j))
                 union = np.concatenate([blobs[k] for k in range(len(blobs)) if find(k) in (a, b)])
-                # Seen from above, a gap of less than half a metre is a
-                # low-contrast band of one roof (queued vehicles stand a metre
-                # or more apart): no evidence is needed across it, and the union may be
-                # as wide as a truck seen with its side (as a blob may be before
-                # a split). Seen obliquely, vehicles in neighbouring lanes touch
-                # in the picture, so there touching is no sign of one vehicle.
-                touching = self.silhouettes is None and max(gx[j], gy[j]) * mpp <= _TOUCH_M
-                if self.silhouettes is not None:
-                    # Seen obliquely: the pieces of one vehicle fit in its silhouette.
-                    if not self.silhouettes.fits_one(union):
-                        continue
-                else:
-                    (ux, uy), (rw, rh), _ = min_area_rect(union)
-                    m = self._metres_per_px(ux, uy)
-                    widest = self.max_vehicle_width_m + (1.0 if touching else 0.0)
-                    if min(rw, rh) * m > widest or max(rw, rh) * m > MAX_VEHICLE_LENGTH_M:
-                        continue
+                # Seen from above, a gap of less than half a metre is a low-contrast band
+                # of one roof: no evidence is needed across it (TopDownView.joinable).
+                fits, touching = self.view.joinable(self, union, max(gx[j], gy[j]) * mpp)
+                if not fits:
+                    continue
                 if not touching and _gap_evidence(union, diff) < 0.75 * self.low_threshold:
                     continue
                 parent[b] = a

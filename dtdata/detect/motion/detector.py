@@ -48,6 +48,7 @@ from dtdata.detect.motion.split import (
     min_area_rect,
     pixel_range,
 )
+from dtdata.detect.motion.views import ObliqueView, TopDownView
 from dtdata.types import Detections
 from dtdata.vehicles import classify_size
 
@@ -73,57 +74,6 @@ def _oriented(rect: tuple[tuple[float, float], tuple[float, float], float]) -> n
     if ang <= -90.0:
         ang += 180.0
     return np.array([cx, cy, w, h, ang], np.float64)
-
-
-def _half_contrast_edges(pts: np.ndarray, diff: np.ndarray, reach: int = 3) -> np.ndarray:
-    """A blob's box with each edge where the difference falls to half the vehicle's contrast.
-
-    The blob holds every pixel whose difference from the background passes
-    the low threshold, which under the camera's blur reaches a pixel or two
-    beyond the vehicle. Across each edge, on the pixel lines where the blob
-    reaches farthest, the profile of ``diff`` is followed from outside the
-    blob inward to where it first reaches half the largest difference within
-    ``reach`` pixels inside (interpolated between pixel centres); the edge
-    is the median over those lines. An edge whose outside is itself above
-    half (a neighbour, the border) keeps the blob's outer pixel boundary.
-
-    Returns ``x1, y1, x2, y2`` in pixel coordinates with pixel centres at
-    integers.
-    """
-    h, w = diff.shape
-    lo, hi = pixel_range(pts)
-    out = np.array([lo[0] - 0.5, lo[1] - 0.5, hi[0] + 0.5, hi[1] + 0.5])
-    k = np.arange(-2, reach + 1)
-    for axis in (0, 1):
-        along, line = pts[:, axis], pts[:, 1 - axis]
-        n_lines = int(line.max() - line.min() + 1)
-        for o, slot in ((-1, axis), (1, axis + 2)):
-            ext = np.full(n_lines, np.iinfo(np.int64).max if o < 0 else np.iinfo(np.int64).min, np.int64)
-            (np.minimum if o < 0 else np.maximum).at(ext, line - line.min(), along)
-            lines = np.flatnonzero(np.abs(ext) < np.iinfo(np.int64).max)
-            e = ext[lines]
-            far = e.min() if o < 0 else e.max()
-            keep = np.abs(e - far) <= 1
-            lines, e = lines[keep] + line.min(), e[keep]
-            pos = e[:, None] - o * k[None, :]  # outside (k < 0) to inside
-            size = w if axis == 0 else h
-            if pos.min() < 0 or pos.max() >= size:
-                continue
-            v = (diff[lines[:, None], pos] if axis == 0 else diff[pos, lines[:, None]]).astype(np.float64)
-            half = 0.5 * v[:, 2:].max(axis=1)
-            above = v >= half[:, None]
-            ok = ~above[:, 0]
-            j = np.argmax(above, axis=1)
-            ok &= j > 0
-            if not ok.any():
-                continue
-            j, v, half, e = j[ok], v[ok], half[ok], e[ok]
-            r = np.arange(len(j))
-            a, b = v[r, j - 1], v[r, j]
-            frac = np.where(b > a, (half - a) / np.maximum(b - a, 1e-9), 0.0)
-            cross = k[j - 1] + frac
-            out[slot] = float(np.median(e - o * cross))
-    return out
 
 
 class MotionDetector(Foreground, Blobs, Holding):
@@ -219,6 +169,7 @@ class MotionDetector(Foreground, Blobs, Holding):
         self._edge: np.ndarray | None = None
         self.colour_cut = colour_cut
         self.silhouettes = silhouettes
+        self.view: TopDownView = TopDownView(colour_cut) if silhouettes is None else ObliqueView(silhouettes)
         self.gain = np.ones(3, np.float32)
 
     def detect(
@@ -243,19 +194,11 @@ class MotionDetector(Foreground, Blobs, Holding):
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref
         self._mask = mask
-        self._edge = None
-        if self.silhouettes is None and self.to_ground is not None:
-            # Where the picture ends (its border, or the edge of what a warped
-            # frame covers): top-down blobs that reach it are not split.
-            edge = np.zeros(mask.shape, np.uint8)
-            edge[:2], edge[-2:], edge[:, :2], edge[:, -2:] = 1, 1, 1, 1
-            if valid is not None:
-                edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((5, 5), np.uint8))
-            self._edge = edge
+        self._edge = self.view.picture_end(self, mask, valid)
         # boxes: each blob's whole-pixel box [x1, x2) x [y1, y2) (patches, matching held
         # vehicles); edges: the box returned, in pixel coordinates with centres at integers.
         boxes, obbs, scores, labels, edges, blob_ids, kept = [], [], [], [], [], [], []
-        inside, mask_left = self._hold_inside(grey, mask) if self.silhouettes is not None else ([], mask)
+        inside, mask_left = self.view.hold_inside(self, grey, mask)
         parts, parts_blob = self._blobs(mask_left, diff)
         # A part that is the whole of its blob and nothing but its pixels: a vehicle seen alone.
         alone = [b == -1 for b in parts_blob]
@@ -290,12 +233,7 @@ class MotionDetector(Foreground, Blobs, Holding):
                 mpp = self._metres_per_px(obb[0], obb[1])
                 label = classify_size(obb[2] * mpp, obb[3] * mpp)
             boxes.append([x1, y1, x2, y2])
-            if self.silhouettes is not None:
-                # Seen obliquely, the footprint fit reads each edge on its own.
-                edges.append(_half_contrast_edges(pts, diff))
-            else:
-                # From above the sides lie evenly around the footprint: a blur margin hardly moves its centre.
-                edges.append(np.array([x1 - 0.5, y1 - 0.5, x2 - 0.5, y2 - 0.5], np.float64))
+            edges.append(self.view.box_edges(pts, diff, (x1, y1, x2, y2)))
             obbs.append(obb)
             scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
             labels.append(label)
@@ -329,6 +267,5 @@ class MotionDetector(Foreground, Blobs, Holding):
             space="reference",
             oriented=np.array(obbs, np.float64),
             labels=np.array(labels, dtype=object),
-            # Seen obliquely, vehicles overlap in the picture: parts the silhouettes cut apart stay apart.
-            blob=np.array(blob_ids, np.int64) if self.silhouettes is not None else None,
+            blob=self.view.blob_ids(blob_ids),
         )

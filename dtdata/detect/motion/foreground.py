@@ -113,7 +113,7 @@ class Foreground:
                         cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)),
                         cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)),
                         5,
-                        correlate=self.silhouettes is not None,
+                        correlate=self.view.correlate_shadows,
                     )
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
                     xh = np.minimum(xc // 2, sf.shape[1] - 1)

@@ -289,7 +289,7 @@ class Holding:
                 rest = still and float(np.abs(b - old[j]).max()) <= 1.0
                 step = b - old[j]
                 if (
-                    self.silhouettes is not None
+                    self.view.follows_inside
                     and alone[k]
                     and not rest
                     and overlap[j] >= _FOLLOW_IOU
@@ -299,7 +299,7 @@ class Holding:
                     # Moving, seen alone, and the same size as its box the frame before.
                     velocity = np.array([step[0] + step[2], step[1] + step[3]], np.float64) / 2.0
             own = None
-            if (rest or velocity is not None) and self.silhouettes is not None:
+            if (rest or velocity is not None) and self.view.follows_inside:
                 # Its own pixels, for holding it inside a larger blob later (oblique views).
                 own = np.zeros((y2 - y1, x2 - x1), bool)
                 own[blobs[k][:, 1] - y1, blobs[k][:, 0] - x1] = True
