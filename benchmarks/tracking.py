@@ -85,7 +85,10 @@ def track_flight(
     background = median_background(samples, valid)
     del samples, valid
     d = flight.settings.detector
-    detector = MotionDetector(background, d.threshold, d.min_area_px, d.max_area_fraction, d.morph_kernel_px)
+    detector = MotionDetector(
+        background, threshold=d.threshold, min_area_px=d.min_area_px, max_area_fraction=d.max_area_fraction,
+        morph_kernel_px=d.morph_kernel_px,
+    )
     cal = fit_homography([g.pixel for g in flight.gcps], [g.world for g in flight.gcps])
     inst = {n: make_tracker(n.split(":")[0], p, to_ground=cal.to_ground) for n, p in trackers.items()}
     rows: dict[str, list] = {n: [] for n in trackers}

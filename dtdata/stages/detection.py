@@ -13,7 +13,7 @@ import numpy as np
 
 from dtdata import registry
 from dtdata.building.executor import file_sha256
-from dtdata.detect.motion import MotionDetector
+from dtdata.detect.motion import MotionConfig, MotionDetector
 from dtdata.detect.motion.split import Silhouettes
 from dtdata.errors import RecipeError
 from dtdata.geometry.calibrate import Calibration
@@ -178,14 +178,12 @@ def motion_detector(
                     return full_project(points) * (sx, sy) + (S[0, 2], S[1, 2])
 
             silhouettes = Silhouettes(project, to_ground, d.max_vehicle_width_m)
-    return MotionDetector(
-        background,
-        d.threshold,
-        min_area,
-        d.max_area_fraction,
-        kernel,
-        roi,
-        to_ground=to_ground,
+    config = MotionConfig(
+        threshold=d.threshold,
+        low_threshold=d.low_threshold,
+        min_area_px=min_area,
+        max_area_fraction=d.max_area_fraction,
+        morph_kernel_px=kernel,
         min_area_m2=d.min_area_m2,
         max_vehicle_width_m=d.max_vehicle_width_m,
         max_car_length_m=d.max_car_length_m,
@@ -193,10 +191,10 @@ def motion_detector(
         fps=info.fps,
         shadow_ratio=(d.shadow_low, d.shadow_high) if d.shadow_suppression else None,
         hold_frames=int(round(d.hold_seconds * info.fps)),
-        low_threshold=d.low_threshold,
         colour_cut=flight.view == "top-down",
-        silhouettes=silhouettes,
+        scale=(sx + sy) / 2,
     )
+    return MotionDetector(background, config, roi, to_ground=to_ground, silhouettes=silhouettes)
 
 
 def _odd_kernel(size_px: float) -> int:

@@ -10,6 +10,7 @@ Its steps are modules of one idea each:
   silhouettes of vehicles seen obliquely;
 - :mod:`~dtdata.detect.motion.hold`: vehicles held at rest, inside a queue's
   blob, or followed into a blob with a neighbour;
+- :mod:`~dtdata.detect.motion.config`: :class:`MotionConfig`, its settings;
 - :mod:`~dtdata.detect.motion.views`: the rules that differ between a view
   from straight above and an oblique view with a camera model;
 - :mod:`~dtdata.detect.motion.detector`: :class:`MotionDetector`, which runs
@@ -19,6 +20,7 @@ The background itself is made before detection, from frames sampled over the
 flight (:mod:`dtdata.video.background`).
 """
 
+from dtdata.detect.motion.config import MotionConfig
 from dtdata.detect.motion.detector import MotionDetector
 
-__all__ = ["MotionDetector"]
+__all__ = ["MotionConfig", "MotionDetector"]

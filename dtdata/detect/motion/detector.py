@@ -35,11 +35,13 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
 
 from dtdata.detect.motion.blobs import Blobs
+from dtdata.detect.motion.config import MotionConfig
 from dtdata.detect.motion.foreground import Foreground
 from dtdata.detect.motion.hold import Holding, _Held
 from dtdata.detect.motion.split import (
@@ -81,95 +83,64 @@ class MotionDetector(Foreground, Blobs, Holding):
 
     Args:
         background: Background image in reference pixels (BGR uint8).
-        threshold: Grey-level difference (0-255) that counts as foreground.
-        min_area_px: Smallest blob area kept, in pixels.
-        max_area_fraction: Largest blob area kept, as a fraction of the frame.
-        morph_kernel_px: Size of the opening that removes speckle noise.
+        config: The detector's settings (:class:`~dtdata.detect.motion.config.MotionConfig`).
         roi_mask: Optional uint8 mask in reference pixels (non-zero = inside).
         to_ground: Optional mapping of (N, 2) reference pixels to (N, 2)
             ground metres; enables metric size filtering, splitting and classes.
-        min_area_m2: Smallest blob footprint kept, m² (with ``to_ground``).
-        max_vehicle_width_m: Blobs wider than this (m) are split across.
-        max_car_length_m: Narrow blobs (under 2.2 m wide, so not a truck or
-            bus) longer than this (m) are split along.
-        update_seconds: Time constant (s) of the background update on road
-            pixels; 0 turns the update off.
-        fps: Frame rate, for ``update_seconds``.
-        shadow_ratio: ``(low, high)`` brightness ratio to the background in
-            which a pixel of unchanged colour is taken for shadow; ``None``
-            turns shadow suppression off.
-        hold_frames: Frames a vehicle that no longer differs from the
-            background is held while its patch is unchanged; 0 turns it off.
-        hold_ncc: Normalised cross-correlation (0-1) above which a held
-            patch counts as unchanged.
-        low_threshold: Weaker grey-level difference that still counts as
-            foreground where it is connected to a pixel above ``threshold``
-            (hysteresis), so vehicles of nearly the road's colour stay whole;
-            ``None`` uses ``threshold`` alone.
-        colour_cut: Split a too-long or too-wide blob with no thin place at
-            the sharpest change of colour (vehicles touching nose to tail or
-            side by side). Right for top-down views; off for oblique ones,
-            where a vehicle's roof and sides differ in colour.
         silhouettes: Optional camera model of vehicle silhouettes
-            (:class:`dtdata.detect.split.Silhouettes`, for oblique views):
-            blobs are then sized by their footprint, without the height that
-            the roof and sides add in the picture, and blobs of vehicles side
-            by side are cut where the near vehicle's silhouette ends.
+            (:class:`dtdata.detect.motion.split.Silhouettes`, for oblique
+            views): the detector then follows the oblique rules
+            (:class:`~dtdata.detect.motion.views.ObliqueView`), else those of a
+            view from above (:class:`~dtdata.detect.motion.views.TopDownView`).
+        **settings: Settings that override ``config``'s (its field names).
+
+    Example:
+        >>> det = MotionDetector(background, MotionConfig(threshold=25), to_ground=cal.to_ground)  # doctest: +SKIP
     """
 
     def __init__(
         self,
         background: np.ndarray,
-        threshold: float = 30.0,
-        min_area_px: float = 60.0,
-        max_area_fraction: float = 0.05,
-        morph_kernel_px: int = 3,
+        config: MotionConfig | None = None,
         roi_mask: np.ndarray | None = None,
         *,
         to_ground: ToGround | None = None,
-        min_area_m2: float = 1.0,
-        max_vehicle_width_m: float = 3.0,
-        max_car_length_m: float = 6.5,
-        update_seconds: float = 60.0,
-        fps: float = 30.0,
-        shadow_ratio: tuple[float, float] | None = (0.45, 0.9),
-        hold_frames: int = 900,
-        hold_ncc: float = 0.8,
-        low_threshold: float | None = 12.0,
-        colour_cut: bool = True,
         silhouettes: Silhouettes | None = None,
+        **settings: Any,
     ) -> None:
+        cfg = (config or MotionConfig()).with_settings(**settings)
+        self.config = cfg
         self.background = background.astype(np.float32)
         self._bg_u8 = np.ascontiguousarray(background, dtype=np.uint8)
         self._since_update = 0
-        self.threshold = float(threshold)
-        self.low_threshold = self.threshold if low_threshold is None else min(float(low_threshold), self.threshold)
-        self.min_area_px = float(min_area_px)
+        self.threshold = float(cfg.threshold)
+        self.low_threshold = self.threshold if cfg.low_threshold is None else min(float(cfg.low_threshold), self.threshold)
+        self.min_area_px = float(cfg.min_area_px)
         h, w = background.shape[:2]
         self.size = (w, h)
-        self.max_area_px = max_area_fraction * h * w
-        k = max(1, int(morph_kernel_px))
+        self.max_area_px = cfg.max_area_fraction * h * w
+        k = max(1, int(cfg.morph_kernel_px))
         self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
         c = max(3, k)
         self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c, c))
         self.roi_mask = roi_mask
         self.to_ground = to_ground
-        self.min_area_m2 = float(min_area_m2)
-        self.max_vehicle_width_m = float(max_vehicle_width_m)
-        self.max_car_length_m = float(max_car_length_m)
-        self.alpha = 0.0 if update_seconds <= 0 else min(1.0, 1.0 / (update_seconds * fps))
-        self.shadow_ratio = shadow_ratio
-        self.hold_frames = int(hold_frames)
-        self.hold_ncc = float(hold_ncc)
+        self.min_area_m2 = float(cfg.min_area_m2)
+        self.max_vehicle_width_m = float(cfg.max_vehicle_width_m)
+        self.max_car_length_m = float(cfg.max_car_length_m)
+        self.alpha = 0.0 if cfg.update_seconds <= 0 else min(1.0, 1.0 / (cfg.update_seconds * cfg.fps))
+        self.shadow_ratio = cfg.shadow_ratio
+        self.hold_frames = int(cfg.hold_frames)
+        self.hold_ncc = float(cfg.hold_ncc)
         self._held: list[_Held] = []
         # The oblique parts that _split_seen could not divide, by id (holding them keeps their ids unique).
         self._unresolved: dict[int, np.ndarray] = {}
         self._frame: np.ndarray | None = None
         self._mask: np.ndarray | None = None
         self._edge: np.ndarray | None = None
-        self.colour_cut = colour_cut
+        self.colour_cut = cfg.colour_cut
         self.silhouettes = silhouettes
-        self.view: TopDownView = TopDownView(colour_cut) if silhouettes is None else ObliqueView(silhouettes)
+        self.view: TopDownView = TopDownView(cfg.colour_cut) if silhouettes is None else ObliqueView(silhouettes)
         self.gain = np.ones(3, np.float32)
 
     def detect(
