@@ -10,14 +10,16 @@ it (:meth:`MotionConfig.px`).
 Example:
     >>> MotionConfig(threshold=20.0).threshold
     20.0
-    >>> MotionConfig(scale=0.5).px(15)
-    7.5
+    >>> MotionConfig(scale=0.5).px(15), MotionConfig(scale=0.5).kernel(15).shape
+    (7.5, (7, 7))
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+
+import numpy as np
 
 __all__ = ["MotionConfig"]
 
@@ -88,3 +90,12 @@ class MotionConfig:
     def px(self, full_resolution_px: float) -> float:
         """A length stated in full-resolution pixels, in pixels of the detector's pictures."""
         return full_resolution_px * self.scale
+
+    def px_int(self, full_resolution_px: float) -> int:
+        """:meth:`px` as a whole number of pixels, at least 1 (a radius, a margin)."""
+        return max(1, int(round(self.px(full_resolution_px))))
+
+    def kernel(self, full_resolution_px: float) -> np.ndarray:
+        """A square kernel of about :meth:`px` pixels, of odd size (an even one would shift by half a pixel)."""
+        k = max(1, 2 * int(round((self.px(full_resolution_px) - 1.0) / 2.0)) + 1)
+        return np.ones((k, k), np.uint8)

@@ -42,8 +42,12 @@ import numpy as np
 
 from dtdata.detect.motion.blobs import Blobs
 from dtdata.detect.motion.config import MotionConfig
-from dtdata.detect.motion.foreground import Foreground
-from dtdata.detect.motion.hold import Holding, _Held
+from dtdata.detect.motion.foreground import _ROAD_MARGIN_PX, Foreground
+from dtdata.detect.motion.hold import (
+    _HOLD_SEARCH_PX,
+    Holding,
+    _Held,
+)
 from dtdata.detect.motion.split import (
     Footprint,
     Silhouettes,
@@ -58,8 +62,9 @@ from dtdata.vehicles import classify_size
 _MAX_ASPECT = 8.0
 
 
-# Extra margin dropped inside the covered part of a warped frame.
-_EDGE_KERNEL = np.ones((15, 15), np.uint8)
+# Margin (full-resolution px) dropped inside the covered part of a warped frame: near its
+# edge the warp interpolates with pixels from outside the frame.
+_EDGE_MARGIN_PX = 15
 
 
 ToGround = Callable[[np.ndarray], np.ndarray]
@@ -132,6 +137,10 @@ class MotionDetector(Foreground, Blobs, Holding):
         self.shadow_ratio = cfg.shadow_ratio
         self.hold_frames = int(cfg.hold_frames)
         self.hold_ncc = float(cfg.hold_ncc)
+        # Pixel constants, stated at full resolution, in pixels of the pictures given.
+        self._edge_kernel = cfg.kernel(_EDGE_MARGIN_PX)
+        self._road_kernel = cfg.kernel(_ROAD_MARGIN_PX)
+        self._search_px = cfg.px_int(_HOLD_SEARCH_PX)
         self._held: list[_Held] = []
         # The oblique parts that _split_seen could not divide, by id (holding them keeps their ids unique).
         self._unresolved: dict[int, np.ndarray] = {}
@@ -160,7 +169,7 @@ class MotionDetector(Foreground, Blobs, Holding):
         """
         if valid is not None:
             # Near the edge of what a warped frame covers the background is unreliable.
-            valid = cv2.erode(valid, _EDGE_KERNEL)
+            valid = cv2.erode(valid, self._edge_kernel)
         mask, diff = self._foreground(frame_ref, valid)
         grey = cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)
         self._frame = frame_ref

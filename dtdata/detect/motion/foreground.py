@@ -20,6 +20,8 @@ from dtdata.detect.motion.split import (
 _GAIN_STRIDE = 8
 
 
+# Margin (full-resolution px) around the foreground that the background update leaves out.
+_ROAD_MARGIN_PX = 7
 # The background is updated on every n-th frame (with n times the rate).
 _UPDATE_EVERY = 5
 
@@ -158,7 +160,7 @@ class Foreground:
         if self._since_update < _UPDATE_EVERY:
             return
         self._since_update = 0
-        road = cv2.bitwise_not(cv2.dilate(fg, np.ones((7, 7), np.uint8)))
+        road = cv2.bitwise_not(cv2.dilate(fg, self._road_kernel))
         for h in self._held:
             x1, y1, x2, y2 = h.box
             road[y1:y2, x1:x2] = 0

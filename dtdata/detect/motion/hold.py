@@ -36,17 +36,24 @@ _HOLD_LOST = 0.05
 _WHOLE_SHARE = 0.5
 
 
-# How far (px) a vehicle held inside a larger blob is followed from one frame to the next.
+# How far (full-resolution px) a vehicle held inside a larger blob is followed from one frame to the next.
 _HOLD_SEARCH_PX = 3
 
 
 # A moving vehicle seen alone is followed into a larger blob when its box overlaps its
-# box of the frame before by at least this IoU, and neither side changed by more than
-# this many pixels.
+# box of the frame before by at least this IoU ...
 _FOLLOW_IOU = 0.3
-
-
+# ... and neither side changed by more than this many pixels.
+#
+# This and the next two count pixels of the detector's own picture, not of the full
+# resolution: box edges are whole pixels, and the jitter of a pixel they allow does not
+# shrink with the processing scale.
 _FOLLOW_RESIZE_PX = 2
+# A box this far or farther from the picture's border is a whole vehicle, which may be held later.
+_WHOLE_MARGIN_PX = 2
+# At rest: no edge of its box moved by more than this since the frame before (a long
+# truck at speed overlaps its last box by more than 0.85 too).
+_REST_PX = 1.0
 
 
 # Strips a vehicle's blurred edge before counting how much of it turned to road.
@@ -146,7 +153,7 @@ class Holding:
             return [], mask
         _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         h_img, w_img = grey.shape
-        r = _HOLD_SEARCH_PX
+        r = self._search_px
         out: list[_Held] = []
         left = mask
         for h in cands:
@@ -277,7 +284,8 @@ class Holding:
             x1, y1, x2, y2 = b
             # Only a vehicle whole in the picture is held later: one that has come to
             # rest, or (oblique views) one moving that its blob shows alone.
-            inside = x1 > 2 and y1 > 2 and x2 < w_img - 2 and y2 < h_img - 2
+            m = _WHOLE_MARGIN_PX
+            inside = x1 > m and y1 > m and x2 < w_img - m and y2 < h_img - m
             still = rest = False
             velocity = None
             if inside and len(old):
@@ -286,7 +294,7 @@ class Holding:
                 still = bool(overlap[j] >= 0.85)
                 # At rest: no edge moved by more than a pixel (a long truck at speed
                 # overlaps its last box by more than 0.85 too).
-                rest = still and float(np.abs(b - old[j]).max()) <= 1.0
+                rest = still and float(np.abs(b - old[j]).max()) <= _REST_PX
                 step = b - old[j]
                 if (
                     self.view.follows_inside

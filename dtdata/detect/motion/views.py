@@ -47,9 +47,10 @@ TOUCH_M = 0.4
 #: ... and together they may be this much wider (m) than one vehicle, as a truck
 #: seen with its side is before a split.
 TOUCH_EXTRA_WIDTH_M = 1.0
-#: Rows and columns (px) at the picture's border that count as its end.
+#: Rows and columns (full-resolution px) at the picture's border that count as its end.
 EDGE_BAND_PX = 2
-#: Width (px) of the band inside the edge of what a warped frame covers that counts as its end.
+#: Width (full-resolution px) of the band inside the edge of what a warped frame covers
+#: that counts as its end.
 EDGE_REACH_PX = 5
 #: A footprint at least this wide and long (m), and no wider than ``max_vehicle_width_m`` nor
 #: longer than ``max_car_length_m``, is a single vehicle's: it sets the usual heading of an oblique view.
@@ -99,11 +100,11 @@ class TopDownView:
         """Where the picture ends (its border, the edge of what a warped frame covers): blobs there are not split."""
         if det.to_ground is None:
             return None
-        b = EDGE_BAND_PX
+        b = det.config.px_int(EDGE_BAND_PX)
         edge = np.zeros(mask.shape, np.uint8)
         edge[:b], edge[-b:], edge[:, :b], edge[:, -b:] = 1, 1, 1, 1
         if valid is not None:
-            edge |= cv2.dilate((valid == 0).view(np.uint8), np.ones((EDGE_REACH_PX, EDGE_REACH_PX), np.uint8))
+            edge |= cv2.dilate((valid == 0).view(np.uint8), det.config.kernel(EDGE_REACH_PX))
         return edge
 
     def hold_inside(self, det: MotionDetector, grey: np.ndarray, mask: np.ndarray) -> tuple[list[Any], np.ndarray]:
