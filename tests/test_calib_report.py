@@ -30,8 +30,13 @@ def _scene_points(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
 
 
 def test_leave_one_out_error_predicts_the_error_at_held_back_points() -> None:
+    # 8 GCPs give 16 coordinates for the homography's 8 parameters. For a least-squares
+    # fit with p = 8 of n = 16, the residuals keep (1 - p/n) = 1/2 of the noise variance,
+    # an error at a new point has (1 + p/n) = 3/2 of it and a left-out GCP's error about
+    # 1 / (1 - p/n) = 2 of it: residual RMS / true error about sqrt(1/3) = 0.58, and
+    # leave-one-out RMS / true error about sqrt(4/3) = 1.15.
     rng = np.random.default_rng(0)
-    ratios = []
+    loo_ratio, residual_ratio = [], []
     for _ in range(40):
         px, world = _scene_points(8, rng)
         noisy = world + rng.normal(0, 0.3, world.shape)
@@ -41,10 +46,16 @@ def test_leave_one_out_error_predicts_the_error_at_held_back_points() -> None:
         cpx, cworld = _scene_points(200, rng)
         measured = cworld + rng.normal(0, 0.3, cworld.shape)
         true_err = np.sqrt(np.mean(np.sum((cal.to_ground(cpx) - measured) ** 2, axis=1)))
-        ratios.append(rep["looRmseM"] / true_err)
-    assert 0.5 < np.median(ratios) < 2.0, np.median(ratios)
-    # The residuals alone understate the error: the fit has bent towards the noise.
-    assert all(r > 0 for r in ratios)
+        loo_ratio.append(rep["looRmseM"] / true_err)
+        residual_ratio.append(rep["rmseM"] / true_err)
+        # A GCP left out of the fit is not bent towards: its error is its residual over
+        # (1 - its leverage), never below the residuals.
+        assert rep["looRmseM"] > rep["rmseM"], rep
+    # Within a factor of two of the truth.
+    assert 0.5 < np.median(loo_ratio) < 2.0, np.median(loo_ratio)
+    # The residuals alone understate the error: the fit has bent towards the noise
+    # (a residual that did not would give 1).
+    assert np.median(residual_ratio) < 0.8, np.median(residual_ratio)
 
 
 def test_exact_fit_of_four_points_warns_that_it_hides_errors() -> None:

@@ -82,8 +82,13 @@ def test_stopped_vehicles_are_still_found(detections: list) -> None:
     s = evaluate_detections(stopped, class_aware=False)["all"]
     m = evaluate_detections(moving, class_aware=False)["all"]
     assert s.num_gt > 30, "the red light should hold a queue"
+    # The requirement for stop-and-go flights (docs/benchmarks.md): stopped recall at
+    # least 0.90, four misses of these 43 boxes. Each of the first three vehicles in
+    # the queue stands for 8 to 13 of them: one taken into the background crosses it.
     assert s.recall >= 0.9, s
-    # Measured recall 0.90, precision 0.98 here; a road-grey van in the queue is the main miss.
+    # Moving vehicles: the benchmark asks 0.95 of full-size flights; at 640x360 a
+    # road-grey van in the queue is the main miss (recall about 0.90 of ~450 boxes),
+    # so 0.85 leaves 20 boxes for noise while a lost vehicle class or lane crosses it.
     assert m.recall >= 0.85 and m.precision >= 0.9, m
 
 
@@ -124,19 +129,44 @@ def test_malformed_imported_file_names_the_line(still_flight: Path, tmp_path: Pa
     assert not (tmp_path / "o" / "synth").exists()
 
 
-def test_second_build_reads_the_detection_cache(still_flight: Path, tmp_path: Path) -> None:
+def test_second_build_reads_the_detection_cache(
+    still_flight: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from dtdata.stages import detection
+
+    # Count the frames the detector is asked about (one flight builds in this process).
+    seen: list[int] = []
+    make = detection.make_detector
+
+    def counting_detector(*args, **kwargs):
+        detector = make(*args, **kwargs)
+        detect = detector.detect
+
+        def counted(frame, index, *rest, **kw):
+            seen.append(index)
+            return detect(frame, index, *rest, **kw)
+
+        monkeypatch.setattr(detector, "detect", counted)
+        return detector
+
+    monkeypatch.setattr(detection, "make_detector", counting_detector)
     recipe = still_flight / "recipe.yaml"
-    first = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
+    first = dtdata.build(recipe, out=tmp_path / "o", jobs=1).recordings[0]
     cache = tmp_path / "o" / ".cache" / "detections" / "synth.h5"
     assert cache.is_file()
+    assert sorted(seen) == list(range(probe(still_flight / "video.mp4").num_frames))  # every frame detected once
     # Reuse the cache folder of the first build: detection is skipped and the result is the same.
     (tmp_path / "o" / "synth").rename(tmp_path / "old")
     # Without the tracking stage's own cache (as after a change of tracker settings).
     shutil.rmtree(tmp_path / "o" / ".cache" / "stages")
-    again = dtdata.build(recipe, out=tmp_path / "o").recordings[0]
-    assert again.reused == ()
+    seen.clear()
+    again = dtdata.build(recipe, out=tmp_path / "o", jobs=1).recordings[0]
+    assert again.reused == () and not again.skipped  # tracked again ...
+    assert seen == []  # ... from the cached detections: no frame went to the detector
     assert again.num_tracks == first.num_tracks
-    assert again.timings["detect+track"] < first.timings["detect+track"]
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(again.folder / "tracks.parquet"), pd.read_parquet(tmp_path / "old" / "tracks.parquet")
+    )
 
 
 def test_cache_folder_of_another_version_is_not_read(

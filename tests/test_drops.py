@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -298,8 +299,17 @@ def test_ngsim_25_column_layout_with_blank_zones(exports: dict[str, Path], tmp_p
     assert len(NgsimExporter().read(d)[0].tracksMeta) == 4
 
 
+def _is_finite_number(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
 def test_random_damage_is_always_a_report_never_a_traceback(exports: dict[str, Path], tmp_path: Path) -> None:
-    """Cells, columns, headers and files broken at random: every run ends in a report."""
+    """Cells, columns, headers and files broken at random: every run ends in a report
+    that names the damage where the damage is certain to be an error, and a count
+    that adds up."""
     import random
 
     exports = dict(exports)
@@ -307,30 +317,59 @@ def test_random_damage_is_always_a_report_never_a_traceback(exports: dict[str, P
     export_build(exports["dtdata"], "csv", exports["csv"])
     rng = random.Random(7)
     junk = ["abc", "", "1e400", "-1", "nan", "inf", "-inf", "1.5", "999999999999", " ", "True"]
+    # No column of any layout holds text or a non-finite number where a number was.
+    never_a_number = {"abc", "True", "1e400", "inf", "-inf"}
     for it in range(30):
         fmt = rng.choice(["highd", "ind", "ngsim", "csv"])
         d = _copy(exports[fmt], tmp_path / f"m{it}")
         path = rng.choice(sorted(d.rglob("*.csv")))
+        rel = path.relative_to(d).as_posix()
+        table = rel.removesuffix(".csv") if fmt == "csv" else rel  # dtdata names tables, drops name files
         lines = path.read_text().splitlines()
+        header = lines[0].split(",")
         op = rng.random()
         if op < 0.6:
             i = rng.randrange(1, len(lines))
             cells = lines[i].split(",")
-            cells[rng.randrange(len(cells))] = rng.choice(junk)
+            k = rng.randrange(len(cells))
+            value = rng.choice(junk)
+            # Data line i is row i - 1; a table whose column is text throughout is named as a whole.
+            expect = {(table, header[k], i - 1, "type"), (table, header[k], None, "type")}
+            expect = expect if value in never_a_number and _is_finite_number(cells[k]) else None
+            cells[k] = value
             lines[i] = ",".join(cells)
         elif op < 0.75:
-            j = rng.randrange(len(lines[0].split(",")))
+            j = rng.randrange(len(header))
+            expect = {(table, header[j], None, "missing-column")}
             lines = [",".join(c for k, c in enumerate(row.split(",")) if k != j) for row in lines]
         elif op < 0.85:
-            cells = lines[0].split(",")
-            cells[rng.randrange(len(cells))] = cells[0]  # a repeated column name
+            cells = list(header)
+            k = rng.randrange(len(cells))
+            cells[k] = cells[0]  # a repeated column name: the column it replaced is missing
+            expect = {(table, header[k], None, "missing-column")} if k else set()
             lines[0] = ",".join(cells)
         else:
             lines = lines[: rng.randrange(1, len(lines) + 1)]
             lines[-1] = lines[-1][: len(lines[-1]) // 2]  # cut mid-line
+            expect = "error"
         path.write_text("\n".join(lines) + "\n")
         report = validate_drop(d, "dtdata" if fmt == "csv" else fmt)
-        assert report.to_text() and json.dumps(report.to_dict())
+        found = {(f.table, f.column, f.row, f.rule) for f in report.failures}
+        where = f"damage {it} in {fmt}/{rel}: {report.to_text()}"
+        if expect == "error":
+            assert not report.ok and any(f.table == table and f.severity == "error" for f in report.failures), where
+        elif expect == set():
+            assert report.count == 0, where  # the first column renamed to its own name: nothing broken
+        elif expect is not None:
+            assert expect & found and not report.ok, where
+        # Every finding names a file of the drop, and the counts add up.
+        files = {p.relative_to(d).as_posix() for p in d.rglob("*.csv")}
+        assert {f.table for f in report.failures} <= files | {f.removesuffix(".csv") for f in files}, where
+        summary = json.loads(json.dumps(report.to_dict()))
+        assert summary["count"] == sum(summary["by_rule"].values()) == len(summary["failures"]) + sum(
+            o["count"] for o in summary["omitted"]
+        )
+        assert summary["ok"] == (summary["errors"] == 0) == report.ok
 
 
 def test_lengths_in_metres_where_feet_are_expected(exports: dict[str, Path], tmp_path: Path) -> None:

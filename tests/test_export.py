@@ -81,7 +81,10 @@ def test_highd_layout_sentinels_and_corner(build: Path, original, tmp_path: Path
     # 0 in tracks where there is no such vehicle; -1 for minima in tracksMeta.
     assert row.precedingId == 0 and row.followingId == 2 and row.dhw == 0 and row.ttc == 0
     assert tm.set_index("id").loc[1, ["minDHW", "minTHW", "minTTC"]].tolist() == [-1, -1, -1]
-    assert tm.set_index("id").loc[2, "minTTC"] == -1 and tm.set_index("id").loc[2, "minDHW"] > 0
+    # Vehicle 2 never closes in on 1 (no ttc); their gap 30 + t - t²/4 - (4.5 + 4.2) / 2 m
+    # grows over the 1.96 s of the track, so its smallest is the first: 25.65 m.
+    assert tm.set_index("id").loc[2, "minTTC"] == -1
+    assert tm.set_index("id").loc[2, "minDHW"] == pytest.approx(25.65, abs=6e-4)
     follower = tr[(tr.id == 2) & (tr.frame == 1)].iloc[0]
     assert follower.precedingId == 1 and follower.precedingXVelocity == pytest.approx(25.0)
     assert set(tm["class"]) == {"Car", "Van", "Truck"}

@@ -39,8 +39,20 @@ def test_lat_lon_gcps_give_lat_lon_columns(tmp_path: Path, res: SynthResult) -> 
     flight = load_recipe(recipe).flights[0]
     back = flight.geo.to_local(tracks.latitude, tracks.longitude)
     np.testing.assert_allclose(back, tracks[["xCenter", "yCenter"]].to_numpy(), atol=1e-6)
-    t_lat, t_lon = scene.to_geo(tracks[["xCenter", "yCenter"]].to_numpy() + scene.to_local([np.mean(lat)], [np.mean(lon)]))
-    assert np.abs(t_lat - tracks.latitude).max() < 1e-6 and np.abs(t_lon - tracks.longitude).max() < 1e-6
+    # Independently of the projection code: on the WGS84 ellipsoid, a degree of latitude
+    # at the origin is M * pi / 180 m north and a degree of longitude N * cos(lat) * pi / 180 m
+    # east (M, N: its radii of curvature). Within 60 m of the origin the terms this leaves
+    # out are under x² tan(lat) / 2N = 0.2 mm; a sphere instead of the ellipsoid puts a
+    # row 40 m east of the origin 0.1 m off.
+    a, f = 6378137.0, 1 / 298.257223563
+    e2 = f * (2 - f)
+    phi = np.radians(rec.loc[0, "latOrigin"])
+    w = 1 - e2 * np.sin(phi) ** 2
+    m_north, n_east = a * (1 - e2) / w**1.5, a / np.sqrt(w)
+    east = n_east * np.cos(phi) * np.radians(tracks.longitude - rec.loc[0, "lonOrigin"])
+    north = m_north * np.radians(tracks.latitude - rec.loc[0, "latOrigin"])
+    assert np.hypot(tracks.xCenter, tracks.yCenter).max() < 60.0
+    assert np.abs(east - tracks.xCenter).max() < 1e-3 and np.abs(north - tracks.yCenter).max() < 1e-3
     assert dtdata.validate(out.recordings[0].folder).ok
 
 

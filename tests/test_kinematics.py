@@ -100,16 +100,31 @@ def test_bad_input_is_refused() -> None:
 
 
 def test_a_lane_change_is_followed_with_the_lateral_jerk() -> None:
+    # 3.5 m across in 2.5 s: the lateral acceleration is a cosine of peak
+    # 3.5 / 2 * (pi / 2.5)**2 = 2.76 m/s². Five draws of 3 cm position noise, so that
+    # the bounds hold for the smoother and not for one draw (with a single draw the
+    # ratio of the two errors below ranges 0.67-0.78 from seed to seed).
     frames, xy, true_ay = cosine_lane_change(duration=2.5)
-    noisy = xy + np.random.default_rng(4).normal(0, 0.03, xy.shape)
-    plain = smooth_track(frames, noisy, 30.0)
-    lateral = smooth_track(frames, noisy, 30.0, lateral_jerk_std=1.0)
-    err_plain = np.sqrt(np.mean((plain.ay - true_ay) ** 2))
-    err_lateral = np.sqrt(np.mean((lateral.ay - true_ay) ** 2))
-    assert err_plain > 0.45  # 0.1 m/s³ of jerk smooths the manoeuvre into a drift
+    peak = np.abs(true_ay).max()
+    sq_plain, sq_lateral = [], []
+    for seed in range(5):
+        noisy = xy + np.random.default_rng(seed).normal(0, 0.03, xy.shape)
+        plain = smooth_track(frames, noisy, 30.0)
+        lateral = smooth_track(frames, noisy, 30.0, lateral_jerk_std=1.0)
+        sq_plain.append(np.mean((plain.ay - true_ay) ** 2))
+        sq_lateral.append(np.mean((lateral.ay - true_ay) ** 2))
+        # The manoeuvre keeps its peak (within 20 %) instead of being flattened:
+        # 0.1 m/s³ of jerk alone reaches two thirds of it (1.8 m/s²).
+        assert np.abs(lateral.ay).max() > 0.8 * peak
+        # Along the road the car keeps its 25 m/s as before.
+        assert np.abs(lateral.vx - 25.0).max() < 1.2 * np.abs(plain.vx - 25.0).max() + 0.05
+    err_plain, err_lateral = np.sqrt(np.mean(sq_plain)), np.sqrt(np.mean(sq_lateral))
+    # Without the lateral jerk the error is mostly the manoeuvre smoothed into a
+    # drift (a bias, the same in every draw): over 40 % of its RMS of 1.08 m/s².
+    assert err_plain > 0.45
+    # With it, at least a fifth less (docs/accuracy.md: 0.33-0.36 against 0.48 m/s²,
+    # 0.34 against 0.48 here); a lateral model that is not used gives the same error.
     assert err_lateral < 0.8 * err_plain
-    # Along the road the car keeps its 25 m/s as before.
-    assert np.abs(lateral.vx - 25.0).max() < 1.2 * np.abs(plain.vx - 25.0).max() + 0.05
 
 
 def test_a_track_that_holds_its_lane_is_smoothed_as_before() -> None:

@@ -57,7 +57,10 @@ def test_installed_wheel_finds_its_schemas(wheel: Path, tmp_path: Path) -> None:
         [sys.executable, "-c", code], cwd=tmp_path, env={"PYTHONPATH": str(target)}, capture_output=True, text=True
     )
     assert res.returncode == 0, res.stderr
-    assert int(res.stdout) > 10
+    # The installed copy reads the same tracks schema as the source tree: every column.
+    from dtdata.validation import schema
+
+    assert int(res.stdout) == len(schema.columns("tracks"))
 
 
 def test_import_dtdata_does_not_load_heavy_packages() -> None:

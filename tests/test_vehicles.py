@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from dtdata.detect.motion.split import class_dims
 from dtdata.vehicles import CLASS_HEIGHT_M, CLASSES, VEHICLE_DIMS_M, class_by_length, classify_size
@@ -26,10 +27,20 @@ def test_size_rule_bounds_and_missing_sizes() -> None:
     assert classify_size(float("nan"), 2.0) == "unknown"
 
 
-def test_detector_priors_and_heights_come_from_the_same_table() -> None:
-    # The oblique silhouettes' prior by length and the parallax heights are the table's.
-    for length in (4.0, 6.0, 15.0):
-        assert class_dims(length) == VEHICLE_DIMS_M[class_by_length(length)]
+def test_detector_priors_and_heights_come_from_the_same_table(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The oblique silhouettes' prior by footprint length, named by hand from the size
+    # rule's bounds (a car below 5.4 m, a van below 7.5 m, a truck from there), on both
+    # sides of each bound.
+    named = {4.0: "car", 5.39: "car", 5.4: "van", 7.49: "van", 7.5: "truck", 15.0: "truck"}
+    for length, name in named.items():
+        assert class_dims(length) == VEHICLE_DIMS_M[name], length
+    # By length alone it names the class the size rule names for a vehicle of a car's width.
+    for length in np.arange(0.5, 20.0, 0.05):
+        assert class_by_length(length) == classify_size(length, 1.8), length
+    # The parallax heights are the table's heights.
     for c in CLASSES:
         assert CLASS_HEIGHT_M[c.name] == VEHICLE_DIMS_M[c.name][2]
     assert np.isclose(VEHICLE_DIMS_M["van"][2], 2.2)
+    # One table, not a copy of it: a change to the table is the detector's prior.
+    monkeypatch.setitem(VEHICLE_DIMS_M, "van", (6.0, 2.1, 2.6))
+    assert class_dims(6.0) == (6.0, 2.1, 2.6)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from types import SimpleNamespace
 
 from click.testing import CliRunner
 
@@ -17,15 +17,27 @@ def test_progress_line_shows_bar_rate_and_time_left() -> None:
     assert progress_line("f1", "render", 5, 0, 1.0) == "f1: render 5 frames, 5.0 frames/s"
 
 
-def test_printer_times_each_stage_from_the_end_of_the_one_before(capsys) -> None:
-    p = ProgressPrinter(True)
-    p("f1", "register", 10, 10)
-    time.sleep(0.05)
+def test_printer_times_each_stage_from_the_end_of_the_one_before(capsys, monkeypatch) -> None:
+    # A clock the test moves by hand: the rates below follow from it exactly, however
+    # busy the machine is.
+    import dtdata.commands._common as common
+
+    now = [100.0]
+    monkeypatch.setattr(common, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    p = ProgressPrinter(True)  # the command starts at t = 100 s
+    now[0] = 102.0
+    p("f1", "register", 10, 10)  # 10 frames in the 2 s since the start
+    now[0] = 103.0
+    p("f1", "detect", 5, 10)  # under way, 1 s after the last line: not printed
+    now[0] = 106.0
     p("f1", "detect", 10, 10)
     err = capsys.readouterr().err.splitlines()
-    assert err[0].startswith("f1: register [") and err[1].startswith("f1: detect [")
-    rate = float(err[1].split(", ")[1].split()[0])
-    assert 0 < rate < 10 / 0.04  # about 10 frames in 0.05 s, not 10 frames in no time
+    # detect is timed from the end of register (t = 102 s): 10 frames in 4 s. Timed
+    # from the start of the command it would say 1.7, from its own first call 3.3.
+    assert err == [
+        "f1: register [########################] 10/10 frames, 5.0 frames/s",
+        "f1: detect [########################] 10/10 frames, 2.5 frames/s",
+    ]
     quiet = ProgressPrinter(False)
     quiet("f1", "register", 10, 10)
     assert capsys.readouterr().err == ""
