@@ -13,6 +13,7 @@ import numpy as np
 
 from dtdata import registry
 from dtdata.building.executor import file_sha256
+from dtdata.detect import Detector
 from dtdata.detect.motion import MotionConfig, MotionDetector
 from dtdata.detect.motion.split import Silhouettes
 from dtdata.errors import RecipeError
@@ -108,7 +109,7 @@ def coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) ->
 
 def make_detector(
     flight: Flight, info: VideoInfo, background: np.ndarray, roi_mask: np.ndarray | None, cal: Calibration | None
-) -> Any:
+) -> Detector:
     """The flight's detector: the built-in one (with its metric scale from the
     calibration), an ONNX model, or imported detections."""
     d = flight.settings.detector
@@ -194,7 +195,8 @@ def motion_detector(
         colour_cut=flight.view == "top-down",
         scale=(sx + sy) / 2,
     )
-    return MotionDetector(background, config, roi, to_ground=to_ground, silhouettes=silhouettes)
+    built_in = registry.resolve("detector", "motion")
+    return built_in(background, config, roi, to_ground=to_ground, silhouettes=silhouettes)
 
 
 def _odd_kernel(size_px: float) -> int:

@@ -39,6 +39,7 @@ from dtdata.stages.frames import (
     register_frames,
     registration_size,
 )
+from dtdata.track import MultiTracker
 from dtdata.types import Detections, FrameTransform, TrackedBoxes
 from dtdata.video.decode import (
     VideoInfo,
@@ -267,7 +268,7 @@ def track_detections(
     )
 
 
-def flight_tracker(flight: Flight, to_ground: Callable[[np.ndarray], np.ndarray] | None) -> Any:
+def flight_tracker(flight: Flight, to_ground: Callable[[np.ndarray], np.ndarray] | None) -> MultiTracker:
     """A fresh tracker (ids from 1) for this flight, from its recipe settings."""
     from dtdata.track import make_tracker
 

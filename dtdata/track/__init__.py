@@ -14,12 +14,29 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-__all__ = ["make_tracker"]
+if TYPE_CHECKING:
+    import numpy as np
+
+    from dtdata.types import Detections
+
+__all__ = ["MultiTracker", "make_tracker"]
 
 
-def make_tracker(name: str, params: Mapping[str, Any] | None = None, to_ground: Any = None) -> Any:
+@runtime_checkable
+class MultiTracker(Protocol):
+    """What the build asks of a tracker (:class:`dtdata.track.base.Tracker` implements it)."""
+
+    #: Registry name.
+    name: str
+
+    def update(self, detections: Detections, image: np.ndarray | None = None) -> list[tuple[int, int, np.ndarray, float]]:
+        """Take one frame's detections; return the rows ``(frame, id, box, score)`` now known."""
+        ...
+
+
+def make_tracker(name: str, params: Mapping[str, Any] | None = None, to_ground: Any = None) -> MultiTracker:
     """A new tracker (fresh ids) by registry name, with recipe parameters.
 
     Args:
