@@ -47,7 +47,14 @@ import av
 from dtdata.render.canvas import YuvCanvas
 from dtdata.render.overlay import Overlay
 from dtdata.render.recording import open_recording
-from dtdata.render.video import DEFAULT_LAYERS, _draw, _frames, _planes, output_size, render_video
+from dtdata.render.video import (
+    DEFAULT_LAYERS,
+    draw_shapes,
+    output_size,
+    render_video,
+    scaled_frames,
+    yuv_planes,
+)
 from dtdata.video.decode import iter_frames
 
 
@@ -109,12 +116,12 @@ def parts_run(recording: Path, size: dict[str, float | int], frames: int, preset
     w, h = output_size(width, height, **size)  # type: ignore[arg-type]
     c0 = time.process_time()
     with av.open(str(video)) as c:
-        held = list(_frames(c, 0, frames, w, h))
+        held = list(scaled_frames(c, 0, frames, w, h))
     cpu["decode + scale"] = 1e3 * (time.process_time() - c0) / frames
     cpu["scale"] = cpu["decode + scale"] - cpu["decode"]
     c0 = time.process_time()
     for k, frame in enumerate(held):
-        _draw(YuvCanvas(*_planes(frame)), overlay.frame(k), DEFAULT_LAYERS, w / width)
+        draw_shapes(YuvCanvas(*yuv_planes(frame)), overlay.frame(k), DEFAULT_LAYERS, w / width)
     cpu["draw"] = 1e3 * (time.process_time() - c0) / frames
     cpu["encode"] = encode_run(held, {"crf": str(crf), "preset": preset})[0]
     return cpu
@@ -145,7 +152,7 @@ def x264_runs(recording: Path, size: dict[str, float | int], frames: int, varian
     with av.open(str(rec.video_path)) as c:
         width, height = c.streams.video[0].codec_context.width, c.streams.video[0].codec_context.height
         w, h = output_size(width, height, **size)  # type: ignore[arg-type]
-        held = list(_frames(c, 0, frames, w, h))
+        held = list(scaled_frames(c, 0, frames, w, h))
     res: dict[str, list[tuple[float, float]]] = {v: [] for v in variants}
     for _ in range(rounds):
         for v in variants:

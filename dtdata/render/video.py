@@ -48,7 +48,17 @@ from dtdata.render.overlay import CLASS_COLORS, LAYERS, FrameShapes, Overlay
 from dtdata.render.recording import Recording, open_recording
 from dtdata.video.decode import VideoInfo, _open, _stream_info, prefetch
 
-__all__ = ["render_video", "RenderResult", "DEFAULT_LAYERS", "DEFAULT_MAX_WIDTH", "output_size", "parse_layers"]
+__all__ = [
+    "render_video",
+    "RenderResult",
+    "DEFAULT_LAYERS",
+    "DEFAULT_MAX_WIDTH",
+    "output_size",
+    "parse_layers",
+    "draw_shapes",
+    "scaled_frames",
+    "yuv_planes",
+]
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +113,7 @@ def parse_layers(text: str) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _draw(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
+def draw_shapes(canvas: YuvCanvas, s: FrameShapes, layers: Sequence[str], scale: float) -> None:
     """Draw one frame's shapes (frame pixels, multiplied by ``scale``) on the canvas."""
     thick = max(1, int(round(canvas.width / 960)))
     font = max(0.33, canvas.width / 4200)
@@ -340,7 +350,7 @@ def _render(
     return RenderResult(out, done, w, h, time.perf_counter() - t0)
 
 
-def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def yuv_planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Views on the Y, U and V planes of a yuv420p frame (rows may be padded)."""
     w, h = frame.width, frame.height
     out = []
@@ -350,7 +360,7 @@ def _planes(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out[0], out[1], out[2]
 
 
-def _frames(
+def scaled_frames(
     inp: av.container.InputContainer, video_first: int, video_stop: int, w: int, h: int
 ) -> Iterator[av.VideoFrame]:
     """Frames ``video_first <= i < video_stop`` of an open video as new yuv420p frames of w x h, ready to draw on.
@@ -370,7 +380,7 @@ def _frames(
             yield frame.reformat(width=w, height=h, format="yuv420p")
             continue
         out = av.VideoFrame(w, h, "yuv420p")
-        for s_plane, d_plane in zip(_planes(frame), _planes(out), strict=True):
+        for s_plane, d_plane in zip(yuv_planes(frame), yuv_planes(out), strict=True):
             if s_plane.shape == d_plane.shape:
                 np.copyto(d_plane, s_plane)
             elif d_plane.flags.c_contiguous:
@@ -442,9 +452,9 @@ def _still(
     layers: tuple[str, ...],
 ) -> int:
     """Draw one frame and write it as PNG."""
-    for frame in _frames(inp, video_first, video_first + 1, w, h):
-        y, u, v = _planes(frame)
-        _draw(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
+    for frame in scaled_frames(inp, video_first, video_first + 1, w, h):
+        y, u, v = yuv_planes(frame)
+        draw_shapes(YuvCanvas(y, u, v), overlay.frame(rec_first), layers, f_scale)
         i420 = np.concatenate([y.ravel(), u.ravel(), v.ravel()]).reshape(h * 3 // 2, w)
         bgr = cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)
         if not cv2.imwrite(str(dst), bgr, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
@@ -480,8 +490,8 @@ def _stream(
         writer = _Writer(outp, ost)
         done = 0
         try:
-            for frame in prefetch(_frames(inp, video_first, video_stop, w, h)):
-                _draw(YuvCanvas(*_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
+            for frame in prefetch(scaled_frames(inp, video_first, video_stop, w, h)):
+                draw_shapes(YuvCanvas(*yuv_planes(frame)), overlay.frame(rec_first + done), layers, f_scale)
                 frame.pts = done
                 frame.time_base = Fraction(1) / rate
                 writer.put(frame)
