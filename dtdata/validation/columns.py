@@ -430,3 +430,34 @@ def find_prefixes(path: Path) -> tuple[Path, list[str]]:
         if prefixes:
             return folder, prefixes
     return path, []
+
+
+def read_csv_recording(
+    report: Report,
+    folder: Path,
+    prefix: str,
+    specs: dict[str, Sequence[Spec]],
+    *,
+    tid: str,
+    sizes: Sequence[tuple[str, str]] = (),
+    lifetime: str | None = None,
+) -> tuple[dict[str, str], pd.DataFrame | None, pd.DataFrame | None, pd.DataFrame | None]:
+    """A highD-style recording ``<prefix>_{tracks,tracksMeta,recordingMeta}.csv``, read and checked.
+
+    Each file is read against its column specs; track ids (and frames) must
+    be unique, and tracks and tracksMeta must agree
+    (:func:`check_tracks_meta`). Returns the file names by table and the
+    three tables (None where a file is missing or unreadable).
+    """
+    labels = {t: f"{prefix}_{t}.csv" for t in ("tracks", "tracksMeta", "recordingMeta")}
+    tr, tm, rm = (read_csv_checked(report, folder / labels[t], labels[t], specs[t]) for t in labels)
+    if tr is not None:
+        check_unique(report, labels["tracks"], tr, (tid, "frame"))
+    if tm is not None:
+        check_unique(report, labels["tracksMeta"], tm, (tid,))
+    if tr is not None and tm is not None:
+        check_tracks_meta(
+            report, (labels["tracks"], labels["tracksMeta"]), tr, tm, tid=tid, mid=tid, frame="frame",
+            sizes=sizes, lifetime=lifetime,
+        )  # fmt: skip
+    return labels, tr, tm, rm

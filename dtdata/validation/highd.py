@@ -32,10 +32,8 @@ from dtdata.validation.columns import (
     Spec,
     check_frames_past,
     check_stated,
-    check_tracks_meta,
-    check_unique,
     find_prefixes,
-    read_csv_checked,
+    read_csv_recording,
 )
 from dtdata.validation.report import Failure, Report
 from dtdata.validation.schema import MAX_ROWS
@@ -137,20 +135,11 @@ def validate_highd(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
 
 
 def _highd_recording(report: Report, folder: Path, prefix: str) -> None:
-    labels = {t: f"{prefix}_{t}.csv" for t in ("tracks", "tracksMeta", "recordingMeta")}
-    tr = read_csv_checked(report, folder / labels["tracks"], labels["tracks"], HIGHD["tracks"])
-    tm = read_csv_checked(report, folder / labels["tracksMeta"], labels["tracksMeta"], HIGHD["tracksMeta"])
-    rm = read_csv_checked(report, folder / labels["recordingMeta"], labels["recordingMeta"], HIGHD["recordingMeta"])
+    labels, tr, tm, rm = read_csv_recording(
+        report, folder, prefix, HIGHD, tid="id", sizes=(("width", "width"), ("height", "height"))
+    )
     L = labels["tracks"]
-    if tr is not None:
-        check_unique(report, L, tr, ("id", "frame"))
-    if tm is not None:
-        check_unique(report, labels["tracksMeta"], tm, ("id",))
     if tr is not None and tm is not None:
-        check_tracks_meta(
-            report, (L, labels["tracksMeta"]), tr, tm, tid="id", mid="id", frame="frame",
-            sizes=(("width", "width"), ("height", "height")),
-        )  # fmt: skip
         _highd_sentinels(report, labels, tr, tm)
     check_unit(report, labels["tracksMeta"], "width", numbers(tm, "width"), "m")
     fps = None

@@ -23,10 +23,8 @@ from dtdata.validation.columns import (
     Spec,
     check_frames_past,
     check_stated,
-    check_tracks_meta,
-    check_unique,
     find_prefixes,
-    read_csv_checked,
+    read_csv_recording,
 )
 from dtdata.validation.report import Failure, Report
 from dtdata.validation.schema import MAX_ROWS
@@ -112,20 +110,11 @@ def validate_ind(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
 
 
 def _ind_recording(report: Report, folder: Path, prefix: str) -> None:
-    labels = {t: f"{prefix}_{t}.csv" for t in ("tracks", "tracksMeta", "recordingMeta")}
-    tr = read_csv_checked(report, folder / labels["tracks"], labels["tracks"], IND["tracks"])
-    tm = read_csv_checked(report, folder / labels["tracksMeta"], labels["tracksMeta"], IND["tracksMeta"])
-    rm = read_csv_checked(report, folder / labels["recordingMeta"], labels["recordingMeta"], IND["recordingMeta"])
+    labels, tr, tm, rm = read_csv_recording(
+        report, folder, prefix, IND, tid="trackId", sizes=(("width", "width"), ("length", "length")),
+        lifetime="trackLifetime",
+    )
     L = labels["tracks"]
-    if tr is not None:
-        check_unique(report, L, tr, ("trackId", "frame"))
-    if tm is not None:
-        check_unique(report, labels["tracksMeta"], tm, ("trackId",))
-    if tr is not None and tm is not None:
-        check_tracks_meta(
-            report, (L, labels["tracksMeta"]), tr, tm, tid="trackId", mid="trackId", frame="frame",
-            sizes=(("width", "width"), ("length", "length")), lifetime="trackLifetime",
-        )  # fmt: skip
     if tm is not None and "class" in tm:
         vehicle = ~tm["class"].isin(VRU_CLASSES).to_numpy()
         check_unit(report, labels["tracksMeta"], "length", numbers_or_nan(tm, "length")[vehicle], "m")
