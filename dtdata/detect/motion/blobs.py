@@ -17,23 +17,57 @@ import numpy as np
 from dtdata.detect.motion.split import (
     Footprint,
     Silhouettes,
+    _jumps,
     blob_raster,
     fill_holes,
     min_area_rect,
     nonzero_pixels,
     pixel_range,
 )
+from dtdata.detect.motion.views import TOUCH_EXTRA_WIDTH_M
 from dtdata.ground_map import metres_per_px
-from dtdata.vehicles import MAX_VEHICLE_LENGTH_M
+from dtdata.vehicles import MAX_VEHICLE_LENGTH_M, VEHICLE_DIMS_M
 
 # Shortest footprint (m) that is split as vehicles side by side in an oblique view: half a
 # car. A shorter piece (a truck's cab set off by a row of road-coloured pixels) is left
 # whole for the joining of pieces.
-_MIN_SIDE_BY_SIDE_M = 2.25
+_MIN_SIDE_BY_SIDE_M = VEHICLE_DIMS_M["car"][0] / 2.0
 
 
 # How much wider (m) than one vehicle the footprint of a vehicle taller than its class may come out.
 _TALLER_M = 1.0
+# Width (m) of road that the far part of an oblique cut of vehicles side by side shows at least.
+_FAR_MIN_WIDTH_M = 1.0
+# Radius (m) of the erosion that breaks a blob at its thin bridges: a bridge thinner than a metre
+# (touching corners, a shadow between them) joins two vehicles, not one vehicle's parts.
+_BRIDGE_RADIUS_M = 0.5
+# Least share of ``min_area_m2`` (the smallest vehicle's area) that a core left by that erosion holds to
+# count: the erosion takes most of a small vehicle's pixels.
+_BRIDGE_CORE_SHARE = 0.3
+# Parts split at bridges stay apart only when their centres lie at least this far apart (m) across
+# (too wide) or along (too long) the largest part's long axis: a truck's cab and trailer lie in line.
+_PARTS_APART_M = 1.0
+# The profile of a blob is smoothed by this moving mean (over 3 px) before its thinnest place is looked for.
+_PROFILE_KERNEL = np.ones(3) / 3.0
+# A profile's thinnest place is a cut when it dips below this share of the thinner part's peak.
+_CUT_DIP = 0.6
+# Smallest change of mean colour (grey levels) along a blob that a cut is made at where its profile has
+# no dip (vehicles touching): well above the shading across one vehicle's roof.
+_MIN_CUT_EDGE = 25.0
+# Least extent (m) of each part of a cut across a blob: a little under a car's width (1.8 m) ...
+_MIN_PART_ACROSS_M = 1.5
+# ... and of a cut along it: over half a car's length (4.5 m).
+_MIN_PART_ALONG_M = 2.5
+# A blob narrower than this (m) is no truck or bus (2.5 m wide, a van 2.0 m): longer than a car, it is cut along.
+_NARROW_M = 2.2
+# Most rounds of cutting a blob gets (each cuts every part still too large in two or more): a bound on
+# the work for a blob that no cut resolves.
+_MAX_SPLIT_DEPTH = 4
+# Pieces whose boxes lie within this (m) of each other may be joined.
+_JOIN_REACH_M = 1.0
+# Pixels between two pieces that are joined without touching differ from the background by at least this
+# share of ``low_threshold`` on average: road between two queued cars does not.
+_GAP_EVIDENCE = 0.75
 
 
 def _gap_evidence(pts: np.ndarray, diff: np.ndarray) -> float:
@@ -72,7 +106,7 @@ def _split_bridges(pts: np.ndarray, radius_px: int, min_core_px: float, fill: bo
         img = fill_holes(img, 255)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cv2.erode(img, k), connectivity=8)
-    cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= 0.3 * min_core_px]
+    cores = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= _BRIDGE_CORE_SHARE * min_core_px]
     if len(cores) < 2:
         return [pts]
     cy, cx = nonzero_pixels(np.isin(lab, cores))
@@ -89,10 +123,10 @@ def _cut(
 ) -> list[np.ndarray]:
     """Cut a blob across ``direction`` at the thinnest place of its profile.
 
-    The cut is made where the profile dips below 60 % of the thinner of the
-    two parts' peaks and both parts are at least ``min_part_px`` long; where
+    The cut is made where the profile dips below ``_CUT_DIP`` of the thinner of
+    the two parts' peaks and both parts are at least ``min_part_px`` long; where
     there is no such dip (vehicles touching in the picture), at the sharpest
-    change of mean colour along ``direction`` if it exceeds 25 grey levels.
+    change of mean colour along ``direction`` if it reaches ``_MIN_CUT_EDGE``.
     """
     s = pts @ direction
     lo = s.min()
@@ -100,24 +134,23 @@ def _cut(
     prof = np.bincount(bins).astype(np.float64)
     if len(prof) < 2 * min_part_px + 1:
         return [pts]
-    prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
+    prof = np.convolve(prof, _PROFILE_KERNEL, mode="same")
     a, b = int(np.ceil(min_part_px)), len(prof) - int(np.ceil(min_part_px))
     if b <= a:
         return [pts]
     i = a + int(np.argmin(prof[a:b]))
     peak = min(prof[:i].max(), prof[i + 1 :].max())
-    if prof[i] <= 0.6 * peak:
+    if prof[i] <= _CUT_DIP * peak:
         return [pts[bins < i], pts[bins >= i]]
     if frame is None:
         return [pts]
     colours = frame[pts[:, 1], pts[:, 0]].astype(np.float64)
     counts = np.maximum(np.bincount(bins, minlength=len(prof)), 1)[:, None]
     mean = np.stack([np.bincount(bins, colours[:, c], minlength=len(prof)) for c in range(3)], 1) / counts
-    # Compare the colour two bins before and after each place (edges are blurred).
-    jump = np.zeros(len(prof))
-    jump[2:-2] = np.abs(mean[4:] - mean[:-4]).max(axis=1)
+    # Compare the colour a few bins before and after each place (edges are blurred).
+    jump = _jumps(mean)
     i = a + int(np.argmax(jump[a:b]))
-    if jump[i] < 25.0:
+    if jump[i] < _MIN_CUT_EDGE:
         return [pts]
     return [pts[bins < i], pts[bins >= i]]
 
@@ -184,13 +217,13 @@ class Blobs:
     ) -> tuple[list[np.ndarray], list[int]]:
         """Join pieces of one vehicle whose roof is close to the road's colour.
 
-        Two blobs are joined when they lie within 1 m of each other, their
-        union is no wider than one vehicle and no longer than 18 m, and the
-        pixels between them still differ from the background by 3/4 of
-        ``low_threshold`` on average (road between two queued cars does
-        not). In top-down views blobs no more than ``views.TOUCH_M`` apart need no
-        such evidence, and may be up to 1 m wider than ``max_vehicle_width_m``
-        together. Blobs too small for a vehicle take part too, and are
+        Two blobs are joined when they lie within ``_JOIN_REACH_M`` of each
+        other, their union is no wider than one vehicle and no longer than
+        ``MAX_VEHICLE_LENGTH_M``, and the pixels between them still differ from
+        the background by ``_GAP_EVIDENCE`` of ``low_threshold`` on average
+        (road between two queued cars does not). In top-down views blobs no more than ``views.TOUCH_M`` apart need no
+        such evidence, and may be ``views.TOUCH_EXTRA_WIDTH_M`` wider than
+        ``max_vehicle_width_m`` together. Blobs too small for a vehicle take part too, and are
         dropped when still too small after the joining.
         With ``colour_cut`` or ``silhouettes``, parts that were split from one
         blob are not joined again. Returns the blobs and, per blob, the
@@ -208,7 +241,7 @@ class Blobs:
         cx, cy = (boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2
         for i in range(len(blobs)):
             mpp = self._metres_per_px(cx[i], cy[i])
-            reach = 1.0 / mpp
+            reach = _JOIN_REACH_M / mpp
             gx = np.maximum(boxes[:, 0] - boxes[i, 2], boxes[i, 0] - boxes[:, 2])
             gy = np.maximum(boxes[:, 1] - boxes[i, 3], boxes[i, 1] - boxes[:, 3])
             for j in np.flatnonzero((gx <= reach) & (gy <= reach)):
@@ -222,7 +255,7 @@ class Blobs:
                 fits, touching = self.view.joinable(self, union, max(gx[j], gy[j]) * mpp)
                 if not fits:
                     continue
-                if not touching and _gap_evidence(union, diff) < 0.75 * self.low_threshold:
+                if not touching and _gap_evidence(union, diff) < _GAP_EVIDENCE * self.low_threshold:
                     continue
                 parent[b] = a
         groups: dict[int, list[int]] = {}
@@ -243,10 +276,10 @@ class Blobs:
         if len(pts) * mpp * mpp < self.min_area_m2:
             return []
         too_wide = width_m > self.max_vehicle_width_m
-        too_long = (width_m < 2.2 and length_m > self.max_car_length_m) or length_m > MAX_VEHICLE_LENGTH_M
-        if depth >= 4 or not (too_wide or too_long):
+        too_long = (width_m < _NARROW_M and length_m > self.max_car_length_m) or length_m > MAX_VEHICLE_LENGTH_M
+        if depth >= _MAX_SPLIT_DEPTH or not (too_wide or too_long):
             return [pts]
-        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp))
+        parts = _split_bridges(pts, max(1, int(round(_BRIDGE_RADIUS_M / mpp))), self.min_area_m2 / (mpp * mpp))
         if len(parts) >= 2 and too_wide != too_long:
             # Only too wide: the vehicles lie side by side, so the parts must
             # be a metre apart across the largest part's long axis (a truck's
@@ -255,7 +288,7 @@ class Blobs:
             # long: a metre apart along it.
             main = _long_axis(max(parts, key=len))
             axis = np.array([-main[1], main[0]]) if too_wide else main
-            if np.ptp([p.mean(axis=0) @ axis for p in parts]) * mpp < 1.0:
+            if np.ptp([p.mean(axis=0) @ axis for p in parts]) * mpp < _PARTS_APART_M:
                 parts = [pts]
         if len(parts) < 2:
             along = _long_axis(pts)
@@ -263,11 +296,12 @@ class Blobs:
             colour = self._frame if self.colour_cut else None
             if too_wide:
                 # A colour cut across only for clearly two vehicles wide: a truck's
-                # side, seen off-nadir, widens it and differs from its roof.
-                wide = width_m > self.max_vehicle_width_m + 1.0
-                parts = _cut(pts, across, 1.5 / mpp, colour if wide else None)
+                # side, seen off-nadir, widens it (by up to the width that pieces
+                # touching may add, views.TOUCH_EXTRA_WIDTH_M) and differs from its roof.
+                wide = width_m > self.max_vehicle_width_m + TOUCH_EXTRA_WIDTH_M
+                parts = _cut(pts, across, _MIN_PART_ACROSS_M / mpp, colour if wide else None)
             if len(parts) < 2 and too_long:
-                parts = _cut(pts, along, 2.5 / mpp, colour)
+                parts = _cut(pts, along, _MIN_PART_ALONG_M / mpp, colour)
         if len(parts) < 2:
             return [pts]
         return [q for p in parts for q in self._split(p, depth + 1)]
@@ -304,20 +338,20 @@ class Blobs:
         too_long = fp.length_m > MAX_VEHICLE_LENGTH_M or (
             fp.length_m > self.max_car_length_m and not too_wide and not sil.looks_tall(pts, fp)
         )
-        if depth >= 4:
+        if depth >= _MAX_SPLIT_DEPTH:
             return self._unresolved_part(pts) if too_wide or too_long else [pts]
         if not (too_wide or too_long):
             if fp.length_m <= self.max_car_length_m:
                 return [pts]
             # A truck or bus: a car in the far lane may show beyond one of its ends.
-            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, beside_only=True, fg=self._mask)
+            cut = sil.cut_side_by_side(pts, fp, self._frame, _FAR_MIN_WIDTH_M, beside_only=True, fg=self._mask)
             if cut is None:
                 return [pts]
             near, far, hidden = cut
             return [near, np.concatenate([far, hidden])]
-        parts = _split_bridges(pts, max(1, int(round(0.5 / mpp))), self.min_area_m2 / (mpp * mpp), fill=True)
+        parts = _split_bridges(pts, max(1, int(round(_BRIDGE_RADIUS_M / mpp))), self.min_area_m2 / (mpp * mpp), fill=True)
         if len(parts) < 2 and too_wide:
-            cut = sil.cut_side_by_side(pts, fp, self._frame, 1.0, fg=self._mask)
+            cut = sil.cut_side_by_side(pts, fp, self._frame, _FAR_MIN_WIDTH_M, fg=self._mask)
             if cut is not None:
                 near, far, hidden = cut
                 far_parts = self._split_seen(far, sil, depth + 1)
@@ -331,7 +365,7 @@ class Blobs:
                 return self._split_seen(near, sil, depth + 1) + far_parts
         if len(parts) < 2 and too_long:
             t, _, _, px_per_m = sil.image_axes(fp)
-            parts = _cut(pts, t, 2.5 * px_per_m, self._frame)
+            parts = _cut(pts, t, _MIN_PART_ALONG_M * px_per_m, self._frame)
         if len(parts) < 2:
             return self._unresolved_part(pts)
         return [q for p in parts for q in self._split_seen(p, sil, depth + 1)]

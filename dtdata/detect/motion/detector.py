@@ -65,6 +65,13 @@ _MAX_ASPECT = 8.0
 # Margin (full-resolution px) dropped inside the covered part of a warped frame: near its
 # edge the warp interpolates with pixels from outside the frame.
 _EDGE_MARGIN_PX = 15
+# Least side (px) of the closing that fills small holes in the foreground after the opening.
+_MIN_CLOSE_PX = 3
+# A blob's mean difference from the background at this many times ``threshold`` gives full contrast (score 1).
+_FULL_CONTRAST = 3.0
+# Added to a blob's fill of its oriented box for the fill's share of the score: a blob filling at least
+# 1 - this of its box (a vehicle's outline, corners cut) scores full.
+_FILL_OFFSET = 0.3
 
 
 ToGround = Callable[[np.ndarray], np.ndarray]
@@ -126,7 +133,7 @@ class MotionDetector(Foreground, Blobs, Holding):
         self.max_area_px = cfg.max_area_fraction * h * w
         k = max(1, int(cfg.morph_kernel_px))
         self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-        c = max(3, k)
+        c = max(_MIN_CLOSE_PX, k)
         self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c, c))
         self.roi_mask = roi_mask
         self.to_ground = to_ground
@@ -206,7 +213,7 @@ class MotionDetector(Foreground, Blobs, Holding):
             # Over the pixels that differ from the background (a part may also hold
             # the road-coloured side of its vehicle).
             seen = pts[mask[pts[:, 1], pts[:, 0]] > 0]
-            contrast = float(diff[seen[:, 1], seen[:, 0]].mean()) / (3.0 * self.threshold) if len(seen) else 0.0
+            contrast = float(diff[seen[:, 1], seen[:, 0]].mean()) / (_FULL_CONTRAST * self.threshold) if len(seen) else 0.0
             fill = len(pts) / max(obb[2] * obb[3], 1.0)
             label = "unknown"
             if self.to_ground is not None:
@@ -215,7 +222,7 @@ class MotionDetector(Foreground, Blobs, Holding):
             boxes.append([x1, y1, x2, y2])
             edges.append(self.view.box_edges(pts, diff, (x1, y1, x2, y2)))
             obbs.append(obb)
-            scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, 0.3 + fill), 0.0, 1.0)))
+            scores.append(float(np.clip(min(contrast, 1.0) * min(1.0, _FILL_OFFSET + fill), 0.0, 1.0)))
             labels.append(label)
             blob_ids.append(blob_id)
             kept.append(pts)

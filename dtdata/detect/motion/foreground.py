@@ -18,6 +18,14 @@ from dtdata.detect.motion.split import (
 
 # Every n-th pixel (both axes) is used to estimate the global gain.
 _GAIN_STRIDE = 8
+# Pixels with a channel at or below this grey level (in the frame or the background) do not count
+# towards the gain: the ratio of two dark levels is mostly noise.
+_GAIN_MIN_LEVEL = 8
+# Fewest pixels that estimate the gain; with fewer (a frame mostly outside the covered part), none is applied.
+_GAIN_MIN_SAMPLES = 100
+# A gain within this of 1 in every channel is taken as none (under 3 grey levels at white, well below
+# ``low_threshold``), which saves correcting the frame or the background.
+_GAIN_TOLERANCE = 0.01
 
 
 # Margin (full-resolution px) around the foreground that the background update leaves out.
@@ -30,8 +38,18 @@ _UPDATE_EVERY = 5
 _SHADOW_NCC = 0.5
 
 
-# The window (half-resolution pixels) over which texture is compared, and around a sure shadow pixel.
-_SHADOW_WINDOW = np.ones((5, 5), np.uint8)
+# Side (half-resolution px) of the window over which texture is compared, and around a sure shadow pixel.
+_TEXTURE_PX = 5
+_SHADOW_WINDOW = np.ones((_TEXTURE_PX, _TEXTURE_PX), np.uint8)
+# A shadow keeps the colour's direction: each channel's share of the sum differs from the background's
+# by less than this (a few percent), as a shadow darkens every channel alike.
+_SHADOW_CHROMA = 0.03
+# Least texture (standard deviation, grey levels) of the background in the window for the texture test:
+# flatter road shows no texture for a shadow to keep, and such pixels stay foreground.
+_SHADOW_MIN_TEXTURE = 3.0
+# A shadow keeps at least this share of the background's texture, darkened by its brightness ratio
+# (paint on a vehicle replaces it).
+_SHADOW_TEXTURE_KEPT = 0.8
 
 
 # Every grey level in each of three channels: the table of a per-channel product.
@@ -70,10 +88,10 @@ class Foreground:
         s = _GAIN_STRIDE
         f = frame[::s, ::s].reshape(-1, 3).astype(np.float32)
         b = self.background[::s, ::s].reshape(-1, 3)
-        ok = (_channel_min(b) > 8) & (_channel_min(f) > 8)
+        ok = (_channel_min(b) > _GAIN_MIN_LEVEL) & (_channel_min(f) > _GAIN_MIN_LEVEL)
         if valid is not None:
             ok &= valid[::s, ::s].reshape(-1) > 0
-        if ok.sum() < 100:
+        if ok.sum() < _GAIN_MIN_SAMPLES:
             return np.ones(3, np.float32)
         r = f[ok] / b[ok]
         # Most pixels are road; the median ratio ignores vehicles and shadows.
@@ -88,7 +106,7 @@ class Foreground:
     ) -> tuple[np.ndarray, np.ndarray]:
         self.gain = self._gain(frame_ref, valid)
         g = self.gain
-        if np.all(np.abs(g - 1.0) < 0.01):
+        if np.all(np.abs(g - 1.0) < _GAIN_TOLERANCE):
             bg = self._bg_u8
         else:
             # The same saturated products as multiplying every pixel, through a table per channel.
@@ -106,7 +124,7 @@ class Foreground:
                 ratio = fs / bs
                 # Colour direction unchanged: chromaticities agree within a few percent.
                 chroma = _channel_max(np.abs(fp / (fs[:, None] + 1e-3) - bp / bs[:, None]))
-                cand = (ratio >= lo) & (ratio <= hi) & (chroma < 0.03)
+                cand = (ratio >= lo) & (ratio <= hi) & (chroma < _SHADOW_CHROMA)
                 if cand.any():
                     # A shadow keeps the road's texture, darkened; paint replaces it.
                     # Texture is measured at half resolution, which is plenty for it.
@@ -114,7 +132,7 @@ class Foreground:
                     sf, sb, ncc = _texture(
                         cv2.pyrDown(cv2.cvtColor(frame_ref, cv2.COLOR_BGR2GRAY)),
                         cv2.pyrDown(cv2.cvtColor(bg, cv2.COLOR_BGR2GRAY)),
-                        5,
+                        _TEXTURE_PX,
                         correlate=self.view.correlate_shadows,
                     )
                     yh = np.minimum(yc // 2, sf.shape[0] - 1)
@@ -127,7 +145,7 @@ class Foreground:
                     # straddles the shadow's own edge the pattern is lost, so
                     # pixels that keep the strength within a window of ones
                     # that keep both count too.
-                    kept = (tex > 3.0) & (sf[yh, xh] >= 0.8 * ratio[cand] * tex)
+                    kept = (tex > _SHADOW_MIN_TEXTURE) & (sf[yh, xh] >= _SHADOW_TEXTURE_KEPT * ratio[cand] * tex)
                     if ncc is not None:
                         sure = np.zeros(sf.shape, np.uint8)
                         sure[yh[kept], xh[kept]] = ncc[yh[kept], xh[kept]] >= _SHADOW_NCC
@@ -169,7 +187,7 @@ class Foreground:
         # Follow the light in the background's own brightness (undo the gain).
         g = np.maximum(self.gain, 1e-3)
         target = frame_ref.astype(np.float32)
-        if not np.all(np.abs(g - 1.0) < 0.01):
+        if not np.all(np.abs(g - 1.0) < _GAIN_TOLERANCE):
             target = cv2.multiply(target, tuple(float(1.0 / x) for x in g) + (0.0,))
         cv2.accumulateWeighted(target, self.background, min(1.0, self.alpha * _UPDATE_EVERY), mask=road)
         self._bg_u8 = cv2.convertScaleAbs(self.background)

@@ -30,6 +30,9 @@ _HOLD_INSIDE_AREA = 1.3
 # The most of a vehicle's pixels (inside its blurred edge, which the kernel strips) that
 # may have turned to road while it is held inside a larger blob.
 _HOLD_LOST = 0.05
+# Least share of a vehicle's pixels that must still be foreground where it is followed inside a larger
+# blob: with less, it left (or the plain hold sees to it).
+_HOLD_STILL_SHOWN = 0.5
 
 
 # The least share of a car's silhouette that a vehicle held inside a larger blob covers.
@@ -52,9 +55,26 @@ _FOLLOW_RESIZE_PX = 2
 # A box this far or farther from the picture's border is a whole vehicle, which may be held later.
 _WHOLE_MARGIN_PX = 2
 # At rest: no edge of its box moved by more than this since the frame before (a long
-# truck at speed overlaps its last box by more than 0.85 too).
+# truck at speed overlaps its last box by more than ``_STILL_IOU`` too).
 _REST_PX = 1.0
 
+
+# A patch stays at its last place unless its squared error there exceeds the best match's by more than
+# this factor and this margin (squared grey levels): a flat patch matches as well a pixel off.
+_MATCH_STAY_RATIO = 1.01
+_MATCH_STAY_MARGIN = 1.0
+# A held vehicle's score is its last one times this (once, on its first held frame): it is remembered, not seen.
+_HELD_SCORE_FACTOR = 0.5
+# A remembered vehicle whose box overlaps a fresh one by more than this IoU is seen again, not held.
+_FRESH_IOU = 0.1
+# A vehicle is still (may be held) when its box overlaps its box of the frame before by at least this IoU.
+_STILL_IOU = 0.85
+# Two patches are both flat (their correlation means nothing) below this standard deviation (grey levels) ...
+_FLAT_STD = 2.0
+# ... and then agree when their mean levels differ by less than this (grey levels).
+_FLAT_LEVEL_DIFF = 10.0
+# A held vehicle touches a part when its box comes within this many px of the part's box.
+_TOUCH_PX = 2
 
 # Strips a vehicle's blurred edge before counting how much of it turned to road.
 _HOLD_CORE_KERNEL = np.ones((3, 3), np.uint8)
@@ -88,14 +108,14 @@ class _Held:
 def _in_larger_blob(labels: np.ndarray, stats: np.ndarray, own: np.ndarray, x: int, y: int) -> bool:
     """Whether a vehicle's pixels ``own`` placed at ``(x, y)`` lie in a blob larger than it.
 
-    At least half of them must still be foreground (else the vehicle left,
+    At least ``_HOLD_STILL_SHOWN`` of them must still be foreground (else the vehicle left,
     or the plain hold sees to it), and the blob most of them fall in must
     hold at least ``_HOLD_INSIDE_AREA`` times as many pixels.
     """
     lab = labels[y : y + own.shape[0], x : x + own.shape[1]][own]
     lab = lab[lab > 0]
     n_own = int(np.count_nonzero(own))
-    if len(lab) < 0.5 * n_own:
+    if len(lab) < _HOLD_STILL_SHOWN * n_own:
         return False
     return bool(stats[int(np.bincount(lab).argmax()), cv2.CC_STAT_AREA] >= _HOLD_INSIDE_AREA * n_own)
 
@@ -104,8 +124,8 @@ def _ncc(a: np.ndarray, b: np.ndarray) -> float:
     """Normalised cross-correlation; for two flat patches, 1 when their levels agree."""
     a = a.astype(np.float32)
     b = b.astype(np.float32)
-    if a.std() < 2.0 and b.std() < 2.0:
-        return 1.0 if abs(float(a.mean()) - float(b.mean())) < 10.0 else 0.0
+    if a.std() < _FLAT_STD and b.std() < _FLAT_STD:
+        return 1.0 if abs(float(a.mean()) - float(b.mean())) < _FLAT_LEVEL_DIFF else 0.0
     a, b = a - a.mean(), b - b.mean()
     d = float(np.sqrt((a * a).sum() * (b * b).sum()))
     return float((a * b).sum() / d) if d > 1e-6 else 0.0
@@ -171,7 +191,7 @@ class Holding:
             err = cv2.matchTemplate(grey[y1 - r : y2 + r, x1 - r : x2 + r], h.template, cv2.TM_SQDIFF, mask=own_u8)
             _, _, (mx, my), _ = cv2.minMaxLoc(err)
             # A flat patch may match as well a pixel off: it stays where it was.
-            dx, dy = (0, 0) if err[r, r] <= 1.01 * err[my, mx] + 1.0 else (mx - r, my - r)
+            dx, dy = (0, 0) if err[r, r] <= _MATCH_STAY_RATIO * err[my, mx] + _MATCH_STAY_MARGIN else (mx - r, my - r)
             x1, y1, x2, y2 = x1 + dx, y1 + dy, x2 + dx, y2 + dy
             if not _in_larger_blob(labels, stats, own, x1, y1):
                 continue
@@ -200,7 +220,7 @@ class Holding:
                 h.edges = h.edges + shift
                 h.oriented = h.oriented + np.array([dx, dy, 0.0, 0.0, 0.0])
             h.held_frames += 1
-            h.score = 0.5 * h.score if h.held_frames == 1 else h.score
+            h.score = _HELD_SCORE_FACTOR * h.score if h.held_frames == 1 else h.score
             out.append(h)
         return out, left
 
@@ -230,12 +250,13 @@ class Holding:
 
     @staticmethod
     def _touching(pts: np.ndarray, inside: Sequence[_Held]) -> list[_Held]:
-        """The vehicles held inside a blob whose boxes come within 2 px of a part's pixels' box."""
+        """The vehicles held inside a blob whose boxes come within ``_TOUCH_PX`` of a part's pixels' box."""
         lo, hi = pixel_range(pts)
         out = []
         for h in inside:
             x1, y1, x2, y2 = (int(v) for v in h.box)
-            if not (x1 > hi[0] + 2 or x2 < lo[0] - 2 or y1 > hi[1] + 2 or y2 < lo[1] - 2):
+            m = _TOUCH_PX
+            if not (x1 > hi[0] + m or x2 < lo[0] - m or y1 > hi[1] + m or y2 < lo[1] - m):
                 out.append(h)
         return out
 
@@ -252,14 +273,14 @@ class Holding:
         for h in self._held:
             if not h.still or h.held_frames >= self.hold_frames or id(h) in done:
                 continue
-            if len(fresh) and iou_matrix(h.box, fresh)[0].max() > 0.1:
+            if len(fresh) and iou_matrix(h.box, fresh)[0].max() > _FRESH_IOU:
                 continue
             x1, y1, x2, y2 = h.box
             patch = grey[y1:y2, x1:x2]
             if patch.shape != h.template.shape or _ncc(patch, h.template) < self.hold_ncc:
                 continue
             h.held_frames += 1
-            h.score = 0.5 * h.score if h.held_frames == 1 else h.score
+            h.score = _HELD_SCORE_FACTOR * h.score if h.held_frames == 1 else h.score
             out.append(h)
         return out
 
@@ -291,9 +312,9 @@ class Holding:
             if inside and len(old):
                 overlap = iou_matrix(b, old)[0]
                 j = int(np.argmax(overlap))
-                still = bool(overlap[j] >= 0.85)
+                still = bool(overlap[j] >= _STILL_IOU)
                 # At rest: no edge moved by more than a pixel (a long truck at speed
-                # overlaps its last box by more than 0.85 too).
+                # overlaps its last box by more than _STILL_IOU too).
                 rest = still and float(np.abs(b - old[j]).max()) <= _REST_PX
                 step = b - old[j]
                 if (

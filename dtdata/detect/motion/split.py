@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from dtdata.detect.motion.config import MotionConfig
 from dtdata.ground_map import metres_per_px
 from dtdata.vehicles import MAX_VEHICLE_LENGTH_M, VEHICLE_DIMS_M, class_by_length
 
@@ -84,6 +85,44 @@ _BAND_MIN_CARS = 1.25
 # A band above the near vehicle at least this many car lengths long, filling this share of its columns, is a far car's roof.
 _ROOF_MIN_CARS = 0.6
 _ROOF_FILL = 0.8
+# Least length of the running mean of single vehicles' doubled heading angles (unit vectors) for a usual
+# heading: shorter, the vehicles seen so far disagree about it.
+_USUAL_MIN_LENGTH = 0.2
+# A class's own height replaces a car's in the erosion when it keeps at least this share of the car-eroded
+# footprint's pixels (eroding nearly all of the blob away, the taller class does not fit it).
+_CLASS_ERODE_MIN_SHARE = 0.2
+# An eroded blob that keeps less than this share of its pixels is thinner than a vehicle's height (only a
+# roof or a side is seen): it is measured uneroded.
+_MIN_CORE_SHARE = 0.1
+# Fewest pixels (px) a part has to count (an eroded core, either side of a cut, a roof band): fewer have no shape.
+_MIN_PART_PX = 3
+# Percentiles taken as a part's lowest and highest place along an image axis, so that a few stray pixels
+# at its rim do not count.
+_LOW_PCT = 1.0
+_HIGH_PCT = 99.0
+# Width (px) of a vehicle's blurred edge in the picture: the slack of a place measured at a part's rim or predicted there.
+_EDGE_PX = 2.0
+# The near vehicle's lowest rows: this share of a car's footprint across the heading above the blob's lowest
+# pixel, which only the near vehicle's side nearest the camera reaches.
+_NEAR_BAND_SHARE = 0.8
+# The far part shows at least this share of its predicted silhouette across the heading (not a sliver above
+# a taller near vehicle).
+_FAR_MIN_SHOWN = 0.5
+# Percentile of where its columns end taken as the top of a band of the near vehicle's roof left in the far
+# part (the highest columns are the far vehicle's, bordering it).
+_BAND_TOP_PCT = 95.0
+# A vehicle of a measured length has its class's sizes, with the length held to at least this (m) ...
+_MIN_LENGTH_M = 1.0
+# ... and at most this many times its class's length (a longer extent holds more than the vehicle).
+_MAX_CLASS_LENGTH = 1.5
+# A change of colour is measured between the lines this many before and after each place (lines), as a
+# vehicle's edge is blurred over about as many.
+_JUMP_STEP = 2
+# Fewest lines across a blob for its sharpest change of colour to be looked for (two places between the steps).
+_MIN_EDGE_LINES = 6
+# Share by which a change of colour at the end of the cut's window is weighted down (quadratically, from
+# none at the predicted place): an edge of the near vehicle's own roof near an end loses to one in the middle.
+_END_DISCOUNT = 0.5
 
 
 def pixel_range(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +227,7 @@ class Silhouettes:
             this across its own long axis takes the usual heading instead.
     """
 
-    def __init__(self, project: Project3d, to_ground: ToGround, max_width_m: float = 3.0) -> None:
+    def __init__(self, project: Project3d, to_ground: ToGround, max_width_m: float = MotionConfig.max_vehicle_width_m) -> None:
         self.project = project
         self.to_ground = to_ground
         self.max_width_m = float(max_width_m)
@@ -219,7 +258,7 @@ class Silhouettes:
     @property
     def usual_heading(self) -> np.ndarray | None:
         """Unit ground vector of the heading single vehicles recently had (None before any)."""
-        if np.linalg.norm(self._usual) < 0.2:
+        if np.linalg.norm(self._usual) < _USUAL_MIN_LENGTH:
             return None
         a = 0.5 * math.atan2(self._usual[1], self._usual[0])
         return np.array([math.cos(a), math.sin(a)])
@@ -263,14 +302,14 @@ class Silhouettes:
         h = class_dims(fp.length_m)[2]
         if h != fp.height_m:
             fp2, fpx2 = self._measure(pts, centre, h)
-            if len(fpx2) >= 0.2 * len(fpx):
+            if len(fpx2) >= _CLASS_ERODE_MIN_SHARE * len(fpx):
                 fp, fpx = fp2, fpx2
         return fp, fpx
 
     def _measure(self, pts: np.ndarray, centre: np.ndarray, height_m: float) -> tuple[Footprint, np.ndarray]:
         v = self.height_vector(centre, height_m)
         core = self.erode(pts, v)
-        if len(core) < 0.1 * len(pts) or len(core) < 3:
+        if len(core) < _MIN_CORE_SHARE * len(pts) or len(core) < _MIN_PART_PX:
             core = pts  # thinner than a vehicle's height: only a roof or a side is seen
         g = self.to_ground(core.astype(np.float64))
         mean = g.mean(axis=0)
@@ -372,16 +411,16 @@ class Silhouettes:
         """
         t, n, v, ppm = self.image_axes(fp)
         r, s = pts @ n, pts @ t
-        near = float(np.percentile(r, 1.0))
+        near = float(np.percentile(r, _LOW_PCT))
         # Where the near vehicle's silhouette ends on the road side, when its lower side is missing from the blob.
         road_side: float | None = None
-        edge_g = self.to_ground(pts[r <= near + 2.0].mean(axis=0)[None].astype(np.float64))[0]
+        edge_g = self.to_ground(pts[r <= near + _EDGE_PX].mean(axis=0)[None].astype(np.float64))[0]
         # The near vehicle's length and place along the heading: those of the
         # blob's lowest rows, which nothing but the near vehicle reaches (its
-        # side nearest the camera, within 80 % of a car's footprint).
+        # side nearest the camera, within ``_NEAR_BAND_SHARE`` of a car's footprint).
         _, car_foot = self._extent(edge_g, fp.heading, VEHICLE_DIMS_M["car"], n)
-        band = r <= near + max(2.0, 0.8 * car_foot)
-        b_lo, b_hi = np.percentile(s[band], [1.0, 99.0])
+        band = r <= near + max(_EDGE_PX, _NEAR_BAND_SHARE * car_foot)
+        b_lo, b_hi = np.percentile(s[band], [_LOW_PCT, _HIGH_PCT])
         near_len = float(b_hi - b_lo + 1.0) / ppm
         # The near vehicle's footprint centre: half a width beyond its near edge on the road.
         across_g = np.array([-fp.heading[1], fp.heading[0]])
@@ -394,10 +433,10 @@ class Silhouettes:
         predicted, foot = self._extent(centre, fp.heading, dims, n)
         lo = near + predicted - _CUT_WINDOW * foot
         hi = near + predicted + _CUT_WINDOW * foot
-        top = float(np.percentile(r, 99.0))
+        top = float(np.percentile(r, _HIGH_PCT))
         # The far part must show at least ``width_m`` of road and half a
         # silhouette (not a sliver above a taller near vehicle).
-        far_min = max(foot * width_m / dims[1], 0.5 * predicted)
+        far_min = max(foot * width_m / dims[1], _FAR_MIN_SHOWN * predicted)
         hi = min(hi, top - far_min)
         # No room above the near vehicle's silhouette for a far one: a far
         # vehicle can then only show beside it, ahead or behind along the
@@ -414,9 +453,9 @@ class Silhouettes:
             cs, cr = corners @ t, corners[:4] @ n
             low = cs[:4][np.argsort(cr)[:2]]
             if shift >= 0:
-                near_part = s >= b_lo - (low.min() - cs.min()) - 2.0
+                near_part = s >= b_lo - (low.min() - cs.min()) - _EDGE_PX
             else:
-                near_part = s <= b_hi + (cs.max() - low.max()) + 2.0
+                near_part = s <= b_hi + (cs.max() - low.max()) + _EDGE_PX
         else:
             cut = float(np.clip(near + predicted, lo, hi))
             if frame is not None:
@@ -435,7 +474,7 @@ class Silhouettes:
                         cut, road_side = found, found - predicted
             # Beside the near vehicle (beyond its extent along the heading, widened
             # by its roof's shift) the pixels below the cut are the far vehicle's.
-            near_part = (r < cut) & (s >= b_lo - abs(shift) - 2.0) & (s <= b_hi + abs(shift) + 2.0)
+            near_part = (r < cut) & (s >= b_lo - abs(shift) - _EDGE_PX) & (s <= b_hi + abs(shift) + _EDGE_PX)
         far = ~near_part
         # The most a vehicle may stand above its class's silhouette, across the heading (px).
         slack = abs(float(self.height_vector(centre, _HEIGHT_SLACK * dims[2]) @ n))
@@ -443,24 +482,24 @@ class Silhouettes:
             # The near vehicle's silhouette along the heading, roof included, as tall as it may be.
             tallest = (dims[0], dims[1], dims[2] * (1.0 + _HEIGHT_SLACK))
             cs = self.cuboid_px(centre, fp.heading, tallest) @ t
-            span = (float(cs.min()) - 2.0, float(cs.max()) + 2.0)
+            span = (float(cs.min()) - _EDGE_PX, float(cs.max()) + _EDGE_PX)
             near_part, far = self._taller_than_class(r, s, near_part, far, near + predicted, slack, ppm, span)
         roof_only = False
         if beside and (
-            near_part.sum() < 3
-            or far.sum() < max(3.0, _BESIDE_MIN_SHARE * self.silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
+            near_part.sum() < _MIN_PART_PX
+            or far.sum() < max(float(_MIN_PART_PX), _BESIDE_MIN_SHARE * self.silhouette_area(centre, fp.heading, VEHICLE_DIMS_M["car"]))
         ):
             # Nothing beyond its ends: maybe a far car's roof above it.
             roof = self._roof_above(r, s, near + predicted, slack, ppm)
             if roof is None:
                 return None
             near_part, far, roof_only = ~roof, roof, True
-        if near_part.sum() < 3 or far.sum() < 3:
+        if near_part.sum() < _MIN_PART_PX or far.sum() < _MIN_PART_PX:
             return None
         # The far vehicle's bottom is hidden behind the near one: its part
         # reaches down by a whole silhouette of its own class, within its
         # extent along the heading.
-        s_lo, s_hi = np.percentile(s[far], [1.0, 99.0])
+        s_lo, s_hi = np.percentile(s[far], [_LOW_PCT, _HIGH_PCT])
         far_dims = _sized((s_hi - s_lo + 1.0) / ppm)
         if beside and not roof_only:
             # Only its end beyond the near vehicle shows: it reaches behind it
@@ -478,7 +517,7 @@ class Silhouettes:
             near_part, far = near_part & ~above, far | above
         far_centre = centre + across_g * (dims[1] + far_dims[1]) / 2.0
         far_predicted, _ = self._extent(far_centre, fp.heading, far_dims, n)
-        reach = float(np.percentile(r[far], 99.0)) - far_predicted
+        reach = float(np.percentile(r[far], _HIGH_PCT)) - far_predicted
         hidden = near_part & (r >= reach) & (s >= s_lo) & (s <= s_hi)
         near_pts = pts[near_part]
         if road_side is not None and fg is not None:
@@ -498,11 +537,11 @@ class Silhouettes:
         """
         t, n, _, ppm = self.image_axes(fp)
         r, s = part @ n, part @ t
-        s_lo, s_hi = np.percentile(s, [1.0, 99.0])
-        bottom, top = (float(v) for v in np.percentile(r, [1.0, 99.0]))
+        s_lo, s_hi = np.percentile(s, [_LOW_PCT, _HIGH_PCT])
+        bottom, top = (float(v) for v in np.percentile(r, [_LOW_PCT, _HIGH_PCT]))
         # Where its lowest visible pixels meet the road plane: the predicted
         # extents hardly change over the few metres this is off by.
-        ground = self.to_ground(part[r <= bottom + 2.0].mean(axis=0)[None].astype(np.float64))[0]
+        ground = self.to_ground(part[r <= bottom + _EDGE_PX].mean(axis=0)[None].astype(np.float64))[0]
         car, _ = self._extent(ground, fp.heading, VEHICLE_DIMS_M["car"], n)
         if top - bottom + 1.0 >= car:
             return near[:0]
@@ -526,9 +565,9 @@ class Silhouettes:
         all those above ``top_r`` within it.
         """
         above = r > top_r + slack
-        if above.sum() < 3:
+        if above.sum() < _MIN_PART_PX:
             return None
-        s_lo, s_hi = np.percentile(s[above], [1.0, 99.0])
+        s_lo, s_hi = np.percentile(s[above], [_LOW_PCT, _HIGH_PCT])
         car = VEHICLE_DIMS_M["car"][0] * ppm
         run = float(s_hi - s_lo + 1.0)
         if not _ROOF_MIN_CARS * car <= run <= _BAND_MIN_CARS * car:
@@ -536,7 +575,7 @@ class Silhouettes:
         columns = np.unique(np.floor(s[above] - s_lo).astype(int))
         if len(columns) < _ROOF_FILL * run:
             return None
-        return (r > top_r) & (s >= s_lo - 2.0) & (s <= s_hi + 2.0)
+        return (r > top_r) & (s >= s_lo - _EDGE_PX) & (s <= s_hi + _EDGE_PX)
 
     @staticmethod
     def _taller_than_class(
@@ -560,7 +599,7 @@ class Silhouettes:
         ``top_r`` are such a band
         when they run longer than ``_BAND_MIN_CARS`` car lengths (a far car
         whose roof shows above the near vehicle is shorter); the far pixels up
-        to the band's top (the 95th percentile of where its columns end) then
+        to the band's top (the ``_BAND_TOP_PCT`` percentile of where its columns end) then
         go to the near part.
         """
         b_lo, b_hi = span
@@ -574,7 +613,7 @@ class Silhouettes:
         thin = present & (top <= top_r + slack)
         if thin.sum() < _BAND_MIN_CARS * VEHICLE_DIMS_M["car"][0] * ppm:
             return near_part, far
-        band_top = float(np.percentile(top[thin], 95.0))
+        band_top = float(np.percentile(top[thin], _BAND_TOP_PCT))
         move = far & (s >= b_lo) & (s <= b_hi) & (r <= band_top + 1.0)
         return near_part | move, far & ~move
 
@@ -635,7 +674,7 @@ class Silhouettes:
 def _sized(length_m: float) -> tuple[float, float, float]:
     """Class-typical (length, width, height) of a vehicle ``length_m`` long, with that length."""
     dims = class_dims(length_m)
-    return (min(max(length_m, 1.0), 1.5 * dims[0]), dims[1], dims[2])
+    return (min(max(length_m, _MIN_LENGTH_M), _MAX_CLASS_LENGTH * dims[0]), dims[1], dims[2])
 
 
 def _line_colours(pts: np.ndarray, r: np.ndarray, frame: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -650,9 +689,9 @@ def _line_colours(pts: np.ndarray, r: np.ndarray, frame: np.ndarray) -> tuple[fl
 
 
 def _jumps(values: np.ndarray) -> np.ndarray:
-    """Per line, the largest change of any channel between the lines two before and two after (0 at the ends)."""
+    """Per line, the largest change of any channel between the lines ``_JUMP_STEP`` before and after (0 at the ends)."""
     jump = np.zeros(len(values))
-    jump[2:-2] = np.abs(values[4:] - values[:-4]).max(axis=1)
+    jump[_JUMP_STEP:-_JUMP_STEP] = np.abs(values[2 * _JUMP_STEP :] - values[: -2 * _JUMP_STEP]).max(axis=1)
     return jump
 
 
@@ -665,8 +704,8 @@ def _hue_edge(pts: np.ndarray, r: np.ndarray, frame: np.ndarray, lo: float, hi: 
     """
     r0, counts, sums = _line_colours(pts, r, frame)
     nb = len(counts)
-    a, b = max(int(math.ceil(lo - r0)), 2), min(int(math.ceil(hi - r0)) - 1, nb - 3)
-    if b < a or (counts[max(a - 2, 0) : b + 3] == 0).any():
+    a, b = max(int(math.ceil(lo - r0)), _JUMP_STEP), min(int(math.ceil(hi - r0)) - 1, nb - 1 - _JUMP_STEP)
+    if b < a or (counts[max(a - _JUMP_STEP, 0) : b + _JUMP_STEP + 1] == 0).any():
         return None
     jump = _jumps(sums / np.maximum(sums.sum(axis=1, keepdims=True), 1e-9))
     i = a + int(np.argmax(jump[a : b + 1]))
@@ -684,7 +723,7 @@ def _unseen_side(near_pts: np.ndarray, t: np.ndarray, n: np.ndarray, road_side: 
     """
     none = near_pts[:0]
     s, r = near_pts @ t, near_pts @ n
-    s_lo, s_hi = np.percentile(s, [1.0, 99.0])
+    s_lo, s_hi = np.percentile(s, [_LOW_PCT, _HIGH_PCT])
     r_low = float(r.min())
     if r_low <= road_side + 1.0:
         return none
@@ -692,7 +731,7 @@ def _unseen_side(near_pts: np.ndarray, t: np.ndarray, n: np.ndarray, road_side: 
     lowest = np.full(int(bins.max()) + 1, np.inf)
     np.minimum.at(lowest, bins, r)
     cols = np.flatnonzero(np.isfinite(lowest))
-    below = np.rint((cols + s.min())[:, None] * t + (lowest[cols] - 2.0)[:, None] * n).astype(int)
+    below = np.rint((cols + s.min())[:, None] * t + (lowest[cols] - _EDGE_PX)[:, None] * n).astype(int)
     h, w = fg.shape[:2]
     inside = (below[:, 0] >= 0) & (below[:, 0] < w) & (below[:, 1] >= 0) & (below[:, 1] < h)
     if not inside.all() or (fg[below[:, 1], below[:, 0]] == 0).mean() < _ROAD_BELOW:
@@ -713,13 +752,13 @@ def _colour_edge(
 ) -> float | None:
     """Place in ``[lo, hi]`` (along ``r``) of the sharpest change of the blob's mean colour, if any.
 
-    Changes are weighted down with their distance from ``expected`` (to half
-    at the window's ends), so that the edge between a roof and its own side
+    Changes are weighted down with their distance from ``expected`` (by
+    ``_END_DISCOUNT`` at the window's ends), so that the edge between a roof and its own side
     near one end loses to the edge between two vehicles at the middle.
     """
     r0, counts, mean = _line_colours(pts, r, frame)
     nb = len(counts)
-    if nb < 6:
+    if nb < _MIN_EDGE_LINES:
         return None
     ok = counts > 0
     mean[ok] /= counts[ok, None]
@@ -729,12 +768,12 @@ def _colour_edge(
             mean[:, c] = np.interp(np.arange(nb), idx, mean[idx, c])
     jump = _jumps(mean)
     a, b = int(math.ceil(lo - r0)), int(math.floor(hi - r0))
-    a, b = max(a, 2), min(b, nb - 3)
+    a, b = max(a, _JUMP_STEP), min(b, nb - 1 - _JUMP_STEP)
     if b < a:
         return None
     places = np.arange(a, b + 1)
     half = max(expected - lo, hi - expected, 1.0)
-    score = jump[a : b + 1] * (1.0 - 0.5 * ((r0 + places - expected) / half) ** 2)
+    score = jump[a : b + 1] * (1.0 - _END_DISCOUNT * ((r0 + places - expected) / half) ** 2)
     i = a + int(np.argmax(score))
     if jump[i] < _MIN_EDGE:
         return None
