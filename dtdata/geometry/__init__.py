@@ -12,6 +12,8 @@ distances), an optional lens model and boxes in reference pixels; gives:
   leave-one-out errors, ROI span, warnings) and its picture;
 - :mod:`dtdata.geometry.ground`: the camera recovered from the homography
   and the footprint centre of a box (where a vehicle touches the road);
+- :mod:`dtdata.geometry.edges`: which edges of a track's boxes to trust
+  before the footprint is kept (a neighbour's piece, a hidden bottom edge);
 - :mod:`dtdata.geometry.uncertainty`: the standard deviation of each ground
   point from calibration and registration.
 """
