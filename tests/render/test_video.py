@@ -252,7 +252,7 @@ def test_a_failure_while_drawing_stops_all_threads_and_leaves_no_file(
     import dtdata.render.video as rv
 
     calls = []
-    draw = rv._draw
+    draw = rv.draw_shapes
 
     def failing_draw(*args: object) -> None:
         calls.append(1)
@@ -261,7 +261,7 @@ def test_a_failure_while_drawing_stops_all_threads_and_leaves_no_file(
         draw(*args)
 
     before = threading.active_count()
-    monkeypatch.setattr(rv, "_draw", failing_draw)
+    monkeypatch.setattr(rv, "draw_shapes", failing_draw)
     with pytest.raises(RuntimeError, match="drawing failed"):
         render_video(small_build / "a", tmp_path / "x.mp4")
     assert threading.active_count() == before
