@@ -22,10 +22,18 @@ import pandas as pd
 import pyarrow.parquet as pq
 from scipy.optimize import linear_sum_assignment
 
-from dtdata.errors import InputError
+from dtdata.errors import InputError, UsageError
 from dtdata.io import load
 
-__all__ = ["evaluate_kinematics", "match_rows", "truth_preceding"]
+__all__ = ["MIN_TRACK_SECONDS", "TRUTH_COLUMNS", "evaluate_kinematics", "match_rows", "truth_preceding"]
+
+#: Error statistics of ``dtdata evaluate kinematics`` and ``dtdata report`` are
+#: over tracks at least this long (s); shorter ones are mostly fragments.
+MIN_TRACK_SECONDS = 2.0
+
+#: Columns a ground-truth table must hold (``truth.parquet`` of ``dtdata synth``).
+TRUTH_COLUMNS = ("frame", "trackId", "xCenter", "yCenter", "visibility", "speed",
+                 "xAcceleration", "yAcceleration", "heading")  # fmt: skip
 
 # A true vehicle counts when it is fully in view for at least this many
 # frames, and counts as found when it is matched on at least half of them.
@@ -81,6 +89,38 @@ def truth_preceding(truth: pd.DataFrame) -> pd.Series:
     return out
 
 
+def _refuse_build_folder(path: Path) -> None:
+    """A build (or dataset) folder is not a recording: name its recordings, as ``dtdata render`` does."""
+    if not path.is_dir() or (path / "tracks.parquet").is_file():
+        return
+    subs = sorted(p.name for p in path.iterdir() if p.is_dir() and (p / "tracks.parquet").is_file())
+    if subs:
+        more = f" and {len(subs) - 8} more" if len(subs) > 8 else ""
+        raise UsageError(
+            f"{path}: is a build folder; expected one of its recordings, e.g. {path / subs[0]} "
+            f"(recordings: {', '.join(subs[:8])}{more})"
+        )
+
+
+def _read_truth(path: Path) -> pd.DataFrame:
+    """The ground-truth table, or an InputError that says what the file is not."""
+    try:
+        table = pq.read_table(path)
+    except Exception:  # noqa: BLE001 - pyarrow raises several types for a file that is not Parquet
+        size = path.stat().st_size
+        what = "an empty file (0 bytes)" if size == 0 else "not a Parquet file"
+        raise InputError(
+            f"{path}: cannot read the ground truth: {what}; "
+            "expected truth.parquet from dtdata synth"
+        ) from None
+    missing = [c for c in TRUTH_COLUMNS if c not in table.column_names]
+    if missing:
+        raise InputError(
+            f"{path}: not a ground-truth table: no column {', '.join(missing)}; expected truth.parquet from dtdata synth"
+        )
+    return table.to_pandas()
+
+
 def evaluate_kinematics(
     recording: str | Path,
     truth: str | Path | None = None,
@@ -110,9 +150,11 @@ def evaluate_kinematics(
         "none" counting as agreement).
 
     Raises:
-        InputError: No truth can be found or read.
+        InputError: No truth can be found or read, or it lacks a column.
+        UsageError: ``recording`` is a build folder, not one of its recordings.
     """
     recording = Path(recording)
+    _refuse_build_folder(recording)
     tables = load(recording)
     if truth is None:
         manifest = recording / "manifest.json"
@@ -124,7 +166,7 @@ def evaluate_kinematics(
     truth = Path(truth)
     if not truth.is_file():
         raise InputError(f"{truth}: ground truth file not found")
-    gt = pq.read_table(truth).to_pandas()
+    gt = _read_truth(truth)
     rec = tables.recordingMeta.iloc[0]
     offset = int(round(float(rec["videoStart"]) * float(rec["frameRate"])))
     pred = tables.tracks.copy()

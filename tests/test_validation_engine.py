@@ -106,3 +106,54 @@ def test_former_import_paths_still_work() -> None:
     assert {"tracks", "tracksMeta", "recordingMeta"} <= set(drops.HIGHD) and drops.Spec("x").kind == "number"
     with pytest.raises(AttributeError):
         package.validate_everything  # noqa: B018
+
+
+def test_cli_and_function_name_the_files_they_read(drops: dict[str, Path]) -> None:
+    build = drops["dtdata"]
+    code, report = _cli_report(build)
+    files = sorted(str(p.relative_to(build)) for p in build.rglob("*.parquet") if p.parent != build)
+    assert code == 0
+    assert sorted(str(Path(p).relative_to(build)) for p in report["checked"]) == files
+    res = CliRunner().invoke(main, ["validate", str(build)])
+    assert res.output.splitlines()[0].startswith(f"checked {build / 'rec1'}: tracks.parquet, tracksMeta.parquet")
+
+
+def _two_recordings(drops: dict[str, Path], tmp_path: Path) -> Path:
+    """The highD drop with a second recording 02 whose tracks file is broken."""
+    import shutil
+
+    d = Path(shutil.copytree(drops["highd"], tmp_path / "drop"))
+    for name in ("tracks", "tracksMeta", "recordingMeta"):
+        shutil.copy2(d / f"01_{name}.csv", d / f"02_{name}.csv")
+    (d / "02_tracks.csv").write_text("frame,id\nnot,numbers\n")
+    return d
+
+
+def test_a_highd_file_validates_its_own_recording_only(drops: dict[str, Path], tmp_path: Path) -> None:
+    d = _two_recordings(drops, tmp_path)
+    one = dtdata.validate(d / "01_tracksMeta.csv", fmt="highd")
+    assert one.ok, one.to_text()
+    assert [p.name for p in one.checked] == ["01_tracks.csv", "01_tracksMeta.csv", "01_recordingMeta.csv"]
+    both = dtdata.validate(d, fmt="highd")
+    assert not both.ok and {f.table for f in both.failures} >= {"02_tracks.csv"}
+    assert {p.name[:2] for p in both.checked} == {"01", "02"}
+    # A file that is no recording's names itself, not a drop elsewhere.
+    (d / "notes.txt").write_text("mine")
+    other = dtdata.validate(d / "notes.txt", fmt="highd")
+    assert other.checked == [] and other.by_rule() == {"missing-table": 1}
+    assert "notes.txt: not a recording file" in other.failures[0].message
+
+
+def test_drops_in_several_folders_below_are_named_with_their_folder(drops: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    for sub in ("a", "b"):
+        shutil.copytree(drops["ind"], tmp_path / "release" / sub)
+    (tmp_path / "release" / "b" / "01_tracksMeta.csv").unlink()
+    report = dtdata.validate(tmp_path / "release", fmt="ind")
+    assert {p.parent.name for p in report.checked} == {"a", "b"}
+    assert [f.table for f in report.failures if f.rule == "missing-table"] == ["b/01_tracksMeta.csv"]
+    assert report.to_text().splitlines()[:2] == [
+        f"checked {tmp_path / 'release' / 'a'}: 01_tracks.csv, 01_tracksMeta.csv, 01_recordingMeta.csv",
+        f"checked {tmp_path / 'release' / 'b'}: 01_tracks.csv, 01_recordingMeta.csv",
+    ]

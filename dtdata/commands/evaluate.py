@@ -7,10 +7,20 @@ from pathlib import Path
 
 import click
 
-from dtdata.commands._common import handle_errors
+from dtdata.commands._common import (
+    SuggestingGroup,
+    check_output_file,
+    handle_errors,
+    write_output_file,
+)
+
+#: The default of ``--min-track-seconds``: :data:`dtdata.evaluate.MIN_TRACK_SECONDS`, which
+#: ``dtdata report`` uses too (kept here so that ``--help`` does not import pandas; a test
+#: checks that the two agree).
+MIN_TRACK_SECONDS = 2.0
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def evaluate() -> None:
     """Compare a build with ground truth."""
 
@@ -19,7 +29,7 @@ def evaluate() -> None:
 @click.argument("recording", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--truth", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="truth.parquet from `dtdata synth`; default: the one the manifest names.")
 @click.option("--max-distance", type=click.FloatRange(min=0, min_open=True), default=2.0, show_default=True, help="Largest ground distance (m) at which a row matches a true vehicle.")
-@click.option("--min-track-seconds", type=click.FloatRange(min=0), default=2.0, show_default=True, help="Error statistics over tracks at least this long (their span of whole boxes); found counts use every track.")
+@click.option("--min-track-seconds", type=click.FloatRange(min=0), default=MIN_TRACK_SECONDS, show_default=True, help="Error statistics over tracks at least this long (their span of whole boxes); found counts use every track. `dtdata report` uses the same default.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the metrics as JSON.")
 @handle_errors
 def evaluate_kinematics(
@@ -28,13 +38,16 @@ def evaluate_kinematics(
     """Errors of RECORDING against exact synthetic truth.
 
     Vehicles found; position, speed, acceleration and heading errors; lane
-    and preceding-vehicle agreement.
+    and preceding-vehicle agreement. RECORDING is one recording folder of a
+    build (BUILD/<flight id>), not the build folder.
     """
     from dtdata.evaluate import evaluate_kinematics as run
 
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     result = run(recording, truth, max_distance_m=max_distance, min_track_seconds=min_track_seconds)
     if json_out is not None:
-        json_out.write_text(json.dumps(result, indent=2) + "\n")
+        write_output_file(json_out, json.dumps(result, indent=2) + "\n", "--json")
     width = max(len(k) for k in result)
     for k, v in result.items():
         click.echo(f"{k:<{width}}  {v:.4f}" if isinstance(v, float) else f"{k:<{width}}  {v}")
@@ -86,18 +99,19 @@ def evaluate_tracks(
     Frames are matched by number: MOTChallenge files count from 1, CVAT and
     dtdata tables from 0, and dtdata converts each to 0-based frames.
     """
-    from dtdata.building.output import write_json_atomic
     from dtdata.errors import UsageError
     from dtdata.track.evaluation import evaluate_many
     from dtdata.track.readers import read_tracks
 
     if len(gt) != len(pred):
         raise UsageError(f"--gt given {len(gt)} times and --pred {len(pred)} times; expected one --gt per --pred")
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     pairs = [(read_tracks(g, "gt", num_frames), read_tracks(p, "pred", num_frames)) for g, p in zip(gt, pred, strict=True)]
     results = evaluate_many(pairs, space=space, threshold=threshold, min_visibility=min_visibility)
     if json_out is not None:
         data = next(iter(results.values())) if len(results) == 1 else results
-        write_json_atomic(json_out, data)
+        write_output_file(json_out, json.dumps(data, indent=2, default=str) + "\n", "--json")
     for line in _format_tracks_table(results):
         click.echo(line)
 _BOX_FORMATS = ["mot", "visdrone", "yolo", "cvat-video", "cvat-mot"]
@@ -135,6 +149,8 @@ def evaluate_detections(
     from dtdata.errors import UsageError
     from dtdata.formats.detections import read_boxes
 
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     size = None
     if frame_size is not None:
         try:
@@ -154,7 +170,7 @@ def evaluate_detections(
     pred, gt = load(predictions, pred_format), load(truth, truth_format)
     result = run(frames_from_rows(pred, gt), iou_threshold=iou, class_aware=not class_agnostic)
     if json_out is not None:
-        json_out.write_text(json.dumps({k: v.to_dict() for k, v in result.items()}, indent=2) + "\n")
+        write_output_file(json_out, json.dumps({k: v.to_dict() for k, v in result.items()}, indent=2) + "\n", "--json")
     click.echo(f"{'class':<12} {'gt':>7} {'pred':>7} {'prec':>6} {'recall':>6} {'AP50':>6} {'AP50-95':>7}")
     for name, m in result.items():
         click.echo(

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from dtdata.commands._common import handle_errors
+from dtdata.commands._common import check_output_file, handle_errors, write_output_file
 
 #: The layouts of ``--format``; the same as :data:`dtdata.validation.engine.FORMATS`
 #: (kept here so that ``--help`` does not import the engine).
@@ -38,19 +38,24 @@ FORMATS = ("dtdata", "highd", "ind", "ngsim")
 def validate(ctx: click.Context, path: Path, fmt: str, json_out: Path | None, strict: bool, limit: int) -> None:
     """Check a recording, a build or a third-party drop.
 
-    Prints every failure (file or table, column, row, reason code) and
-    exits 1 when any error is found; warnings alone exit 0 (1 with --strict).
+    Checks exactly what PATH names (a highD or inD file: that recording; a
+    folder: the recordings in it) and prints which files it read, then every
+    failure (file or table, column, row, reason code). Exits 1 when any
+    error is found; warnings alone exit 0 (1 with --strict).
     """
     from dtdata.validation.engine import validate_path
 
+    to_file = json_out is not None and str(json_out) != "-"
+    if to_file:
+        check_output_file(json_out, "--json")  # before the work, not after it
     report = validate_path(path, fmt)
     passed = report.count == 0 if strict else report.ok
     if json_out is not None:
         text = json.dumps(report.to_dict(), indent=2) + "\n"
-        if str(json_out) == "-":
+        if not to_file:
             click.echo(text, nl=False)
             sys.exit(0 if passed else 1)
-        json_out.write_text(text)
+        write_output_file(json_out, text, "--json")
     if not ctx.obj["quiet"] or not passed:
         click.echo(report.to_text(limit=limit))
     sys.exit(0 if passed else 1)

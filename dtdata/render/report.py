@@ -35,6 +35,7 @@ import numpy as np
 
 from dtdata import __version__
 from dtdata.errors import DtdataError, OutputError
+from dtdata.evaluate import MIN_TRACK_SECONDS
 from dtdata.render.plots import Plot, plot_recordings
 from dtdata.render.recording import Recording, dataset_recordings
 
@@ -220,7 +221,7 @@ def _accuracy(recs: list[Recording]) -> str:
             notes.append(f"{_e(r.recording_id)}: tables missing, accuracy not computed")
             continue
         try:
-            m = evaluate_kinematics(r.folder, truth)
+            m = evaluate_kinematics(r.folder, truth, min_track_seconds=MIN_TRACK_SECONDS)
             m |= box_tracking_metrics(r.tracks, pq.read_table(truth).to_pandas(), r.video_start_frame)
         except (DtdataError, KeyError, ValueError, OSError, pa.ArrowException) as exc:
             notes.append(f"{_e(r.recording_id)}: accuracy not computed ({_e(exc)})")
@@ -402,7 +403,8 @@ def _page(
     parts += ["<h2>Calibration quality</h2>", _calibration(recs)]
     parts += ["<h2>Accuracy against ground truth</h2>",
               "<p>Vehicles, positions, speeds and headings matched frame by frame on the ground "
-              "(2 m gate), as <code>dtdata evaluate kinematics</code>; MOTA, IDF1, identity switches, "
+              f"(2 m gate; errors over tracks of at least {MIN_TRACK_SECONDS:g} s), as "
+              "<code>dtdata evaluate kinematics</code> with its defaults; MOTA, IDF1, identity switches, "
               "precision and recall of the boxes in frame pixels (IoU &ge; 0.5, vehicles fully in view).</p>",
               _accuracy(recs)]
     parts.append("<h2>Dataset</h2>")

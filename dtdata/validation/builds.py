@@ -30,9 +30,9 @@ from dtdata.validation.recording import (
     validate_tables,
 )
 from dtdata.validation.report import Failure, Report
-from dtdata.validation.schema import MAX_ROWS, TABLES, columns, schema_version
+from dtdata.validation.schema import EXTRA_TABLES, MAX_ROWS, TABLES, columns, schema_version
 
-__all__ = ["validate_build"]
+__all__ = ["inputs", "validate_build"]
 
 
 def _newer_versions(report: Report, folder: Path, prefix: str) -> bool:
@@ -146,6 +146,35 @@ def _check_recording(report: Report, folder: Path, prefix: str, max_rows: int) -
 
 def _holds_recording(folder: Path) -> bool:
     return any((folder / f"{t}.parquet").is_file() or (folder / f"{t}.csv").is_file() for t in TABLES)
+
+
+def _recording_files(folder: Path) -> list[Path]:
+    """The table files of one recording folder that :func:`validate_build` reads (Parquet, else CSV)."""
+    if (folder / "tracks.parquet").is_file() or not (folder / "tracks.csv").is_file():
+        names = [f"{t}.parquet" for t in TABLES + EXTRA_TABLES]
+    else:
+        names = [f"{t}.csv" for t in TABLES]
+    return [folder / n for n in names if (folder / n).is_file()]
+
+
+def inputs(path: Path) -> list[Path]:
+    """The files :func:`validate_build` reads for ``path``: exactly what was named, nothing else.
+
+    A recording folder: its tables; a build or dataset folder: the tables of
+    each recording folder in it; a ``<table>.parquet`` file: that file.
+
+    Example:
+        >>> inputs(Path("/nonexistent"))
+        []
+    """
+    if path.is_dir() and _holds_recording(path):
+        return _recording_files(path)
+    if path.is_dir():
+        subs = sorted(p for p in path.iterdir() if p.is_dir() and _holds_recording(p))
+        return [f for sub in subs for f in _recording_files(sub)]
+    if path.is_file() and path.suffix == ".parquet" and path.stem in TABLES + EXTRA_TABLES:
+        return [path]
+    return []
 
 
 def validate_build(path: Path, *, max_rows: int = MAX_ROWS) -> Report:

@@ -12,6 +12,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,16 +30,16 @@ from dtdata.validation.checks import (
     scalar,
 )
 from dtdata.validation.columns import (
+    RECORDING_FILES,
     Spec,
     check_frames_past,
     check_stated,
-    find_prefixes,
     read_csv_recording,
 )
 from dtdata.validation.report import Failure, Report
 from dtdata.validation.schema import MAX_ROWS
 
-__all__ = ["HIGHD", "LANE_MARGIN", "validate_highd"]
+__all__ = ["HIGHD", "LANE_MARGIN", "drop_recordings", "inputs", "missing_drop", "validate_drop_recordings", "validate_highd"]
 
 
 def _ids(*names: str) -> list[Spec]:
@@ -105,32 +106,95 @@ HIGHD: dict[str, list[Spec]] = {
     ],
 }
 
+def _prefixes(folder: Path) -> list[str]:
+    names = {p.name for p in folder.glob("*_*.csv")}
+    return sorted({n.split("_", 1)[0] for n in names if n.split("_", 1)[1] in RECORDING_FILES})
+
+
+def drop_recordings(path: Path) -> list[tuple[Path, str]]:
+    """The ``(folder, prefix)`` of each highD-style (highD, inD) recording that ``path`` names, and no other.
+
+    A file ``NN_tracks.csv`` (or ``NN_tracksMeta.csv``, ``NN_recordingMeta.csv``)
+    names its recording ``NN`` only. A folder names every recording in it;
+    one that holds none names every recording in the folders below it (the
+    ``data/`` folder of a highD release). Anything else names none.
+
+    Example:
+        >>> drop_recordings(Path("/nonexistent"))
+        []
+    """
+    if path.is_file():
+        prefix, _, rest = path.name.partition("_")
+        return [(path.parent, prefix)] if prefix and rest in RECORDING_FILES else []
+    if not path.is_dir():
+        return []
+    here = _prefixes(path)
+    if here:
+        return [(path, p) for p in here]
+    folders = sorted({p.parent for p in path.rglob("*_*.csv")})
+    return [(f, p) for f in folders for p in _prefixes(f)]
+
+
+def inputs(path: Path) -> list[Path]:
+    """The files a highD or inD validation of ``path`` reads (:func:`drop_recordings`).
+
+    Example:
+        >>> inputs(Path("/nonexistent"))
+        []
+    """
+    files = [folder / f"{prefix}_{name}" for folder, prefix in drop_recordings(path) for name in RECORDING_FILES]
+    return [f for f in files if f.is_file()]
+
+
+def missing_drop(path: Path) -> Failure:
+    """The failure for a path that names no highD-style recording."""
+    expected = "NN_tracks.csv, NN_tracksMeta.csv or NN_recordingMeta.csv"
+    if path.is_file():
+        message = f"{path}: not a recording file of the drop; expected {expected}, or the folder holding them"
+    else:
+        message = f"{path}: no {expected} files found"
+    return Failure("recording", None, None, "missing-table", message)
+
+
 def validate_highd(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
-    """Validate a highD drop: every ``NN_`` recording in ``path``, its folder or the first folder below it.
+    """Validate a highD drop: exactly the recordings ``path`` names (:func:`drop_recordings`).
 
     Args:
-        path: The folder with ``NN_tracks.csv`` ... (or a folder above it, or one of the files).
+        path: One recording's file (``NN_tracks.csv`` ...: that recording), the
+            folder with the ``NN_`` files (all of them), or a folder above it.
         max_rows: Failing rows listed per (file, column, rule); the rest are counted.
 
     Returns:
-        A :class:`~dtdata.validation.report.Report` whose tables are file names (``01_tracks.csv``).
+        A :class:`~dtdata.validation.report.Report` whose tables are file names
+        (``01_tracks.csv``; ``a/01_tracks.csv`` where recordings lie in several folders below ``path``).
 
     Example:
         >>> validate_highd(Path("/nonexistent")).by_rule()
         {'missing-table': 1}
     """
+    return validate_drop_recordings(path, _highd_recording, max_rows)
+
+
+def validate_drop_recordings(path: Path, check: Callable[[Report, Path, str], None], max_rows: int) -> Report:
+    """Run ``check(report, folder, prefix)`` on each recording ``path`` names.
+
+    Failures name files (``01_tracks.csv``); where the recordings lie in
+    several folders below ``path``, with the folder (``a/01_tracks.csv``).
+    """
     report = Report(max_rows)
-    folder, prefixes = find_prefixes(path)
-    if not prefixes:
-        report.add(
-            Failure(
-                "recording", None, None, "missing-table",
-                f"{path}: no NN_tracks.csv, NN_tracksMeta.csv or NN_recordingMeta.csv files found",
-            )
-        )  # fmt: skip
+    found = drop_recordings(path)
+    if not found:
+        report.add(missing_drop(path))
         return report
-    for prefix in prefixes:
-        _highd_recording(report, folder, prefix)
+    base = path.parent if path.is_file() else path
+    one_folder = len({folder for folder, _ in found}) == 1
+    for folder, prefix in found:
+        if one_folder:  # file names alone, as in every report of a drop; `checked` names the folder
+            check(report, folder, prefix)
+        else:
+            sub = Report(max_rows)
+            check(sub, folder, prefix)
+            report.extend(sub, prefix=folder.relative_to(base).as_posix())
     return report
 
 

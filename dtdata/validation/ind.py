@@ -23,13 +23,13 @@ from dtdata.validation.columns import (
     Spec,
     check_frames_past,
     check_stated,
-    find_prefixes,
     read_csv_recording,
 )
-from dtdata.validation.report import Failure, Report
+from dtdata.validation.highd import inputs, validate_drop_recordings
+from dtdata.validation.report import Report
 from dtdata.validation.schema import MAX_ROWS
 
-__all__ = ["IND", "validate_ind"]
+__all__ = ["IND", "inputs", "validate_ind"]
 
 #: inD classes that are not vehicles: counted as VRUs, left out of the overlap check.
 VRU_CLASSES = ("pedestrian", "bicycle")
@@ -86,10 +86,11 @@ IND: dict[str, list[Spec]] = {
 
 
 def validate_ind(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
-    """Validate an inD drop: every ``NN_`` recording in ``path``, its folder or the first folder below it.
+    """Validate an inD drop: exactly the recordings ``path`` names (:func:`dtdata.validation.highd.drop_recordings`).
 
     Args:
-        path: The folder with ``NN_tracks.csv`` ... (or a folder above it, or one of the files).
+        path: One recording's file (``NN_tracks.csv`` ...: that recording), the
+            folder with the ``NN_`` files (all of them), or a folder above it.
         max_rows: Failing rows listed per (file, column, rule); the rest are counted.
 
     Returns:
@@ -99,14 +100,7 @@ def validate_ind(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
         >>> validate_ind(Path("/nonexistent")).by_rule()
         {'missing-table': 1}
     """
-    report = Report(max_rows)
-    folder, prefixes = find_prefixes(path)
-    if not prefixes:
-        report.add(Failure("recording", None, None, "missing-table", f"{path}: no NN_tracks.csv files found"))
-        return report
-    for prefix in prefixes:
-        _ind_recording(report, folder, prefix)
-    return report
+    return validate_drop_recordings(path, _ind_recording, max_rows)
 
 
 def _ind_recording(report: Report, folder: Path, prefix: str) -> None:

@@ -31,7 +31,7 @@ from dtdata.validation.columns import Spec, check_unique, first_line, read_csv_c
 from dtdata.validation.report import Failure, Report
 from dtdata.validation.schema import MAX_ROWS
 
-__all__ = ["NGSIM", "NGSIM_HEADERLESS", "FEET", "validate_ngsim"]
+__all__ = ["NGSIM", "NGSIM_HEADERLESS", "FEET", "inputs", "validate_ngsim"]
 
 #: Metres per foot.
 FEET = 0.3048
@@ -64,6 +64,20 @@ NGSIM: list[Spec] = [
 
 
 
+def inputs(path: Path) -> list[Path]:
+    """The files :func:`validate_ngsim` reads: the file named, or a folder's ``.csv`` files (else its ``.txt``).
+
+    Example:
+        >>> inputs(Path("/nonexistent"))
+        []
+    """
+    if path.is_file():
+        return [path]
+    if path.is_dir():
+        return sorted(path.glob("*.csv")) or sorted(path.glob("*.txt"))
+    return []
+
+
 def validate_ngsim(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
     """Validate an NGSIM drop: a CSV file, or every ``.csv`` of a folder (else every ``.txt``).
 
@@ -79,7 +93,7 @@ def validate_ngsim(path: Path, *, max_rows: int = MAX_ROWS) -> Report:
         {'missing-table': 1}
     """
     report = Report(max_rows)
-    files = [path] if path.is_file() else sorted(path.glob("*.csv")) or sorted(path.glob("*.txt")) if path.is_dir() else []
+    files = inputs(path)
     if not files:
         report.add(Failure("recording", None, None, "missing-table", f"{path}: no NGSIM .csv file found"))
         return report
