@@ -45,7 +45,6 @@ __all__ = [
     "check_tracks_meta",
     "check_frames_past",
     "check_stated",
-    "find_prefixes",
 ]
 
 #: The per-recording files of a highD or inD drop, after the ``NN_`` prefix.
@@ -410,26 +409,6 @@ def check_frames_past(
 
 
 # --------------------------------------------------------------------------- finding the files
-
-
-def find_prefixes(path: Path) -> tuple[Path, list[str]]:
-    """The folder holding ``NN_*.csv`` files (``path``, its folder, or the first one below it) and its prefixes.
-
-    Example:
-        >>> find_prefixes(Path("/nonexistent"))
-        (PosixPath('/nonexistent'), [])
-    """
-    if path.is_file():
-        path = path.parent
-    candidates = [path] if path.is_dir() else []
-    if path.is_dir():
-        candidates += sorted({p.parent for p in path.rglob("*_tracks*.csv")})
-    for folder in candidates:
-        names = {p.name for p in folder.glob("*_*.csv")}
-        prefixes = sorted({n.split("_", 1)[0] for n in names if n.split("_", 1)[1] in RECORDING_FILES})
-        if prefixes:
-            return folder, prefixes
-    return path, []
 
 
 def read_csv_recording(
