@@ -33,8 +33,17 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata.building import stage_cache
-from dtdata.building.executor import default_jobs, flight_key, recorded_key, run_tasks
-from dtdata.building.output import BuildFolder, write_json_atomic
+from dtdata.building.executor import (
+    Interrupted,
+    default_jobs,
+    files_digest,
+    flight_files,
+    flight_key,
+    recorded_key,
+    run_tasks,
+)
+from dtdata.building.lock import LOCK_NAME, BuildLock
+from dtdata.building.output import MARKER, BuildFolder, write_json_atomic
 from dtdata.dataset.tables import tracks_meta_table, tracks_table
 from dtdata.errors import InputError, OutputError, SchemaError
 from dtdata.geometry.ground import camera_from_calibration
@@ -99,7 +108,11 @@ def build(
 
     Flights whose recording is up to date (same flight key in its
     manifest) are skipped unless ``force``; the others run as independent
-    tasks, each writing its recording folder atomically.
+    tasks, each writing its recording folder atomically. Every input file
+    is checked before the build folder is made; a build that fails before
+    any recording is written leaves no folder that it created. The build
+    holds a lock in its folder (``.dtdata-lock``) while it runs, so a second
+    build into the same folder is refused.
 
     Args:
         recipe: A loaded recipe or the path of a recipe file.
@@ -119,7 +132,13 @@ def build(
     Raises:
         RecipeError, UsageError: The recipe or the output folder is unusable.
         InputError, CalibrationError, SchemaError: A flight's data failed
-            (the first failure, after every other flight has finished).
+            (the first failure, after every other flight has finished), in
+            one process and in a pool alike.
+        OutputError: Another build is writing into the folder (naming its
+            pid), or the folder cannot be written.
+        Interrupted: Ctrl-C, or SIGTERM where the caller turns it into an
+            interrupt (the CLI does): running flights were stopped, finished
+            recordings kept; a new build builds the rest.
 
     Example:
         >>> build("recipes/demo.yaml", out="/tmp/demo")  # doctest: +SKIP
@@ -131,12 +150,34 @@ def build(
     for f in recipe.flights:
         folder.check_recording_slot(f.id)
     # Check every input before writing anything.
-    for f in recipe.flights:
-        if f.video is not None:
-            probe(f.video)
-        if f.truth is not None and not f.truth.is_file():
-            raise InputError(f"{f.truth}: ground truth file of {f.field_path}.truth not found")
-    folder.ensure()
+    _check_inputs(recipe)
+    created = _first_missing(folder.path)
+    try:
+        folder.path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{folder.path}: cannot create the output folder: {exc.strerror}") from None
+    try:
+        # The lock comes first: nothing in the folder is touched while another build writes it.
+        with BuildLock(folder.path):
+            folder.ensure()
+            return _run_flights(recipe, folder, progress, jobs, executor, address, force)
+    except Interrupted:
+        raise
+    except BaseException:
+        if created is not None:
+            _remove_created(created, folder.path)
+        raise
+
+
+def _run_flights(
+    recipe: Recipe,
+    folder: BuildFolder,
+    progress: Progress,
+    jobs: int | None,
+    executor: str,
+    address: str | None,
+    force: bool,
+) -> BuildResult:
     results: dict[str, RecordingResult] = {}
     tasks = []
     for f in recipe.flights:
@@ -148,8 +189,17 @@ def build(
             continue
         tasks.append((f.id, (recipe, f.id, str(folder.path), key)))
     n_jobs = default_jobs(len(tasks)) if jobs is None else max(1, int(jobs))
+    try:
+        outcomes = run_tasks(_flight_task, tasks, n_jobs, executor, address, progress)
+    except Interrupted as exc:
+        # Keep the dataset view in step with the recordings that did finish.
+        try:
+            folder.write_dataset_view(schema.TABLES + schema.EXTRA_TABLES)
+        except (OutputError, OSError) as view_exc:
+            log.warning("%s", view_exc)
+        raise Interrupted(exc.signum, [*results, *exc.finished], exc.pending, folder.path) from None
     failures = []
-    for fid, res, exc in run_tasks(_flight_task, tasks, n_jobs, executor, address, progress):
+    for fid, res, exc in outcomes:
         if exc is not None:
             failures.append((fid, exc))
         else:
@@ -164,6 +214,69 @@ def build(
     return BuildResult(folder.path, tuple(results[f.id] for f in recipe.flights))
 
 
+#: What each file a recipe may name is, for messages.
+_FILE_ROLES = {
+    "truth": "ground truth file",
+    "tracks.path": "tracks file",
+    "detector.path": "detections file",
+    "detector.model": "ONNX model",
+    "tracker.reid_model": "re-identification model",
+}
+
+
+def _check_inputs(recipe: Recipe) -> None:
+    """Every file the recipe names exists (and each video opens), before anything is written.
+
+    Raises:
+        InputError: Naming the file and its recipe field.
+    """
+    for f in recipe.flights:
+        for name, path in flight_files(f).items():
+            if name == "video":
+                probe(path)
+            elif not path.exists():
+                what = _FILE_ROLES.get(name, "file")
+                raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The topmost folder of ``path`` (itself or a parent) that does not exist yet."""
+    missing = None
+    for p in (path.absolute(), *path.absolute().parents):
+        if p.exists():
+            break
+        missing = p
+    return missing
+
+
+def _remove_created(top: Path, build_path: Path) -> None:
+    """Remove a build folder this build created, where it holds no recording and nothing of anyone else's.
+
+    Only dtdata's own entries (marker, caches, dataset view, locks, staging)
+    are removed; the folders up to ``top`` go only when empty.
+    """
+    path = build_path.absolute()
+    if not path.is_dir():
+        return
+    ours = {MARKER, LOCK_NAME, ".cache", "_dataset"}
+    entries = list(path.iterdir())
+    if any(e.name not in ours and not e.name.startswith(".") for e in entries):
+        return  # a recording (or a file someone put there): keep everything
+    for e in entries:
+        if e.name in ours or e.name.startswith((".staging-", ".old", ".stage-", "._dataset")):
+            if e.is_dir() and not e.is_symlink():
+                shutil.rmtree(e, ignore_errors=True)
+            else:
+                e.unlink(missing_ok=True)
+    for p in (path, *path.parents):
+        try:
+            p.rmdir()
+        except OSError:
+            return
+        if p == top:
+            return
+
+
 def _flight_task(
     recipe: Recipe, flight_id: str, folder_path: str, key: str, progress: Progress | None = None
 ) -> RecordingResult:
@@ -172,11 +285,15 @@ def _flight_task(
     A file system error while the flight is built (a full disk, a folder that
     cannot be written) becomes an :class:`OutputError` naming the flight and
     the file; the recording is staged, so its earlier version and every
-    finished recording stay as they were.
+    finished recording stay as they were. Cached stage results of the
+    flight are dropped first where a file its stages read (imported
+    detections or tracks, a model, the video) changed since they were made.
     """
     folder = BuildFolder(folder_path, dataset=recipe.name)
     flight = recipe.flight(flight_id)
     try:
+        files = {k: v for k, v in flight_files(flight).items() if k != "truth"}
+        stage_cache.bind_inputs(folder.cache, flight.id, files_digest(files, folder.cache))
         return _build_flight(recipe, flight, folder, progress or noop, key)
     except OSError as exc:
         raise OutputError(_os_error_message(flight, folder, exc)) from None
@@ -335,15 +452,21 @@ def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> t
     done = cache / "done.json"
     if not done.is_file():
         tmp = cache.with_name(cache.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
+        # Renders of this flight left by an interrupted run (of this spec or an earlier one).
+        for stale in cache.parent.glob(f"{flight.id}-" + "[0-9a-f]" * 12 + ".tmp"):
+            shutil.rmtree(stale, ignore_errors=True)
         tmp.parent.mkdir(parents=True, exist_ok=True)
-        res = render_flight(
-            spec, tmp, progress=lambda d, t: progress(flight.id, "synthesize", d, t), flight_id=flight.id
-        )
-        gcps = [{"pixel": list(p), "world": list(w)} for p, w in res.gcps]
-        write_json_atomic(tmp / "done.json", {"gcps": gcps})
-        shutil.rmtree(cache, ignore_errors=True)
-        tmp.rename(cache)
+        try:
+            res = render_flight(
+                spec, tmp, progress=lambda d, t: progress(flight.id, "synthesize", d, t), flight_id=flight.id
+            )
+            gcps = [{"pixel": list(p), "world": list(w)} for p, w in res.gcps]
+            write_json_atomic(tmp / "done.json", {"gcps": gcps})
+            shutil.rmtree(cache, ignore_errors=True)
+            tmp.rename(cache)
+        finally:
+            # Interrupted (Ctrl-C) or failed: no half-made render stays behind.
+            shutil.rmtree(tmp, ignore_errors=True)
     gcp_data = json.loads(done.read_text())["gcps"]
     if not flight.gcps:
         from dtdata.recipe import GCP

@@ -39,3 +39,14 @@ def video_recipe_dict(tmp_path: Path) -> dict:
             }
         ],
     }
+
+
+@pytest.fixture(autouse=True)
+def _root_log_level():
+    """Restore the root logger's level after each test (the CLI's -q/-v set it, as in a real process)."""
+    import logging
+
+    root = logging.getLogger()
+    level = root.level
+    yield
+    root.setLevel(level)

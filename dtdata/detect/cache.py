@@ -5,7 +5,9 @@ group per key. The key is a hash of the video's content (SHA-256 of its
 bytes), the detector and stabilisation settings, the frame range and the
 region of interest, so any change that alters the detections misses the
 cache. Groups are written to a temporary file that replaces the old one,
-so a crash never leaves a half-written cache.
+so a crash never leaves a half-written cache. The file holds only numeric
+and byte-string arrays and is read without pickle, so a build folder copied
+from someone else runs no code when its cache is read.
 
 Example:
     >>> cache = DetectionCache(Path("build/.cache"), "f1")  # doctest: +SKIP
