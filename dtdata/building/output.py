@@ -6,6 +6,14 @@ with someone else's. Each recording is written into a staging folder inside
 the build folder and swapped into place only when complete: a failed build
 leaves the earlier recording untouched.
 
+A build folder belongs to one dataset (``dataset`` in the marker): a build
+of another dataset is refused there, so two datasets never merge. A
+rebuilt recording keeps the files a user put in its folder. Staging
+folders left by a build that was killed (``kill -9``, a power cut) are
+removed by the next one: each writer holds a lock file (``.stage-<tag>.lock``)
+while its staging folders exist, and a folder whose lock nobody holds is
+stale.
+
 Example:
     >>> out = BuildFolder("build/demo", dataset="demo")  # doctest: +SKIP
     >>> with out.stage("demo01") as tmp:  # doctest: +SKIP
@@ -18,6 +26,7 @@ import contextlib
 import json
 import logging
 import os
+import re
 import shutil
 import uuid
 from collections.abc import Iterator
@@ -30,12 +39,162 @@ from dtdata.errors import OutputError, UsageError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BuildFolder", "write_json_atomic", "swap_into_place", "MARKER"]
+__all__ = ["BuildFolder", "write_json_atomic", "swap_into_place", "MARKER", "check_parents", "writer_lock", "clean_stale"]
 
 MARKER = ".dtdata-build.json"
 RECORDING_MARKER = "manifest.json"
 #: Folder of the build that exposes all recordings as partitioned Parquet datasets.
 DATASET_VIEW = "_dataset"
+#: Files that dtdata writes into a recording folder (in this version or an earlier one);
+#: any other file there is the user's and is kept when the recording is rebuilt.
+RECORDING_FILES = frozenset(
+    {
+        "tracks.parquet", "tracksMeta.parquet", "recordingMeta.parquet", "frames.parquet",
+        "manifest.json", "calibration.json", "calibration.png", "reference.png",
+    }
+)
+_TAGGED = re.compile(r"^\.(?:staging-.+|old-.+|_dataset|old_dataset|.+\.staging|.+\.old)-([0-9a-f]{8})$")
+
+
+def check_parents(path: Path, what: str) -> None:
+    """Refuse a path below a file (``notes.txt/out``): a usage error, as a path that is a file is.
+
+    Raises:
+        UsageError: A folder above ``path`` is a file.
+    """
+    for parent in Path(path).parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"{path}: {parent} is a file, not a folder; expected a folder for the {what}")
+            return
+
+
+@contextlib.contextmanager
+def writer_lock(folder: Path, tag: str) -> Iterator[None]:
+    """Hold ``folder/.stage-<tag>.lock`` while the block writes the folders tagged ``tag``.
+
+    The lock (``flock``) dies with the process, so :func:`clean_stale` can
+    tell the folders of a killed writer from those of a live one. Where the
+    platform has no ``flock``, no lock is taken and nothing is cleaned.
+
+    Raises:
+        OutputError: The lock file cannot be made (the folder is not writable).
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    path = folder / f".stage-{tag}.lock"
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot write into the folder: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        os.close(fd)
+
+
+def _held(folder: Path, tag: str) -> bool:
+    """Whether a live writer holds the lock of ``tag`` (a lock just being made counts as held)."""
+    import fcntl
+
+    path = folder / f".stage-{tag}.lock"
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except FileNotFoundError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        # Free: the writer is dead, unless it has only just made the file.
+        return os.fstat(fd).st_size == 0 and datetime.now(UTC).timestamp() - os.fstat(fd).st_mtime < 60
+    finally:
+        os.close(fd)
+
+
+def clean_stale(folder: Path, prefix: str = ".") -> list[str]:
+    """Remove what a killed writer left in ``folder``: staging folders, old copies and their locks.
+
+    Where a writer died between the two renames of a swap, the earlier
+    folder (``.old-<name>-<tag>``) is put back in place. Folders of live
+    writers (their lock is held) are left alone. Only names that start
+    with ``prefix`` are looked at (an export cleans only its own, in a
+    folder of the user's).
+
+    Returns:
+        The names removed or put back.
+    """
+    try:
+        import fcntl  # noqa: F401
+    except ImportError:  # pragma: no cover - Windows
+        return []
+    done: list[str] = []
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return done
+    for entry in entries:
+        m = _TAGGED.match(entry.name)
+        if m is None or not entry.name.startswith(prefix) or not entry.is_dir() or _held(folder, m.group(1)):
+            continue
+        name = entry.name
+        target = None
+        if name.startswith(".old-"):
+            target = folder / name[len(".old-"): -9]
+        elif name.endswith(f".old-{m.group(1)}") and not name.startswith(".old_"):
+            target = folder / name[1: -len(".old-") - 8]
+        if target is not None and not target.exists():
+            with contextlib.suppress(OSError):
+                os.replace(entry, target)
+                done.append(f"{name} -> {target.name}")
+                continue
+        shutil.rmtree(entry, ignore_errors=True)
+        done.append(name)
+    for lock in folder.glob(".stage-*.lock"):
+        tag = lock.name[len(".stage-"): -len(".lock")]
+        if not _held(folder, tag):
+            with contextlib.suppress(OSError):
+                lock.unlink()
+    if done:
+        log.info("%s: removed what an interrupted run left: %s", folder, ", ".join(done))
+    return done
+
+
+def _keep_user_files(old: Path, new: Path) -> list[str]:
+    """Hard-link (or copy) into ``new`` what a user put in the recording folder ``old``.
+
+    Everything that dtdata does not write (:data:`RECORDING_FILES`, its
+    hidden temporary files) and that ``new`` does not hold is kept.
+    """
+    kept = []
+    for entry in sorted(old.iterdir()):
+        name = entry.name
+        if name in RECORDING_FILES or (name.startswith(".") and name.endswith(".tmp")) or (new / name).exists():
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.copytree(entry, new / name, symlinks=True, copy_function=_link_or_copy)
+        else:
+            _link_or_copy(entry, new / name)
+        kept.append(name)
+    return kept
+
+
+def _link_or_copy(src: str | Path, dst: str | Path) -> None:
+    if Path(src).is_symlink():
+        os.symlink(os.readlink(src), dst)
+        return
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
@@ -97,7 +256,16 @@ class BuildFolder:
         p = self.path
         if p.exists() and not p.is_dir():
             raise UsageError(f"{p}: output path is a file; expected a folder for the build")
-        if not p.exists() or (p / MARKER).is_file():
+        if not p.exists():
+            check_parents(p, "build")
+            return
+        if (p / MARKER).is_file():
+            other = (_read_json(p / MARKER) or {}).get("dataset")
+            if isinstance(other, str) and other != self.dataset:
+                raise UsageError(
+                    f"{p}: holds a build of dataset {other!r}, not {self.dataset!r} (dataset.name); "
+                    "expected a folder of its own for each dataset (choose another --out or dataset.output)"
+                )
             return
         entries = [e.name for e in p.iterdir()]
         if entries:
@@ -111,10 +279,12 @@ class BuildFolder:
         """Create the folder and its marker file; a marker of another dtdata version is brought up to date.
 
         The marker keeps the version that created the folder and names the
-        version that last built into it (``dtdataVersion``).
+        version that last built into it (``dtdataVersion``). What an
+        interrupted build left (stale staging folders) is removed.
         """
         try:
             self.path.mkdir(parents=True, exist_ok=True)
+            clean_stale(self.path)
             marker = self.path / MARKER
             info = _read_json(marker) if marker.is_file() else None
             if info is None:
@@ -145,20 +315,29 @@ class BuildFolder:
 
     @contextlib.contextmanager
     def stage(self, recording_id: str) -> Iterator[Path]:
-        """Stage a recording folder; swap it into place when the block succeeds."""
+        """Stage a recording folder; swap it into place when the block succeeds.
+
+        Files a user put into the earlier recording folder (anything that is
+        not one of :data:`RECORDING_FILES`) are carried over into the new one.
+        """
         self.ensure()
         self.check_recording_slot(recording_id)
         tag = uuid.uuid4().hex[:8]
         staging = self.path / f".staging-{recording_id}-{tag}"
-        staging.mkdir()
-        try:
-            yield staging
-            self._swap(staging, self.path / recording_id, tag)
-        finally:
-            if staging.exists():
-                shutil.rmtree(staging, ignore_errors=True)
+        with writer_lock(self.path, tag):
+            staging.mkdir()
+            try:
+                yield staging
+                self._swap(staging, self.path / recording_id, tag)
+            finally:
+                if staging.exists():
+                    shutil.rmtree(staging, ignore_errors=True)
 
     def _swap(self, staging: Path, target: Path, tag: str) -> None:
+        if target.is_dir():
+            kept = _keep_user_files(target, staging)
+            if kept:
+                log.warning("%s: kept %s (not written by dtdata) in the rebuilt recording", target, ", ".join(kept))
         swap_into_place(staging, target, self.path / f".old-{target.name}-{tag}", "recording")
 
     def write_dataset_view(self, tables: tuple[str, ...]) -> Path:
@@ -173,8 +352,13 @@ class BuildFolder:
         table with a ``recording`` column. The view is rebuilt in a temporary
         folder and swapped in, so it always matches the finished recordings.
         """
+        tag = uuid.uuid4().hex[:8]
+        with writer_lock(self.path, tag):
+            return self._write_dataset_view(tables, tag)
+
+    def _write_dataset_view(self, tables: tuple[str, ...], tag: str) -> Path:
         view = self.path / DATASET_VIEW
-        tmp = self.path / f".{DATASET_VIEW}-{uuid.uuid4().hex[:8]}"
+        tmp = self.path / f".{DATASET_VIEW}-{tag}"
         recordings = []
         for d in sorted(self.path.iterdir()):
             if not d.is_dir() or d.name.startswith((".", "_")) or not (d / RECORDING_MARKER).is_file():
@@ -205,7 +389,7 @@ class BuildFolder:
             shutil.rmtree(tmp, ignore_errors=True)
             raise OutputError(f"{view}: cannot write the dataset view: {exc}") from None
         try:
-            swap_into_place(tmp, view, self.path / f".old{DATASET_VIEW}-{uuid.uuid4().hex[:8]}", "dataset view")
+            swap_into_place(tmp, view, self.path / f".old{DATASET_VIEW}-{tag}", "dataset view")
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         return view

@@ -9,6 +9,9 @@ import click
 
 from dtdata.commands._common import ProgressPrinter, handle_errors
 
+#: SynthSpec field -> the option that sets it, for messages in the user's terms.
+OPTIONS = {"lanes_per_direction": "--lanes", "gcp_noise_px": "--gcp-noise", "red_light": "--red-light"}
+
 
 @click.command()
 @click.option("--altitude", type=click.FloatRange(30, 80), default=50.0, show_default=True, help="Camera height above the road in metres.")
@@ -24,7 +27,7 @@ from dtdata.commands._common import ProgressPrinter, handle_errors
 @click.option("--noise", type=click.FloatRange(0, 50), default=2.0, show_default=True, help="Sensor noise, grey levels (std dev).")
 @click.option("--gcp-noise", "gcp_noise_px", type=click.FloatRange(0, 20), default=0.0, show_default=True, help="Noise on GCP pixels (std dev, px).")
 @click.option("--red-light", type=(float, float), default=None, metavar="START END", help="Seconds of the clip during which a traffic light mid-view is red for +x traffic (stop-and-go).")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for video.mp4, truth.parquet, gt.txt, recipe.yaml.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for video.mp4, truth.parquet, gt.txt, recipe.yaml; it must not hold such files unless synth wrote them.")
 @click.pass_context
 @handle_errors
 def synth(ctx: click.Context, resolution: str, out: Path, **options: Any) -> None:
@@ -36,6 +39,7 @@ def synth(ctx: click.Context, resolution: str, out: Path, **options: Any) -> Non
     """
     from dtdata.errors import UsageError
     from dtdata.synth import SynthSpec, render_flight
+    from dtdata.synth.spec import MAX_RESOLUTION, MIN_SIDE_PX, SpecError
 
     try:
         w, h = (int(x) for x in resolution.lower().split("x"))
@@ -43,8 +47,16 @@ def synth(ctx: click.Context, resolution: str, out: Path, **options: Any) -> Non
         raise UsageError(f"--resolution: expected WIDTHxHEIGHT such as 1280x720, got {resolution!r}") from None
     try:
         spec = SynthSpec(resolution=(w, h), **options)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    except SpecError as exc:
+        option = OPTIONS.get(exc.field, "--" + exc.field.replace("_", "-"))
+        reason = exc.reason
+        if exc.field == "resolution":
+            lo, (mw, mh) = MIN_SIDE_PX, MAX_RESOLUTION
+            reason = f"expected WIDTHxHEIGHT, even numbers from {lo} up to {mw}x{mh}, got {resolution}"
+        elif exc.field == "red_light":
+            start, end = options["red_light"]
+            reason = f"expected START END seconds with START before END, got {start:g} {end:g}"
+        raise UsageError(f"{option}: {reason}") from None
     quiet = ctx.obj["quiet"]
     printer = ProgressPrinter(not quiet)
     res = render_flight(spec, out, progress=lambda d, t: printer("synth", "render", d, t))

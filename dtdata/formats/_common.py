@@ -29,7 +29,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from dtdata import __version__
-from dtdata.building.output import swap_into_place
+from dtdata.building.output import check_parents, clean_stale, swap_into_place, writer_lock
 from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.io import recording_folders
 from dtdata.validation.engine import validate_path
@@ -263,30 +263,68 @@ def staged_folder(dest: Path, fmt: str, source: str) -> Iterator[Path]:
     """Stage an export folder; move it to ``dest`` when the block succeeds.
 
     ``dest`` must be absent, empty, or an earlier dtdata export (it holds
-    :data:`EXPORT_MARKER`), which is then replaced as a whole.
+    :data:`EXPORT_MARKER`), which is then replaced as a whole; the marker
+    lists the files the export wrote, and an earlier export that holds
+    other files (a user's notes) is refused, naming them, so that nothing
+    of the user's is deleted.
 
     Raises:
-        UsageError: ``dest`` is a file or holds files dtdata did not write.
+        UsageError: ``dest`` is a file, is below a file, or holds files dtdata did not write.
         OutputError: The folder cannot be written or moved into place.
     """
     dest = Path(dest)
     if dest.exists() and not dest.is_dir():
         raise UsageError(f"{dest}: destination is a file; expected a folder for the export")
-    if dest.is_dir() and any(dest.iterdir()) and not (dest / EXPORT_MARKER).is_file():
-        entries = sorted(e.name for e in dest.iterdir())
-        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-        raise UsageError(
-            f"{dest}: destination holds files that dtdata did not export ({shown}); "
-            "expected an empty folder or an earlier dtdata export (choose another --dest)"
-        )
+    check_parents(dest, "export")
+    if dest.is_dir() and any(dest.iterdir()):
+        if not (dest / EXPORT_MARKER).is_file():
+            entries = sorted(e.name for e in dest.iterdir())
+            shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+            raise UsageError(
+                f"{dest}: destination holds files that dtdata did not export ({shown}); "
+                "expected an empty folder or an earlier dtdata export (choose another --dest)"
+            )
+        foreign = _foreign_files(dest)
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise UsageError(
+                f"{dest}: the earlier export there also holds files dtdata did not write ({shown}); "
+                "the export replaces the folder as a whole: move them out or choose another --dest"
+            )
     tag = uuid.uuid4().hex[:8]
     parent = dest.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(parent, prefix=f".{dest.name}.")
         staging = parent / f".{dest.name}.staging-{tag}"
-        staging.mkdir()
     except OSError as exc:
         raise OutputError(f"{dest}: cannot create the export folder: {exc.strerror}") from None
+    with writer_lock(parent, tag):
+        try:
+            staging.mkdir()
+        except OSError as exc:
+            raise OutputError(f"{dest}: cannot create the export folder: {exc.strerror}") from None
+        yield from _fill_and_swap(staging, dest, parent, tag, fmt, source)
+
+
+def _foreign_files(dest: Path) -> list[str]:
+    """Files of an earlier export folder that the export did not write (its marker lists those it wrote).
+
+    A marker of an older dtdata without the list: files changed after the marker was written.
+    """
+    marker = dest / EXPORT_MARKER
+    try:
+        listed = json.loads(marker.read_text(encoding="utf-8")).get("files")
+    except (OSError, ValueError, AttributeError):
+        listed = None
+    found = sorted(str(p.relative_to(dest)) for p in dest.rglob("*") if p.is_file() and p != marker)
+    if isinstance(listed, list):
+        return [f for f in found if f not in set(listed)]
+    written = marker.stat().st_mtime
+    return [f for f in found if (dest / f).stat().st_mtime > written + 2.0]
+
+
+def _fill_and_swap(staging: Path, dest: Path, parent: Path, tag: str, fmt: str, source: str) -> Iterator[Path]:
     try:
         yield staging
         marker = {
@@ -298,6 +336,7 @@ def staged_folder(dest: Path, fmt: str, source: str) -> Iterator[Path]:
         marker_path = staging / EXPORT_MARKER
         if marker_path.is_file():
             marker |= json.loads(marker_path.read_text(encoding="utf-8"))
+        marker["files"] = sorted(str(p.relative_to(staging)) for p in staging.rglob("*") if p.is_file() and p != marker_path)
         marker_path.write_text(json.dumps(marker, indent=2) + "\n", encoding="utf-8")
         swap_into_place(staging, dest, parent / f".{dest.name}.old-{tag}", "export")
     finally:

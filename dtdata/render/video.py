@@ -202,6 +202,56 @@ def _resolve_video(rec: Recording, video: str | Path | None) -> Path:
     return path
 
 
+#: Suffixes of ``out``: an annotated video, or one frame as a picture.
+OUT_SUFFIXES = (".mp4", ".png")
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an output name that cannot be written: an unknown suffix, a folder, a path below a file.
+
+    Raises:
+        UsageError: One of those.
+    """
+    from dtdata.building.output import check_parents
+
+    if out.suffix.lower() not in OUT_SUFFIXES:
+        raise UsageError(
+            f"{out}: unknown suffix {out.suffix or '(none)'!r} for --out; expected .mp4 (the annotated "
+            "video, H.264) or .png (one frame: the first of the window)"
+        )
+    if out.is_dir():
+        raise UsageError(f"{out}: is a folder; expected the path of an .mp4 or .png file")
+    check_parents(out, "render (--out)")
+
+
+def _check_same_video(rec: Recording, info: VideoInfo) -> None:
+    """Refuse a video other than the one the recording was built from (size, frame rate, frame count).
+
+    The manifest's ``video`` block records them; a recording without it is not checked.
+
+    Raises:
+        InputError: Naming what differs, with both values.
+    """
+    built = (rec.manifest or {}).get("video") or {}
+    if not isinstance(built, dict) or not built.get("width"):
+        return
+    diffs = []
+    w, h = int(built["width"]), int(built.get("height") or 0)
+    if (info.width, info.height) != (w, h):
+        diffs.append(f"{info.width}x{info.height} pixels, not {w}x{h}")
+    fps = float(built.get("fps") or 0.0)
+    if fps and abs(info.fps - fps) > 1e-3 * fps:
+        diffs.append(f"{info.fps:g} frames/s, not {fps:g}")
+    frames = int(built.get("frames") or 0)
+    if frames and info.num_frames and abs(info.num_frames - frames) > 1:
+        diffs.append(f"{info.num_frames} frames, not {frames}")
+    if diffs:
+        raise InputError(
+            f"{info.path}: not the video recording {rec.recording_id!r} was built from: it has {'; '.join(diffs)} "
+            f"(as {rec.folder / 'manifest.json'} records); expected the flight's own video (--video)"
+        )
+
+
 def render_video(
     recording: str | Path,
     out: str | Path,
@@ -221,7 +271,7 @@ def render_video(
     Args:
         recording: A recording folder of a build.
         out: The MP4 file to write; a ``.png`` name writes only the first
-            frame of the window, as a picture.
+            frame of the window, as a picture. Any other suffix is refused.
         start, end: Time window in seconds of recording time (``tracks.time``);
             default: the whole recording.
         scale: Output size relative to the video (0.1 to 1); ``1`` is full
@@ -241,11 +291,15 @@ def render_video(
         What was written, with its frame count and speed.
 
     Raises:
-        InputError: The tracks table or the video is missing or unreadable.
-        UsageError: An option is out of range.
+        InputError: The tracks table or the video is missing or unreadable,
+            or the video is not the one the recording was built from (its
+            size, frame rate or frame count differ from ``manifest.json``).
+        UsageError: An option is out of range, or ``out`` has another
+            suffix than ``.mp4`` or ``.png``.
         OutputError: The output file cannot be written.
     """
     _check_size_options(scale, max_width)
+    _check_out(Path(out))
     layers = tuple(layers)
     rec = open_recording(recording)
     if rec.tracks is None and rec.manifest is None:
@@ -258,6 +312,11 @@ def render_video(
     rec.require("tracks")
     src = _resolve_video(rec, video)
     inp, info = _open_video(src)
+    try:
+        _check_same_video(rec, info)
+    except InputError:
+        inp.close()
+        raise
     # The frames are scaled in a thread of their own while the others draw
     # and encode: OpenCV's own worker threads would only compete with them.
     cv_threads = cv2.getNumThreads()
@@ -321,8 +380,6 @@ def _render(
     w, h = output_size(info.width, info.height, scale, max_width)
     f_scale = w / info.width
     out = Path(out)
-    if out.is_dir():
-        raise UsageError(f"{out}: is a folder; expected the path of an .mp4 file")
     if not out.parent.is_dir():
         raise OutputError(f"{out.parent}: folder does not exist")
     still = out.suffix.lower() == ".png"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from dtdata.video.decode import (
     iter_sparse_frames,
     prefetch,
     to_view,
+    truncated_message,
 )
 from dtdata.video.stabilize import Registrar, RegistrationLimits, identity_transform
 from dtdata.video.warp import (
@@ -179,9 +181,49 @@ def register_frames(
 
 
 def check_registration(flight: Flight, video: Path, transforms: list[FrameTransform]) -> None:
-    """Stop when most frames could not be registered: the tables would be mostly wrong."""
+    """Stop when most frames could not be registered, or the flight is mostly not
+    hovering: the tables would be mostly wrong. Warn about the frames flagged.
+
+    A frame that the registrar flagged because the drone is not hovering (the
+    reference has mostly left the view, or one plane no longer explains the
+    motion) keeps its own transform and anchor (``anchor >= 0``); a frame whose
+    registration failed has ``anchor == -1``.
+    """
+    from dtdata.video.decode import probe
+    from dtdata.video.stabilize import MIN_VIEW_SHARE, view_share
+
     bad = [t.frame for t in transforms if not t.ok]
     limit = flight.settings.stabilization.max_degraded_fraction
+    travel = next((t for t in transforms if not t.ok and t.anchor >= 0), None)
+    if travel is not None:
+        info = probe(video)
+        mask = region_mask(flight, info) if flight.settings.stabilization.features_in_roi else None
+        share = view_share(travel.H, (info.width, info.height), mask)
+        what = "of the region of interest in reference frame" if mask is not None else "of the reference frame"
+        if share < MIN_VIEW_SHARE:
+            why = (
+                f"from frame {travel.frame} on, only {share:.0%} {what} {flight.reference_frame} is still "
+                f"in view (a hovering drone keeps at least {MIN_VIEW_SHARE:.0%})"
+            )
+        else:
+            why = (
+                f"from frame {travel.frame} on, one ground plane no longer explains the motion "
+                f"(parallax of a travelling camera; {share:.0%} {what} {flight.reference_frame} in view)"
+            )
+        flagged = sum(1 for t in transforms if not t.ok and t.anchor >= 0)
+        if transforms and len(bad) > limit * len(transforms):
+            raise InputError(
+                f"{flight.field_path} ({flight.id}): {video} is not a hovering flight: {why}; "
+                f"{len(bad)} of {len(transforms)} frames are flagged, expected at most {limit:.0%}. "
+                f"Build the hovering part with {flight.field_path}.end: {travel.frame / info.fps:.2f} (s)"
+            )
+        log.warning(
+            "%s: %s: the drone is not hovering; %d of %d frames are flagged (registrationDegraded)",
+            flight.id, why, flagged, len(transforms),
+        )
+        bad = [t.frame for t in transforms if not t.ok and t.anchor < 0]
+        if not bad:
+            return
     if transforms and len(bad) > limit * len(transforms):
         shown = ", ".join(str(f) for f in bad[:8]) + (", ..." if len(bad) > 8 else "")
         raise InputError(
@@ -214,6 +256,12 @@ def reference_image(flight: Flight, video: Path, grey_size: tuple[int, int] | No
 
 
 def frame_range(flight: Flight, info: VideoInfo) -> tuple[int, int]:
+    """Frames ``first <= i < stop`` of the video that the flight's ``start`` and ``end`` select.
+
+    Raises:
+        InputError: ``start`` is past the end, or the window reaches past the
+            frames a truncated video holds (:attr:`VideoInfo.readable_frames`).
+    """
     n = info.num_frames or 10**9
     first = int(round((flight.start or 0.0) * info.fps))
     stop = n if flight.end is None else min(n, int(round(flight.end * info.fps)))
@@ -221,6 +269,14 @@ def frame_range(flight: Flight, info: VideoInfo) -> tuple[int, int]:
         raise InputError(
             f"{flight.field_path}.start: {flight.start} s is past the end of {info.path} "
             f"({info.duration:.2f} s)"
+        )
+    readable = info.readable_frames
+    # One frame short of the declared count is tolerated, as in decoding.
+    if readable is not None and stop > readable + 1:
+        end = math.floor(readable / info.fps * 100) / 100
+        raise InputError(
+            f"{truncated_message(info.path, readable, info.num_frames, info.fps)}; set end: {end:g} "
+            f"(seconds) in {flight.field_path} to build the readable part"
         )
     return first, stop
 

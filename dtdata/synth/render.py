@@ -10,6 +10,7 @@ oblique camera stands back from the road along -y, at
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -132,7 +133,10 @@ def render_flight(
     ``gt.txt`` (MOTChallenge boxes) and ``recipe.yaml`` (a recipe that builds
     the flight from the video with GCPs from road markings). Frames are made
     and encoded one at a time; each file is written under a temporary name
-    and renamed when complete.
+    and renamed when complete. A folder that holds files of these names is
+    refused unless synth wrote them (its ``truth.parquet`` carries the synth
+    spec), so a user's ``video.mp4`` is never overwritten; a folder made for
+    a render that fails or is interrupted is removed again.
 
     Args:
         spec: What to render.
@@ -145,6 +149,10 @@ def render_flight(
     Returns:
         Paths, GCPs, frame count and the reference camera.
 
+    Raises:
+        UsageError: ``out_dir`` is a file, is below a file, or holds a
+            user's files of the names above.
+
     Example:
         >>> import tempfile
         >>> res = render_flight(SynthSpec(seconds=0.5, resolution=(320, 180)), tempfile.mkdtemp())
@@ -153,7 +161,68 @@ def render_flight(
     """
     started = _time.perf_counter()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    created = _make_output_folder(out)
+    try:
+        return _render_flight(spec, out, progress, dataset_name, flight_id, started)
+    except BaseException:
+        # Interrupted or failed: a folder made for this render goes again (once empty).
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+
+
+#: The files :func:`render_flight` writes.
+OUTPUT_FILES = ("video.mp4", "truth.parquet", "gt.txt", "recipe.yaml")
+
+
+def _written_by_synth(out: Path) -> bool:
+    """Whether ``out`` is a folder that synth wrote before (its truth.parquet carries the synth spec)."""
+    import pyarrow.parquet as pq
+
+    try:
+        meta = pq.read_schema(out / "truth.parquet").metadata or {}
+    except Exception:  # noqa: BLE001 - pyarrow raises several types; unreadable is not synth's
+        return False
+    return b"dtdata.synth.spec" in meta
+
+
+def _make_output_folder(out: Path) -> bool:
+    """Check the output folder and create it; True where it was made here.
+
+    Raises:
+        UsageError: ``out`` is a file or below one, or holds files of the
+            names synth writes that synth did not write (a user's video.mp4).
+    """
+    from dtdata.building.output import check_parents
+    from dtdata.errors import OutputError, UsageError
+
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: is a file; expected a folder for the synthetic flight (--out)")
+    check_parents(out, "synthetic flight (--out)")
+    existing = [n for n in OUTPUT_FILES if (out / n).exists()]
+    if existing and not _written_by_synth(out):
+        raise UsageError(
+            f"{out}: holds {', '.join(existing)}, not written by dtdata synth; it would be overwritten. "
+            "Expected a new or empty folder, or one synth wrote (choose another --out)"
+        )
+    if out.is_dir():
+        return False
+    try:
+        out.mkdir(parents=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the folder: {exc.strerror or exc}") from None
+    return True
+
+
+def _render_flight(
+    spec: SynthSpec,
+    out: Path,
+    progress: Callable[[int, int], None] | None,
+    dataset_name: str | None,
+    flight_id: str,
+    started: float,
+) -> SynthResult:
     seeds = np.random.SeedSequence(spec.seed).spawn(6)
     rng_camera, rng_road, rng_ground, rng_traffic, rng_noise, rng_gcp = (
         np.random.default_rng(s) for s in seeds

@@ -15,39 +15,53 @@ MIN_SIDE_PX = 64
 DEFAULT_PITCH = {"top-down": 90.0, "oblique": 50.0}
 
 
+class SpecError(ValueError):
+    """A field of :class:`SynthSpec` out of its range.
+
+    ``str()`` reads ``SynthSpec.<field> must be ...``; :attr:`field` and
+    :attr:`reason` (``must be ..., got ...``) let a caller name the field in
+    its own terms (a command-line option, a recipe path).
+    """
+
+    def __init__(self, field: str, reason: str) -> None:
+        super().__init__(f"SynthSpec.{field} {reason}")
+        self.field = field
+        self.reason = reason
+
+
 def _number(name: str, value: Any, lo: float, hi: float, lo_open: bool = False) -> float:
     """Check that ``value`` is a real number in the range and return it as float."""
     lo_text = f"({lo:g}" if lo_open else f"[{lo:g}"
-    expected = f"SynthSpec.{name} must be a number in {lo_text}, {hi:g}]"
+    expected = f"must be a number in {lo_text}, {hi:g}]"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{expected}, got {value!r}")
+        raise SpecError(name, f"{expected}, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
-        raise ValueError(f"{expected}, got {value!r}")
+        raise SpecError(name, f"{expected}, got {value!r}")
     return v
 
 
 def _integer(name: str, value: Any, lo: int, hi: int | None) -> int:
     """Check that ``value`` is an integer in the range and return it."""
     hi_text = "" if hi is None else f"{hi}"
-    expected = f"SynthSpec.{name} must be an integer in [{lo}, {hi_text or 'inf'}]"
+    expected = f"must be an integer in [{lo}, {hi_text or 'inf'}]"
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"{expected}, got {value!r}")
+        raise SpecError(name, f"{expected}, got {value!r}")
     if value < lo or (hi is not None and value > hi):
-        raise ValueError(f"{expected}, got {value!r}")
+        raise SpecError(name, f"{expected}, got {value!r}")
     return int(value)
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     if value not in choices:
         names = ", ".join(repr(c) for c in choices)
-        raise ValueError(f"SynthSpec.{name} must be one of {names}, got {value!r}")
+        raise SpecError(name, f"must be one of {names}, got {value!r}")
     return str(value)
 
 
 def _resolution(value: Any) -> tuple[int, int]:
     expected = (
-        f"SynthSpec.resolution must be (width, height) with even integers from {MIN_SIDE_PX} "
+        f"must be (width, height) with even integers from {MIN_SIDE_PX} "
         f"up to {MAX_RESOLUTION[0]}x{MAX_RESOLUTION[1]}"
     )
     if isinstance(value, str) and re.fullmatch(r"\s*\d+\s*[xX]\s*\d+\s*", value):
@@ -55,26 +69,26 @@ def _resolution(value: Any) -> tuple[int, int]:
     try:
         w, h = value
     except (TypeError, ValueError):
-        raise ValueError(f"{expected}, got {value!r}") from None
+        raise SpecError("resolution", f"{expected}, got {value!r}") from None
     for side, hi in ((w, MAX_RESOLUTION[0]), (h, MAX_RESOLUTION[1])):
         if isinstance(side, bool) or not isinstance(side, int):
-            raise ValueError(f"{expected}, got {value!r}")
+            raise SpecError("resolution", f"{expected}, got {value!r}")
         if side < MIN_SIDE_PX or side > hi or side % 2:
-            raise ValueError(f"{expected}, got {value!r}")
+            raise SpecError("resolution", f"{expected}, got {value!r}")
     return int(w), int(h)
 
 
 def _red_light(value: Any) -> tuple[float, float] | None:
     if value is None:
         return None
-    expected = "SynthSpec.red_light must be None or (start, end) seconds with 0 <= start < end"
+    expected = "must be None or (start, end) seconds with 0 <= start < end"
     try:
         start, end = value
         start, end = _number("red_light", start, 0.0, 600.0), _number("red_light", end, 0.0, 600.0)
     except (TypeError, ValueError):
-        raise ValueError(f"{expected}, got {value!r}") from None
+        raise SpecError("red_light", f"{expected}, got {value!r}") from None
     if end <= start:
-        raise ValueError(f"{expected}, got {value!r}")
+        raise SpecError("red_light", f"{expected}, got {value!r}")
     return start, end
 
 
@@ -82,8 +96,9 @@ def _red_light(value: Any) -> tuple[float, float] | None:
 class SynthSpec:
     """What to render: camera, clip, road, traffic, noise and encoding.
 
-    Every field is checked on construction; a bad value raises ``ValueError``
-    whose message names the field and the expected range.
+    Every field is checked on construction; a bad value raises
+    :class:`SpecError` (a ``ValueError``) whose message names the field and
+    the expected range.
 
     Attributes:
         altitude: Camera height above the road in metres, 30 to 80.
@@ -147,9 +162,8 @@ class SynthSpec:
             "red_light": _red_light(self.red_light),
         }
         if round(checked["seconds"] * checked["fps"]) < 1:
-            raise ValueError(
-                f"SynthSpec.seconds must give at least one frame at {checked['fps']:g} fps, "
-                f"got {self.seconds!r}"
+            raise SpecError(
+                "seconds", f"must give at least one frame at {checked['fps']:g} fps, got {self.seconds!r}"
             )
         for name, value in checked.items():
             object.__setattr__(self, name, value)

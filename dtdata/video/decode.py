@@ -15,6 +15,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import queue
 import threading
@@ -29,7 +30,7 @@ import numpy as np
 
 from dtdata.errors import InputError
 
-__all__ = ["VideoInfo", "View", "probe", "iter_frames", "iter_frame_views", "iter_sparse_frames", "to_view", "prefetch"]
+__all__ = ["VideoInfo", "View", "probe", "truncated_message", "iter_frames", "iter_frame_views", "iter_sparse_frames", "to_view", "prefetch"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,9 @@ class VideoInfo:
         fps: Frames per second (the stream's average rate).
         num_frames: Frame count from the container (may be 0 if unknown).
         codec: Codec name, e.g. ``h264``.
+        readable_frames: Where the file holds fewer frames than its container
+            declares (cut short or corrupt), how many decode from its start;
+            None when it reaches its declared end (see :func:`probe`).
     """
 
     path: Path
@@ -50,11 +54,74 @@ class VideoInfo:
     fps: float
     num_frames: int
     codec: str
+    readable_frames: int | None = None
 
     @property
     def duration(self) -> float:
         """Length in seconds, from the frame count and rate."""
         return self.num_frames / self.fps if self.fps else 0.0
+
+
+#: Leading bytes of the containers a video comes in (ISO BMFF boxes of MP4/MOV; Matroska/WebM; AVI; MPEG-PS; FLV).
+_BOXES = (b"ftyp", b"moov", b"mdat", b"free", b"wide", b"skip", b"pnot", b"uuid")
+_MAGIC = (b"\x1aE\xdf\xa3", b"RIFF", b"\x00\x00\x01\xba", b"FLV", b"\x00\x00\x00\x01", b"\x00\x00\x01")
+
+
+def _looks_like_video(head: bytes) -> bool:
+    """Whether the first bytes of a file start a video container (or a raw H.264/H.265 stream)."""
+    if len(head) >= 8 and head[4:8] in _BOXES:
+        return True
+    if len(head) > 188 and head[0] == 0x47 and head[188] == 0x47:  # MPEG transport stream
+        return True
+    return head.startswith(_MAGIC)
+
+
+def _mp4_cut_box(path: Path, size: int) -> str | None:
+    """The top-level MP4 box that runs past the end of the file, or ``"moov"`` when the index box is missing.
+
+    None when the boxes are whole and the index is there (or the file is no MP4).
+    """
+    seen = []
+    with path.open("rb") as fh:
+        pos = 0
+        while pos + 8 <= size:
+            fh.seek(pos)
+            head = fh.read(16)
+            length, kind = int.from_bytes(head[:4], "big"), head[4:8]
+            if length == 1 and len(head) >= 16:
+                length = int.from_bytes(head[8:16], "big")
+            elif length == 0:
+                length = size - pos
+            if length < 8 or not kind.isalnum() and kind not in (b"free", b"skip"):
+                return None
+            seen.append(kind)
+            if pos + length > size:
+                return kind.decode("latin-1")
+            pos += length
+    return None if b"moov" in seen else "moov"
+
+
+def _unreadable(path: Path, exc: Exception) -> InputError:
+    """What a file that FFmpeg cannot open is: empty, not a video, or a video cut short or corrupt."""
+    size = path.stat().st_size
+    if size == 0:
+        return InputError(f"{path}: an empty file (0 bytes); expected a video file (MP4, MOV, MKV, ...)")
+    with path.open("rb") as fh:
+        head = fh.read(512)
+    if not _looks_like_video(head):
+        text = all(32 <= b < 127 or b in (9, 10, 13) for b in head[:256])
+        what = "it holds text" if text else "its first bytes are no video container format"
+        return InputError(f"{path}: not a video ({what}); expected a video file (MP4, MOV, MKV, ...)")
+    if head[4:8] in _BOXES:
+        box = _mp4_cut_box(path, size)
+        if box is not None:
+            where = "before its index (moov box)" if box in ("moov", "mdat") else f"inside its {box!r} box"
+            return InputError(
+                f"{path}: no readable video stream: the file ends after {size} bytes, {where} "
+                "(cut short while it was copied or recorded?); copy it again"
+            )
+    reason = str(exc).split(":")[0].split("] ")[-1].strip() or type(exc).__name__
+    return InputError(f"{path}: no readable video stream (truncated or corrupt: {reason.lower()})")
 
 
 def _open(path: Path) -> av.container.InputContainer:
@@ -64,11 +131,13 @@ def _open(path: Path) -> av.container.InputContainer:
         raise InputError(f"{path}: not a file; expected a video file")
     try:
         container = av.open(str(path), mode="r")
-    except (av.error.FFmpegError, OSError) as exc:
-        raise InputError(f"{path}: cannot read video: {exc}") from None
+    except av.error.FFmpegError as exc:
+        raise _unreadable(path, exc) from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read video: {exc.strerror or exc}") from None
     if not container.streams.video:
         container.close()
-        raise InputError(f"{path}: no video stream in the file")
+        raise InputError(f"{path}: no video stream in the file (audio or data only?); expected a video file")
     return container
 
 
@@ -92,22 +161,112 @@ def _stream_info(path: Path, stream: av.video.stream.VideoStream) -> VideoInfo:
 def probe(path: str | Path) -> VideoInfo:
     """Read a video's size, rate and frame count without decoding it all.
 
+    The first frame is decoded, and the last one the container declares is
+    looked up (a seek, and the packets of one group of pictures): a file cut
+    short gets ``readable_frames``, the number of frames that decode from
+    its start. Only such a file is read further, without decoding but the
+    group of pictures where it breaks off.
+
     Raises:
-        InputError: The file is missing, unreadable or holds no video stream.
+        InputError: The file is missing, empty, no video, or holds no
+            decodable frame.
     """
     path = Path(path)
     container = _open(path)
     try:
         stream = container.streams.video[0]
         info = _stream_info(path, stream)
-        # Decode one frame so that a truncated or corrupt file fails here.
+        # Decode one frame so that a file with nothing readable fails here.
         try:
             next(container.decode(stream))
-        except (StopIteration, av.error.FFmpegError) as exc:
-            raise InputError(f"{path}: video holds no decodable frame ({exc})") from None
+        except (StopIteration, av.error.FFmpegError):
+            raise InputError(
+                f"{path}: no readable video stream: not even its first frame decodes (truncated or corrupt)"
+            ) from None
     finally:
         container.close()
-    return info
+    readable = _readable_frames(path, info)
+    return info if readable is None else dataclasses.replace(info, readable_frames=readable)
+
+
+def truncated_message(path: Path, decoded: int, declared: int, fps: float) -> str:
+    """``video.mp4: decoding stopped at frame 32 of 90 (truncated or corrupt); ...``."""
+    return (
+        f"{path}: decoding stopped at frame {decoded} of {declared} (truncated or corrupt); "
+        f"the first {decoded / fps:.2f} s are readable" if fps else
+        f"{path}: decoding stopped at frame {decoded} of {declared} (truncated or corrupt)"
+    )
+
+
+def _readable_frames(path: Path, info: VideoInfo) -> int | None:
+    """Frames that decode from the start of a file that breaks off before its declared end.
+
+    None where it reaches its end, or where that cannot be told (a stream
+    without timestamps or one that cannot seek).
+    """
+    n = info.num_frames
+    if n <= 2:
+        return None
+    try:
+        container = av.open(str(path), mode="r")
+    except av.error.FFmpegError:
+        return None
+    try:
+        return _count_readable(container, n, info.fps)
+    except av.error.FFmpegError:
+        return None
+    finally:
+        container.close()
+
+
+def _count_readable(container: av.container.InputContainer, n: int, fps: float) -> int | None:
+    stream = container.streams.video[0]
+    tb = stream.time_base
+    if tb is None:
+        return None
+    t0 = stream.start_time or 0
+
+    def index(pts: int) -> int:
+        return int(round(float((pts - t0) * tb) * fps))
+
+    def whole(packets: Iterator[av.Packet]) -> Iterator[av.Packet]:
+        """Packets read whole (a packet cut by the end of the file is flagged corrupt)."""
+        try:
+            for pk in packets:
+                if pk.size and pk.pts is not None and not pk.is_corrupt:
+                    yield pk
+        except av.error.FFmpegError:
+            return
+
+    # Cheap for a whole file: seek to the last group of pictures and read its packets.
+    try:
+        container.seek(t0 + int((n - 1) / fps / tb), stream=stream, backward=True, any_frame=False)
+        tail = [index(pk.pts) for pk in whole(container.demux(stream))]
+    except av.error.FFmpegError:
+        tail = []
+    if tail and max(tail) >= n - 2:
+        return None
+    # Broken off: count the packets read whole (no decoding) ...
+    container.seek(t0, stream=stream, backward=True, any_frame=False)
+    count, keys = 0, [0]
+    for pk in whole(container.demux(stream)):
+        count += 1
+        if pk.is_keyframe:
+            keys.append(index(pk.pts))
+    if count >= n - 1:
+        return None
+    # ... and decode the group of pictures where it breaks off: frames that
+    # refer to a missing one do not decode either.
+    key = max(k for k in keys if k <= max(count - 1, 0))
+    container.seek(t0 + int(key / fps / tb), stream=stream, backward=True, any_frame=False)
+    decoded = 0
+    try:
+        for frame in container.decode(stream):
+            if frame.pts is not None and index(frame.pts) >= key:
+                decoded += 1
+    except av.error.FFmpegError:
+        pass
+    return min(key + decoded, count)
 
 
 def _decoded(
@@ -129,6 +288,8 @@ def _decoded(
         if threads:
             stream.thread_type = "AUTO"
         index_of = _counted() if skip is None else _timed(stream, skip)
+        declared = int(stream.frames or 0)
+        fps = float(stream.average_rate or stream.guessed_rate or 0)
         index = -1
         try:
             for frame in container.decode(stream):
@@ -141,8 +302,17 @@ def _decoded(
                 if stop is not None and index >= stop:
                     break
                 yield index, frame
+            else:
+                # Decoding ended by itself: a file that holds fewer frames than
+                # its container declares was cut short (one frame is tolerated).
+                want = declared if stop is None else min(stop, declared)
+                if skip is None and declared and index + 1 < want - 1:
+                    raise InputError(truncated_message(path, index + 1, declared, fps))
         except av.error.FFmpegError as exc:
-            raise InputError(f"{path}: decoding failed after frame {index}: {exc}") from None
+            reason = str(exc).split("] ")[-1].split(":")[0]
+            raise InputError(
+                f"{truncated_message(path, index + 1, declared or index + 1, fps)} ({reason.lower()})"
+            ) from None
     finally:
         container.close()
 
