@@ -17,14 +17,14 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import hashlib
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import yaml
 
@@ -32,7 +32,7 @@ from dtdata.errors import CalibrationError, RecipeError
 from dtdata.geometry.calibrate import gcp_geometry_problems
 from dtdata.geometry.gcps import GeoFrame, layout_from_distances, mirrored
 from dtdata.geometry.lens import Lens
-from dtdata.resources import load_json_schema
+from dtdata.recipe_reading import check_schema, load_yaml
 from dtdata.synth.spec import SynthSpec
 
 __all__ = [
@@ -238,6 +238,7 @@ class Flight:
     fps: float | None = None
     gcp_fit: str = "least-squares"
     gcp_ransac_m: float = 1.0
+    gcp_max_rmse_m: float | None = None
 
     @property
     def field_path(self) -> str:
@@ -288,7 +289,7 @@ def load_recipe(path: str | Path) -> Recipe:
     except OSError as exc:
         raise RecipeError(f"{path}: cannot read recipe: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(raw.decode("utf-8"))
+        data = load_yaml(raw.decode("utf-8"), str(path))
     except UnicodeDecodeError:
         raise RecipeError(f"{path}: not a UTF-8 text file; expected a YAML recipe") from None
     except yaml.YAMLError as exc:
@@ -318,7 +319,7 @@ def parse_recipe(
     Raises:
         RecipeError: Naming ``source``, the field path and what was expected.
     """
-    _check_schema(data, source)
+    check_schema(data, source)
     base_dir = Path(base_dir)
     defaults = _settings_from(data.get("defaults", {}), Settings())
     flights = tuple(
@@ -347,115 +348,6 @@ def parse_recipe(
 
 
 # -- schema check -------------------------------------------------------------
-
-
-def _validator() -> jsonschema.Draft202012Validator:
-    return jsonschema.Draft202012Validator(load_json_schema("recipe"))
-
-
-def _check_schema(data: Any, source: str) -> None:
-    if not isinstance(data, Mapping):
-        raise RecipeError(
-            f"{source}: expected a mapping with 'dataset' and 'flights' at the top level, "
-            f"got {_describe(data)}"
-        )
-    errors = sorted(_validator().iter_errors(data), key=_error_rank)
-    if errors:
-        first = errors[0]
-        more = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
-        raise RecipeError(f"{source}: {_format_error(first)}{more if len(errors) > 1 else ''}")
-
-
-def _error_rank(err: jsonschema.ValidationError) -> tuple[Any, ...]:
-    # Report errors in document order, deepest first within a path.
-    return (tuple(str(p) for p in err.absolute_path), -len(err.absolute_path))
-
-
-def field_path(parts: Iterable[Any]) -> str:
-    """Format a JSON path as ``flights[1].gcps[2].world``."""
-    out = ""
-    for p in parts:
-        if isinstance(p, int):
-            out += f"[{p}]"
-        else:
-            out += ("." if out else "") + str(p)
-    return out or "<top level>"
-
-
-def _format_error(err: jsonschema.ValidationError) -> str:
-    path = list(err.absolute_path)
-    where = field_path(path)
-    v = err.validator
-    schema = err.schema if isinstance(err.schema, Mapping) else {}
-    if v == "additionalProperties":
-        allowed = sorted(schema.get("properties", {}))
-        extra = sorted(set(err.instance) - set(allowed)) if isinstance(err.instance, Mapping) else []
-        key = extra[0] if extra else "?"
-        return (
-            f"{field_path([*path, key])}: unknown key '{key}'; expected one of: "
-            + ", ".join(allowed)
-        )
-    if v == "required":
-        missing = err.message.split("'")[1] if "'" in err.message else err.message
-        return f"{field_path([*path, missing])}: required field is missing"
-    if v == "type":
-        expected = schema.get("type")
-        if isinstance(expected, list):
-            expected = " or ".join(expected)
-        return f"{where}: expected {expected}, got {_describe(err.instance)}"
-    if v == "enum":
-        choices = ", ".join(repr(c) for c in schema.get("enum", []))
-        return f"{where}: expected one of {choices}, got {_describe(err.instance)}"
-    if v in ("minItems", "maxItems") and schema.get("minItems") == schema.get("maxItems") == 2:
-        return f"{where}: expected a pair [a, b] of 2 numbers, got {_describe(err.instance)}"
-    if v in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
-        words = {
-            "minimum": ">=",
-            "maximum": "<=",
-            "exclusiveMinimum": ">",
-            "exclusiveMaximum": "<",
-        }
-        return f"{where}: expected a value {words[v]} {err.validator_value}, got {err.instance!r}"
-    if v == "minItems":
-        return f"{where}: expected at least {err.validator_value} items, got {len(err.instance)}"
-    if v == "pattern":
-        return f"{where}: {err.instance!r} does not have the expected form ({err.validator_value})"
-    if v == "minLength":
-        return f"{where}: expected a non-empty string"
-    if v in ("oneOf", "anyOf"):
-        alternatives = " or ".join(_expected(sub) for sub in err.validator_value)
-        return f"{where}: expected {alternatives}, got {_describe(err.instance)}"
-    return f"{where}: {err.message}"
-
-
-def _expected(schema: Mapping[str, Any]) -> str:
-    """What one alternative of a ``oneOf``/``anyOf`` accepts, in words: ``'auto'``, ``a number > 0 and <= 1``."""
-    if "const" in schema:
-        return repr(schema["const"])
-    if "enum" in schema:
-        return "one of " + ", ".join(repr(c) for c in schema["enum"])
-    bounds = [
-        f"{word} {schema[key]}"
-        for key, word in (("minimum", ">="), ("exclusiveMinimum", ">"), ("maximum", "<="), ("exclusiveMaximum", "<"))
-        if key in schema
-    ]
-    return f"a {schema.get('type', 'value')}" + (" " + " and ".join(bounds) if bounds else "")
-
-
-def _describe(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return f"boolean {value!r}"
-    if isinstance(value, int | float):
-        return f"number {value!r}"
-    if isinstance(value, str):
-        return f"string {value!r}"
-    if isinstance(value, list):
-        return f"a list of {len(value)} item{'s' if len(value) != 1 else ''}"
-    if isinstance(value, Mapping):
-        return "a mapping"
-    return type(value).__name__
 
 
 # -- typed objects --------------------------------------------------------------
@@ -532,7 +424,10 @@ def _flight_from(
         if problems:
             field_, msg = problems[0]
             raise RecipeError(f"{where}.gcps{field_}: {msg}")
+    max_rmse = d.get("calibration", {}).get("max_rmse_m")
     loc = d.get("location", {})
+    if loc.get("date") is not None:
+        _check_date(loc["date"], f"{where}.location.date")
     location = Location(
         id=None if loc.get("id") is None else str(loc["id"]),
         speed_limit_kmh=loc.get("speed_limit_kmh"),
@@ -574,7 +469,16 @@ def _flight_from(
         fps=float(d["fps"]) if "fps" in d else None,
         gcp_fit=d.get("calibration", {}).get("fit", "least-squares"),
         gcp_ransac_m=float(d.get("calibration", {}).get("ransac_threshold_m", 1.0)),
+        gcp_max_rmse_m=None if max_rmse is None else float(max_rmse),
     )
+
+
+def _check_date(text: str, where: str) -> None:
+    """Refuse a date of the right form that is not a day of the calendar (``2026-13-45``)."""
+    try:
+        datetime.date.fromisoformat(text)
+    except ValueError:
+        raise RecipeError(f"{where}: {text!r} is not a date of the calendar; expected yyyy-mm-dd, e.g. 2026-05-14") from None
 
 
 def _points(raw: Any) -> tuple[tuple[float, float], ...]:
@@ -710,8 +614,6 @@ def _tracker_checked(settings: Settings, base_dir: Path, where: str) -> Settings
         tr = dataclasses.replace(tr, reid_model=str(base_dir / tr.reid_model))
         settings = dataclasses.replace(settings, tracker=tr)
     return settings
-
-
 
 
 def _detector_paths(settings: Settings, base_dir: Path, where: str) -> Settings:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -103,8 +104,10 @@ def test_off_image_gcp_is_refused_with_flight_and_gcp(tmp_path: Path) -> None:
     px = np.array([[150, 350], [1800, 330], [1750, 1000], [200, 980], [2100, 600.0]])
     gcps = [{"id": f"p{i}", "pixel": p.tolist(), "world": w.tolist()} for i, (p, w) in enumerate(zip(px, CAM.image_to_ground(px), strict=True))]
     flight = load_recipe(_video_recipe(tmp_path, gcps)).flights[0]
-    with pytest.raises(CalibrationError, match=r"flights\[0\] \(f1\)\.gcps\[4\] \(id p4\)\.pixel: \[2100, 600\] is outside the 1920x1080"):
+    # A value of the recipe that does not fit the video: a recipe error (exit 2).
+    with pytest.raises(RecipeError, match=r"flights\[0\] \(f1\)\.gcps\[4\] \(id p4\)\.pixel: \[2100, 600\] is outside the 1920x1080") as info:
         calibrate_flight(flight, SIZE)
+    assert info.value.exit_code == 2
 
 
 LAT0, LON0 = 48.137, 11.575
@@ -230,11 +233,95 @@ def test_ransac_leaves_a_blunder_out_and_names_it(tmp_path: Path) -> None:
     px, world = _scene_points(9, np.random.default_rng(7))
     world[2] += (4.0, -2.0)
     gcps = [{"id": f"p{i}", "pixel": p.tolist(), "world": w.tolist()} for i, (p, w) in enumerate(zip(px, world, strict=True))]
+    # Least squares keeps the blunder: a fit beyond calibration.max_rmse_m, refused with the report.
     plain = load_recipe(_video_recipe(tmp_path, gcps)).flights[0]
-    _, rep = calibrate_flight(plain, SIZE)
-    assert rep["numGcps"] == 9 and rep["rmseM"] > 1.0
+    with pytest.raises(CalibrationError, match=r"residual RMS is 1\.\d\d m, over calibration\.max_rmse_m (?s:.*)gcps\[2\] \(id p2\) is"):
+        calibrate_flight(plain, SIZE)
+    lenient = load_recipe(_video_recipe(tmp_path, gcps, calibration={"max_rmse_m": 5})).flights[0]
+    _, rep = calibrate_flight(lenient, SIZE)
+    assert rep["numGcps"] == 9 and rep["rmseM"] > 1.0 and rep["maxRmseM"] == 5
     robust = load_recipe(_video_recipe(tmp_path, gcps, calibration={"fit": "ransac", "ransac_threshold_m": 0.5})).flights[0]
     cal, rep = calibrate_flight(robust, SIZE)
     assert rep["numGcps"] == 8 and rep["rmseM"] < 1e-6
     assert [r["id"] for r in rep["rejected"]] == ["p2"] and rep["rejected"][0]["residualM"] > 4.0
     assert any("RANSAC left out gcps[2] (id p2)" in w for w in rep["warnings"])
+
+
+def _gcp_dicts(px: np.ndarray, world: np.ndarray) -> list[dict]:
+    return [{"id": f"p{i}", "pixel": p.tolist(), "world": w.tolist()} for i, (p, w) in enumerate(zip(px, world, strict=True))]
+
+
+def test_a_fit_beyond_max_rmse_stops_with_the_whole_report(tmp_path: Path) -> None:
+    # GCPs folded back by lens distortion, or points of another frame: the fit leaves tens of metres.
+    px, world = _scene_points(8, np.random.default_rng(8))
+    world[[1, 5]] = world[[5, 1]]  # two GCPs' world positions swapped
+    flight = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world))).flights[0]
+    with pytest.raises(CalibrationError) as info:
+        calibrate_flight(flight, SIZE)
+    lines = str(info.value).splitlines()
+    assert info.value.exit_code == 1
+    assert lines[0].startswith("flights[0] (f1).gcps: calibration failed: the GCPs' residual RMS is ")
+    assert re.search(r"over calibration\.max_rmse_m \d+\.\d\d m \(the default: 10 px of ground", lines[0])
+    assert "mirror" not in lines[0]
+    assert "calibration.fit: ransac" in lines[0] and "raise calibration.max_rmse_m" in lines[0]
+    # The report follows: every GCP with its residual.
+    assert lines[1] == "flight f1: 8 GCPs, least-squares fit"
+    assert sum(line.strip().startswith(("p0 ", "p1 ", "p5 ", "p7 ")) for line in lines) == 4
+
+
+def test_a_poor_fit_in_a_mirror_frame_says_both(tmp_path: Path) -> None:
+    px, world = _scene_points(8, np.random.default_rng(9))
+    world[3] += (12.0, -9.0)
+    world[:, 1] *= -1  # a y axis that points the wrong way
+    flight = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world))).flights[0]
+    with pytest.raises(CalibrationError) as info:
+        calibrate_flight(flight, SIZE)
+    first = str(info.value).splitlines()[0]
+    assert "calibration failed: the GCPs' residual RMS" in first
+    assert "also a mirror image of the pixels (a left-handed ground frame): both were found" in first
+
+
+def test_a_mirror_frame_that_fits_well_is_still_supported(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    px, world = _scene_points(8, np.random.default_rng(10))
+    world[:, 1] *= -1
+    flight = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world))).flights[0]
+    cal, rep = calibrate_flight(flight, SIZE)
+    assert rep["rmseM"] < 1e-4 and any("mirror image" in w for w in rep["warnings"])
+    assert "mirror image" in caplog.text
+
+
+def test_max_rmse_default_scales_with_the_ground_size_of_a_pixel(tmp_path: Path) -> None:
+    from dtdata.geometry.report import default_max_rmse
+
+    px = np.array([[100, 100], [1800, 100], [1800, 1000], [100, 1000], [900, 500.0]])
+    for mpp, expected in ((0.02, 0.5), (0.05, 0.5), (0.1, 1.0), (0.3, 3.0)):
+        cal = fit_homography(px, px * [mpp, -mpp])
+        assert default_max_rmse(cal) == pytest.approx(expected)
+    # A rough but honest fit passes; the same with max_rmse_m set below it stops.
+    pts, world = _scene_points(8, np.random.default_rng(11))
+    world += np.random.default_rng(12).normal(0, 0.08, world.shape)
+    ok = load_recipe(_video_recipe(tmp_path, _gcp_dicts(pts, world))).flights[0]
+    assert calibrate_flight(ok, SIZE)[1]["rmseM"] < 0.5
+    strict = load_recipe(_video_recipe(tmp_path, _gcp_dicts(pts, world), calibration={"max_rmse_m": 0.01})).flights[0]
+    with pytest.raises(CalibrationError, match=r"over calibration\.max_rmse_m 0\.01 m \(as the recipe sets it\)"):
+        calibrate_flight(strict, SIZE)
+
+
+def test_utm_size_gcps_give_the_local_report(tmp_path: Path) -> None:
+    px, world = _scene_points(8, np.random.default_rng(13))
+    local = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world))).flights[0]
+    far = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world + [512_345.0, 5_432_100.0]))).flights[0]
+    (_, a), (_, b) = calibrate_flight(local, SIZE), calibrate_flight(far, SIZE)
+    assert b["rmseM"] < 1e-4 and b["camera"] == pytest.approx(a["camera"], abs=1e-3)
+    assert b["fitOrigin"] == pytest.approx((world + [512_345.0, 5_432_100.0]).mean(axis=0).tolist())
+    assert a["fitOrigin"] == [0.0, 0.0]
+    assert [g["looErrorM"] for g in b["gcps"]] == pytest.approx([g["looErrorM"] for g in a["gcps"]], abs=1e-3)
+
+
+def test_ransac_names_the_same_blunder_in_utm_coordinates(tmp_path: Path) -> None:
+    px, world = _scene_points(9, np.random.default_rng(7))
+    world[2] += (4.0, -2.0)
+    world += (512_345.0, 5_432_100.0)
+    robust = load_recipe(_video_recipe(tmp_path, _gcp_dicts(px, world), calibration={"fit": "ransac", "ransac_threshold_m": 0.5})).flights[0]
+    _, rep = calibrate_flight(robust, SIZE)
+    assert [r["id"] for r in rep["rejected"]] == ["p2"] and rep["rmseM"] < 1e-4

@@ -65,3 +65,42 @@ def test_box_anchor_by_view() -> None:
     np.testing.assert_allclose(box_anchor(boxes, "auto", "top-down"), [[20, 40]])
     np.testing.assert_allclose(box_anchor(boxes, "auto", "oblique"), [[20, 60]])
     np.testing.assert_allclose(box_anchor(boxes, "center", "oblique"), [[20, 40]])
+
+
+@pytest.mark.parametrize("n", [4, 8])
+def test_utm_size_coordinates_lose_no_precision(n: int) -> None:
+    # A world frame of UTM eastings and northings: the fit is made about the
+    # GCPs' centroid, every method still speaks the user's frame.
+    rng = np.random.default_rng(3)
+    px = rng.uniform([50, 50], [1870, 1030], size=(n, 2))
+    local = _project(_true_h(), px)
+    offset = np.array([512_345.0, 5_432_100.0])
+    cal = fit_homography(px, local + offset)
+    assert cal.recentred and np.allclose(cal.origin, (local + offset).mean(axis=0))
+    q = rng.uniform([0, 0], [1920, 1080], size=(200, 2))
+    # As exact as the same fit in a local frame (OpenCV's least squares stops at a few micrometres;
+    # fitted in UTM numbers it was off by centimetres).
+    err = np.abs(cal.to_ground(q) - offset - _project(_true_h(), q)).max()
+    err_local = np.abs(fit_homography(px, local).to_ground(q) - _project(_true_h(), q)).max()
+    assert err < max(2 * err_local, 1e-8) and err < 1e-5
+    np.testing.assert_allclose(cal.to_image(_project(_true_h(), q) + offset), q, atol=1e-3)
+    assert cal.rmse_m < 1e-5
+    # H itself maps to the user's frame, as written to calibration.json and the manifest.
+    full = np.c_[q, np.ones(len(q))] @ cal.H.T
+    np.testing.assert_allclose(full[:, :2] / full[:, 2:] - offset, _project(_true_h(), q), atol=1e-4)
+
+
+def test_ordinary_coordinates_are_fitted_as_given() -> None:
+    px = np.array([[100, 80], [1800, 120], [1700, 1000], [150, 950.0], [900, 500]])
+    cal = fit_homography(px, _project(_true_h(), px) + [3000.0, -2000.0])
+    assert not cal.recentred and cal.origin == (0.0, 0.0) and cal.local_H is cal.H
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_a_gcp_that_is_not_finite_is_named(bad: float) -> None:
+    px = [(0, 0), (100, 0), (100, 100), (0, 100), (50, 40)]
+    world = [[x * 0.1, y * 0.1] for x, y in px]
+    world[3][1] = bad
+    with pytest.raises(CalibrationError, match=r"gcps\[3\]\.world: \[0\.0, (nan|inf)\] is not a pair of finite numbers"):
+        fit_homography(px, world)
+    assert gcp_geometry_problems(world, world)[0][0] == "[3].pixel"

@@ -8,6 +8,7 @@ import pytest
 
 from dtdata.geometry.calibrate import box_anchor, fit_homography
 from dtdata.geometry.ground import (
+    CameraGeometry,
     camera_from_calibration,
     cuboid_boxes,
     fit_class,
@@ -271,3 +272,107 @@ def test_a_box_that_a_neighbours_piece_makes_too_long_is_refitted_with_the_track
     xy0, dims0 = resolve_edges(fits, np.zeros(n, bool), long_boxes, frames)
     xy, _ = resolve_lengths(geo, long_boxes, long_boxes, frames, heading, xy0, dims0)
     np.testing.assert_array_equal(xy, xy0)
+
+
+# -- large coordinates and inputs the fit cannot explain --------------------------------
+
+_UTM = np.array([512_345.0, 5_432_100.0])
+
+
+@pytest.mark.parametrize("view, pose, pitch", [("oblique", (0.0, -42.0, 50.0), 50.0), ("top-down", (3.0, 1.0, 50.0), 90.0)])
+def test_the_camera_of_utm_size_coordinates_is_the_local_one(view: str, pose: tuple, pitch: float) -> None:
+    # Fitted in UTM numbers, the camera came out tilted (pitch -89.8 instead of 90) and the
+    # positions metres off; fitted about the GCPs' centroid it is the local frame's camera.
+    cam = Camera.from_pose(SIZE, pose, pitch=pitch)
+    px = np.array([[100, 300], [1800, 300], [1800, 1000], [100, 1000], [900, 650], [500, 400.0]])
+    local = camera_from_calibration(fit_homography(px, cam.image_to_ground(px)), SIZE, view, altitude=50.0)
+    far = camera_from_calibration(fit_homography(px, cam.image_to_ground(px) + _UTM), SIZE, view, altitude=50.0)
+    assert far.height_m == pytest.approx(local.height_m, abs=1e-6)
+    assert far.pitch_deg == pytest.approx(local.pitch_deg, abs=1e-4)
+    np.testing.assert_allclose(far.center[:2] - _UTM, local.center[:2], atol=1e-5)
+    xy, heading, dims = _vehicles(20, np.random.default_rng(2))
+    np.testing.assert_allclose(cuboid_boxes(far, xy + _UTM, heading, dims), cuboid_boxes(local, xy, heading, dims), atol=1e-4)
+
+
+def test_an_origin_behind_the_camera_does_not_flip_it() -> None:
+    # A local frame whose origin lies 3 km behind the drone (under the recentring distance):
+    # the camera must face the GCPs, not the origin.
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    px = np.array([[100, 300], [1800, 300], [1800, 1000], [100, 1000], [900, 650], [500, 400.0]])
+    geo = camera_from_calibration(fit_homography(px, cam.image_to_ground(px) + [0.0, 3000.0]), SIZE, "oblique", altitude=50.0)
+    assert geo.pitch_deg == pytest.approx(50.0, abs=1e-3) and geo.height_m == pytest.approx(50.0, abs=1e-3)
+
+
+def test_the_footprint_fit_never_raises_and_names_the_boxes_it_could_not_fit() -> None:
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    geo = camera_from_calibration(_cal(cam), SIZE, "oblique")
+    xy, heading, dims = _vehicles(6, np.random.default_rng(3))
+    boxes = cuboid_boxes(geo, xy, heading, dims)
+    boxes[1] = np.nan  # a box of NaN
+    heading[2] = np.inf  # a heading of infinity
+    boxes[3] = [500.0, 500.0, 500.0, 500.0]  # a box of no size
+    prior = np.tile(VEHICLE_DIMS_M["car"], (len(xy), 1))
+    start = xy + 0.3
+    fits = footprint_candidates(geo, boxes, heading, prior, start)
+    assert fits.failed.tolist()[:3] == [False, True, True]
+    np.testing.assert_allclose(fits.xy[1, 0], start[1])  # a failed box keeps its starting point
+    fit, sizes = footprint_centres(geo, boxes, heading, prior, start)
+    assert np.isfinite(fit).all() and np.isfinite(sizes).all()
+    assert np.linalg.norm(fit[[0, 4, 5]] - xy[[0, 4, 5]], axis=1).max() < 0.2
+    # A camera that sees nothing (all zeros, NaN): every box fails, nothing raises.
+    for K in (np.zeros((3, 3)), np.full((3, 3), np.nan)):
+        broken = CameraGeometry(K, geo.R, geo.t)
+        fits = footprint_candidates(broken, boxes, heading, prior, start)
+        assert fits.failed.all() and np.array_equal(fits.xy[:, 0], start)
+        assert fit_class(broken, boxes, heading, start, "car")[1].failed.all()
+
+
+def test_ground_points_fall_back_to_the_box_centre_and_flag_it(tmp_path) -> None:
+    from dtdata.recipe import parse_recipe
+    from dtdata.stages.positions import ground_points
+
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    recipe = {"dataset": {"name": "t"}, "flights": [{"id": "f1", "video": "v.mp4", "altitude": 50, "view": "oblique",
+              "gcps": [{"pixel": p.tolist(), "world": w.tolist()} for p, w in zip(cal.pixels, cal.world, strict=True)]}]}
+    flight = parse_recipe(recipe, tmp_path).flights[0]
+    n = 30
+    xy = np.c_[np.linspace(-20, 10, n), np.full(n, 3.0)]
+    boxes = cuboid_boxes(geo, xy, np.zeros(n), np.tile(VEHICLE_DIMS_M["car"], (n, 1)))
+    frames = np.arange(n)
+    args = (np.zeros(2), 30.0, np.zeros(n, bool))
+    good, _, _, _, fallback = ground_points(flight, boxes, frames, cal, geo, *args)
+    assert not fallback.any() and np.linalg.norm(good - xy, axis=1).max() < 0.3
+    broken = CameraGeometry(np.full((3, 3), np.nan), geo.R, geo.t)
+    ground, _, fitted, noise, fallback = ground_points(flight, boxes, frames, cal, broken, *args)
+    centres = cal.to_ground(box_anchor(boxes, "center", "oblique"))
+    assert fallback.all() and np.allclose(ground, centres) and np.isfinite(noise).all() and fitted is not None
+
+
+def test_rows_of_a_failed_footprint_fit_are_flagged_in_the_tracks_table(tmp_path) -> None:
+    from pathlib import Path
+
+    from dtdata.dataset.tables import tracks_table
+    from dtdata.recipe import parse_recipe
+    from dtdata.stages.positions import track_kinematics
+    from dtdata.types import FrameTransform, TrackedBoxes
+    from dtdata.video.decode import VideoInfo
+
+    cam = Camera.from_pose(SIZE, (0.0, -42.0, 50.0), pitch=50.0)
+    cal = _cal(cam)
+    geo = camera_from_calibration(cal, SIZE, "oblique")
+    recipe = {"dataset": {"name": "t"}, "flights": [{"id": "f1", "video": "v.mp4", "altitude": 50, "view": "oblique",
+              "gcps": [{"pixel": p.tolist(), "world": w.tolist()} for p, w in zip(cal.pixels, cal.world, strict=True)]}]}
+    flight = parse_recipe(recipe, tmp_path).flights[0]
+    n = 30
+    xy = np.c_[np.linspace(-20, 10, n), np.full(n, 3.0)]
+    boxes = cuboid_boxes(geo, xy, np.zeros(n), np.tile(VEHICLE_DIMS_M["car"], (n, 1)))
+    tracked = TrackedBoxes(np.arange(n), np.ones(n, np.int64), boxes, boxes.copy(), np.ones(n))
+    info = VideoInfo(path=Path("v.mp4"), width=SIZE[0], height=SIZE[1], fps=30.0, num_frames=n, codec="h264")
+    transforms = [FrameTransform(i, np.eye(3), 100, 0.05) for i in range(n)]
+    for camera, flagged in ((geo, False), (CameraGeometry(np.full((3, 3), np.nan), geo.R, geo.t), True)):
+        inputs = track_kinematics(flight, tracked, cal, info, 0, transforms, camera)
+        table = tracks_table(inputs, info.fps)
+        assert len(table) == n and np.isfinite(table[["xCenter", "yCenter", "speed"]].to_numpy()).all()
+        assert table["interpolated"].all() == flagged and table["bboxLeft"].notna().all()

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
 from dtdata.errors import RecipeError
 from dtdata.recipe import load_recipe
@@ -137,6 +138,68 @@ def test_value_of_either_form_says_both(tmp_path: Path, video_recipe_dict: dict)
     video_recipe_dict["flights"][0]["detector"] = {"scale": 1.5}
     msg = _error(tmp_path, video_recipe_dict)
     assert "flights[0].detector.scale: expected 'auto' or a number > 0 and <= 1, got number 1.5" in msg, msg
+
+
+def test_a_key_given_twice_names_the_key_and_both_lines(tmp_path: Path, video_recipe_dict: dict) -> None:
+    # PyYAML keeps the last of two equal keys silently; a recipe must say so.
+    text = yaml.safe_dump(video_recipe_dict, sort_keys=False).replace("  altitude: 50\n", "  altitude: 50\n  altitude: 60\n")
+    path = tmp_path / "recipe.yaml"
+    path.write_text(text)
+    lines = text.splitlines()
+    first, second = (i + 1 for i, line in enumerate(lines) if line.strip().startswith("altitude:"))
+    with pytest.raises(RecipeError) as info:
+        load_recipe(path)
+    assert str(info.value) == (
+        f"{path}: key 'altitude' given twice in flights[0] (lines {first} and {second}); "
+        "expected each key once (YAML would keep only the last)"
+    )
+    path.write_text("dataset: {name: a, name: b}\nflights: []\n")
+    with pytest.raises(RecipeError, match=r"key 'name' given twice in dataset \(lines 1 and 1\)"):
+        load_recipe(path)
+    # Aliases are fine, an alias inside itself is not (it would recurse forever).
+    path.write_text("dataset: &d {name: a}\nflights: &f [*f]\n")
+    with pytest.raises(RecipeError, match=r"flights\[0\]: a YAML alias that contains itself"):
+        load_recipe(path)
+
+
+def test_nan_and_infinity_are_refused_where_they_are(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["gcps"][3]["world"] = [float("nan"), 2.0]
+    msg = _error(tmp_path, video_recipe_dict)
+    assert msg.endswith("flights[0].gcps[3].world[0]: expected a finite number, got nan"), msg
+    video_recipe_dict["flights"][0]["gcps"][3]["world"] = [1.0, 2.0]
+    video_recipe_dict["flights"][0]["gcps"][0]["pixel"] = [float("inf"), 2.0]
+    assert "flights[0].gcps[0].pixel[0]: expected a finite number, got inf" in _error(tmp_path, video_recipe_dict)
+    video_recipe_dict["flights"][0]["gcps"][0]["pixel"] = [100, 100]
+    video_recipe_dict["defaults"] = {"smoothing": {"jerk_std": float("-inf")}}
+    assert "defaults.smoothing.jerk_std: expected a finite number, got -inf" in _error(tmp_path, video_recipe_dict)
+
+
+@pytest.mark.parametrize("date", ["2026-13-45", "2026-02-30", "2026-00-10"])
+def test_a_date_that_is_no_day_is_refused(tmp_path: Path, video_recipe_dict: dict, date: str) -> None:
+    video_recipe_dict["flights"][0]["location"] = {"date": date}
+    msg = _error(tmp_path, video_recipe_dict)
+    assert f"flights[0].location.date: '{date}' is not a date of the calendar; expected yyyy-mm-dd" in msg
+    # Unquoted, YAML would read it as a timestamp (and crash on it): the same error.
+    path = tmp_path / "unquoted.yaml"
+    path.write_text(yaml.safe_dump(video_recipe_dict, sort_keys=False).replace(f"'{date}'", date))
+    with pytest.raises(RecipeError, match=r"flights\[0\]\.location\.date: .* is not a date of the calendar"):
+        load_recipe(path)
+
+
+def test_an_unquoted_date_is_the_same_as_a_quoted_one(tmp_path: Path, video_recipe_dict: dict) -> None:
+    video_recipe_dict["flights"][0]["location"] = {"date": "2026-06-03"}
+    path = tmp_path / "r.yaml"
+    path.write_text(yaml.safe_dump(video_recipe_dict, sort_keys=False).replace("'2026-06-03'", "2026-06-03"))
+    assert "date: 2026-06-03\n" in path.read_text()
+    assert load_recipe(path).flights[0].location.date == "2026-06-03"
+
+
+def test_max_rmse_is_read_and_checked(tmp_path: Path, video_recipe_dict: dict) -> None:
+    assert load_recipe(write_recipe(tmp_path, video_recipe_dict)).flights[0].gcp_max_rmse_m is None
+    video_recipe_dict["flights"][0]["calibration"] = {"max_rmse_m": 2}
+    assert load_recipe(write_recipe(tmp_path, video_recipe_dict)).flights[0].gcp_max_rmse_m == 2.0
+    video_recipe_dict["flights"][0]["calibration"] = {"max_rmse_m": 0}
+    assert "flights[0].calibration.max_rmse_m: expected a value > 0, got 0" in _error(tmp_path, video_recipe_dict)
 
 
 def _schema_fields(node: dict, defs: dict, seen: set[str]) -> set[str]:

@@ -39,6 +39,15 @@ _SAME_POINT = 1e-6
 # Smallest singular value / largest of the centred point cloud below which
 # points count as lying on one line.
 _COLLINEAR = 1e-3
+#: GCP world coordinates whose centroid lies farther than this (m) from the
+#: origin (UTM-size eastings and northings) are fitted about their centroid:
+#: a homography fitted to coordinates of millions of metres loses centimetres
+#: (OpenCV's fit and the camera recovery work in those numbers). Nearer
+#: frames are fitted as given, so their results stay bit for bit the same.
+RECENTRE_BEYOND_M = 10_000.0
+# Condition number above which a fitted homography counts as singular (it
+# maps the plane onto a line and cannot be inverted).
+_SINGULAR = 1e14
 
 
 @dataclass(frozen=True)
@@ -53,6 +62,13 @@ class Calibration:
         residuals_m: Distance between each GCP's projected pixel and its
             ground position, in metres, shape (N,).
         lens: Optional lens model; image points are undistorted before ``H``.
+        origin: Ground point (m, the user's frame) about which the fit was
+            made: the GCPs' centroid for world coordinates beyond
+            :data:`RECENTRE_BEYOND_M`, else ``(0, 0)``. Every method takes
+            and returns the user's frame; :attr:`local_H` maps to
+            ``world - origin``.
+        H_local: The homography as fitted, to ``world - origin`` (None when
+            not recentred: ``H`` itself).
     """
 
     H: np.ndarray
@@ -60,6 +76,27 @@ class Calibration:
     world: np.ndarray
     residuals_m: np.ndarray
     lens: Lens | None = None
+    origin: tuple[float, float] = (0.0, 0.0)
+    H_local: np.ndarray | None = None
+
+    @property
+    def recentred(self) -> bool:
+        """True when the fit was made about :attr:`origin` rather than the user's origin."""
+        return self.origin != (0.0, 0.0)
+
+    @property
+    def local_H(self) -> np.ndarray:
+        """The homography to ground metres relative to :attr:`origin` (``H`` itself when not recentred)."""
+        if self.H_local is not None:
+            return self.H_local
+        if not self.recentred:
+            return self.H
+        return _translate(-self.origin[0], -self.origin[1]) @ self.H
+
+    @property
+    def local_world(self) -> np.ndarray:
+        """GCP ground positions relative to :attr:`origin`, (N, 2)."""
+        return self.world - np.asarray(self.origin) if self.recentred else self.world
 
     @property
     def rmse_m(self) -> float:
@@ -76,6 +113,8 @@ class Calibration:
         pts = self.undistort(points_px).reshape(-1, 1, 2)
         if pts.size == 0:
             return np.zeros((0, 2))
+        if self.recentred:
+            return cv2.perspectiveTransform(pts, self.local_H).reshape(-1, 2) + np.asarray(self.origin)
         return cv2.perspectiveTransform(pts, self.H).reshape(-1, 2)
 
     def to_image(self, points_m: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
@@ -83,7 +122,9 @@ class Calibration:
         pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 2)
         if pts.size == 0:
             return np.zeros((0, 2))
-        px = cv2.perspectiveTransform(pts, np.linalg.inv(self.H)).reshape(-1, 2)
+        if self.recentred:
+            pts = pts - np.asarray(self.origin)
+        px = cv2.perspectiveTransform(pts, np.linalg.inv(self.local_H)).reshape(-1, 2)
         return px if self.lens is None else self.lens.distort(px)
 
     def metres_per_pixel(self, at_px: Sequence[float]) -> float:
@@ -106,6 +147,13 @@ def gcp_geometry_problems(
     problems: list[tuple[str, str]] = []
     if len(px) < 4:
         return [("", f"expected at least 4 ground control points, got {len(px)}")]
+    for name, pts in (("pixel", px), ("world", wd)):
+        bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+        if len(bad):
+            i = int(bad[0])
+            problems.append((f"[{i}].{name}", f"{pts[i].tolist()} is not a pair of finite numbers; expected no NaN or inf"))
+    if problems:
+        return problems
     for name, pts in (("pixel", px), ("world", wd)):
         for i in range(len(pts)):
             for j in range(i):
@@ -163,17 +211,32 @@ def fit_homography(
         raise CalibrationError(f"gcps{where}: {msg}")
     given = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     px = given if lens is None else lens.undistort(given)
-    wd = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+    user = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+    centre = user.mean(axis=0)
+    origin = (0.0, 0.0)
+    if float(np.hypot(*centre)) > RECENTRE_BEYOND_M:
+        origin = (float(centre[0]), float(centre[1]))
+    wd = user - np.asarray(origin) if origin != (0.0, 0.0) else user
     if len(px) == 4:
         H = cv2.getPerspectiveTransform(px.astype(np.float32), wd.astype(np.float32))
         H = _refine_exact(H, px, wd)
     else:
         H, _ = cv2.findHomography(px, wd, 0)
-    if H is None or not np.all(np.isfinite(H)):
+    if H is None or not np.all(np.isfinite(H)) or np.linalg.cond(H) > _SINGULAR:
         raise CalibrationError("GCPs do not define a homography; check that pixels match world")
     proj = cv2.perspectiveTransform(px.reshape(-1, 1, 2), H).reshape(-1, 2)
     residuals = np.linalg.norm(proj - wd, axis=1)
-    return Calibration(H=H, pixels=given, world=wd, residuals_m=residuals, lens=lens)
+    if origin == (0.0, 0.0):
+        return Calibration(H=H, pixels=given, world=user, residuals_m=residuals, lens=lens)
+    full = _translate(*origin) @ H
+    return Calibration(
+        H=full / full[2, 2], pixels=given, world=user, residuals_m=residuals, lens=lens, origin=origin, H_local=H
+    )
+
+
+def _translate(dx: float, dy: float) -> np.ndarray:
+    """The 3x3 matrix that adds ``(dx, dy)`` to ground points."""
+    return np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
 
 
 def _refine_exact(H: np.ndarray, px: np.ndarray, wd: np.ndarray) -> np.ndarray:

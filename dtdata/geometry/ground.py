@@ -74,17 +74,23 @@ class CameraGeometry:
         K: 3x3 intrinsics (undistorted pixels).
         R: 3x3 world-to-camera rotation (may be a reflection when the GCPs
             are mirrored; projection is still right).
-        t: World-to-camera translation, ``X_cam = R X + t``.
+        t: World-to-camera translation, ``X_cam = R (X - origin) + t``.
+        origin: Ground point (x, y) of the calibration's fit
+            (:attr:`dtdata.geometry.calibrate.Calibration.origin`): ``R`` and
+            ``t`` are relative to it, so UTM-size coordinates keep their
+            precision; points are given and returned in the user's frame.
     """
 
     K: np.ndarray
     R: np.ndarray
     t: np.ndarray
+    origin: tuple[float, float] = (0.0, 0.0)
 
     @property
     def center(self) -> np.ndarray:
         """Camera centre in ground metres (z is the height above the road)."""
-        return -self.R.T @ self.t
+        c = -self.R.T @ self.t
+        return c if self.origin == (0.0, 0.0) else c + np.array([self.origin[0], self.origin[1], 0.0])
 
     @property
     def height_m(self) -> float:
@@ -100,26 +106,40 @@ class CameraGeometry:
     def project(self, points: np.ndarray) -> np.ndarray:
         """Undistorted pixels (..., 2) of ground-frame points (..., 3)."""
         p = np.asarray(points, float)
+        if self.origin != (0.0, 0.0):
+            p = p - np.array([self.origin[0], self.origin[1], 0.0])
         cam = p @ self.R.T + self.t
         img = cam @ self.K.T
         return img[..., :2] / img[..., 2:3]
 
 
-def _pose(G: np.ndarray, K: np.ndarray) -> CameraGeometry:
+def _pose(
+    G: np.ndarray, K: np.ndarray, seen: np.ndarray | None = None, origin: tuple[float, float] = (0.0, 0.0)
+) -> CameraGeometry:
+    """The camera of ground-to-pixel homography ``G``; ``seen`` is a ground point in view (the GCPs' centre)."""
     M = np.linalg.inv(K) @ G
     lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
-    if M[2, 2] * lam < 0:  # the ground origin must lie in front of the camera
+    # The GCPs lie in front of the camera (the ground origin need not: it may
+    # be anywhere, behind the drone or kilometres away).
+    ahead = M[2, 2] if seen is None else float(M[2] @ np.array([seen[0], seen[1], 1.0]))
+    if ahead * lam < 0:
         lam = -lam
     r1, r2, t = M[:, 0] * lam, M[:, 1] * lam, M[:, 2] * lam
     r3 = np.cross(r1, r2)
     U, _, Vt = np.linalg.svd(np.c_[r1, r2, r3])
     R = U @ Vt
-    geo = CameraGeometry(K, R, t)
+    geo = CameraGeometry(K, R, t, origin)
     if geo.center[2] < 0:
         # A mirrored ground frame: keep the projection, put the camera above the road.
         R = R @ np.diag([1.0, 1.0, -1.0])
-        geo = CameraGeometry(K, R, t)
+        geo = CameraGeometry(K, R, t, origin)
     return geo
+
+
+def _ground_to_pixels(cal: Calibration) -> tuple[np.ndarray, np.ndarray]:
+    """The homography from ground (relative to the fit's origin) to undistorted pixels, and the GCPs' centre there."""
+    G = np.linalg.inv(cal.local_H)
+    return G / G[2, 2], cal.local_world.mean(axis=0)
 
 
 def _intrinsics(f: float, cx: float, cy: float) -> np.ndarray:
@@ -161,15 +181,14 @@ def camera_from_calibration(
     Returns:
         The camera geometry.
     """
-    G = np.linalg.inv(cal.H)
-    G = G / G[2, 2]
+    G, seen = _ground_to_pixels(cal)
     w, h = size
     if cal.lens is not None:
-        return _pose(G, cal.lens.K)
+        return _pose(G, cal.lens.K, seen, cal.origin)
     cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
 
     def geo(f: float) -> CameraGeometry:
-        return _pose(G, _intrinsics(f, cx, cy))
+        return _pose(G, _intrinsics(f, cx, cy), seen, cal.origin)
 
     from scipy.optimize import brentq  # scipy.optimize takes most of a second to import
 
@@ -202,16 +221,15 @@ def camera_height_from_gcps(cal: Calibration, size: tuple[int, int]) -> float | 
     centre (or the lens model's); near a straight-down view the constraints
     vanish and None is returned.
     """
-    G = np.linalg.inv(cal.H)
-    G = G / G[2, 2]
+    G, seen = _ground_to_pixels(cal)
     w, h = size
     if cal.lens is not None:
-        return _pose(G, cal.lens.K).height_m
+        return _pose(G, cal.lens.K, seen).height_m
     cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
     f = _focal_from_orthogonality(G, cx, cy)
     if f is None or not 0.1 * w < f < 50.0 * w:
         return None
-    geo = _pose(G, _intrinsics(f, cx, cy))
+    geo = _pose(G, _intrinsics(f, cx, cy), seen)
     return geo.height_m if geo.pitch_deg < 75.0 else None
 
 
@@ -274,7 +292,11 @@ def footprint_centres(
             a known class; wider to measure the size of an unknown one.
 
     Returns:
-        (N, 2) footprint centres in metres and (N, 3) fitted sizes.
+        (N, 2) footprint centres in metres and (N, 3) fitted sizes. A box
+        that no fit explains (a camera that cannot see it, a NaN) keeps
+        ``start_xy`` and ``prior_dims``; :attr:`FootprintFits.failed` of
+        :func:`footprint_candidates` names those. Never raises on boxes,
+        headings or cameras with NaN, inf or degenerate values.
     """
     fits = footprint_candidates(cam, boxes, heading_deg, prior_dims, start_xy, iterations, prior_sd)
     rows, best = np.arange(len(boxes)), fits.best
@@ -299,6 +321,11 @@ class FootprintFits:
     def best(self) -> np.ndarray:
         """(N,) index of the fit of lowest misfit; of equal ones, all four edges first."""
         return np.argmin(self.cost, axis=1)
+
+    @property
+    def failed(self) -> np.ndarray:
+        """(N,) True where no fit explained the box (infinite misfit); its fits keep the starting point."""
+        return ~np.isfinite(self.cost).any(axis=1)
 
 
 #: Box edge left out by each fit of :class:`FootprintFits` (index into x1, y1, x2, y2).
@@ -426,23 +453,49 @@ def _fit(
 
     if n == 0:
         return theta, np.zeros(0)
+    start = theta.copy()
     steps = np.full(5, 0.01)
     shifts = np.eye(5) * steps
     mu = 1e-3
-    for _ in range(iterations):
-        # The residuals and their forward differences, in one evaluation of all six.
-        rr = residuals(np.concatenate([theta] + [theta + d for d in shifts])).reshape(6, n, -1)
-        r = rr[0]
-        J = np.stack([(rr[k + 1] - r) / steps[k] for k in range(5)], axis=2)
-        JtJ = np.einsum("nik,nil->nkl", J, J) + mu * np.eye(5)
-        Jtr = np.einsum("nik,ni->nk", J, r)
-        delta = np.linalg.solve(JtJ, -Jtr[..., None])[..., 0]
-        # Keep steps sane (a bad start must not throw a vehicle across the road).
-        delta[:, :2] = np.clip(delta[:, :2], -3.0, 3.0)
-        theta = theta + delta
-        theta[:, 2:] = np.maximum(theta[:, 2:], 0.05)
-    r = residuals(theta)
-    return theta, np.sum(r**2, axis=1)
+    # A box the camera cannot explain (a point behind it, a degenerate
+    # camera, a NaN in the input) makes NaN or inf residuals: such a box stops
+    # taking steps and is reported as failed (infinite misfit, starting point).
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            # The residuals and their forward differences, in one evaluation of all six.
+            rr = residuals(np.concatenate([theta] + [theta + d for d in shifts])).reshape(6, n, -1)
+            r = rr[0]
+            J = np.stack([(rr[k + 1] - r) / steps[k] for k in range(5)], axis=2)
+            JtJ = np.einsum("nik,nil->nkl", J, J) + mu * np.eye(5)
+            Jtr = np.einsum("nik,ni->nk", J, r)
+            ok = np.isfinite(JtJ).all(axis=(1, 2)) & np.isfinite(Jtr).all(axis=1)
+            delta = _solve(JtJ, -Jtr, ok)
+            # Keep steps sane (a bad start must not throw a vehicle across the road).
+            delta[:, :2] = np.clip(delta[:, :2], -3.0, 3.0)
+            theta = theta + delta
+            theta[:, 2:] = np.maximum(theta[:, 2:], 0.05)
+        cost = np.sum(residuals(theta) ** 2, axis=1)
+    failed = ~(np.isfinite(cost) & np.isfinite(theta).all(axis=1))
+    theta[failed] = start[failed]
+    cost[failed] = np.inf
+    return theta, cost
+
+
+def _solve(A: np.ndarray, b: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Solutions (N, 5) of the damped normal equations; zero where ``ok`` is False or a system is singular."""
+    out = np.zeros_like(b)
+    if not ok.any():
+        return out
+    try:
+        out[ok] = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        for i in np.flatnonzero(ok):
+            try:
+                out[i] = np.linalg.solve(A[i], b[i])
+            except np.linalg.LinAlgError:
+                out[i] = 0.0
+    out[~np.isfinite(out).all(axis=1)] = 0.0
+    return out
 
 
 

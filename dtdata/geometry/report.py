@@ -34,8 +34,8 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from dtdata.errors import CalibrationError
-from dtdata.geometry.calibrate import Calibration, fit_homography
+from dtdata.errors import CalibrationError, RecipeError
+from dtdata.geometry.calibrate import RECENTRE_BEYOND_M, Calibration, fit_homography
 from dtdata.geometry.gcps import mirrored
 from dtdata.geometry.lens import Lens
 
@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "calibrate_flight",
+    "default_max_rmse",
     "ransac_inliers",
     "MAX_CONDITION",
     "MIN_ROI_SPAN",
@@ -57,6 +58,14 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: Default ``calibration.max_rmse_m``: this many pixels of ground (the median
+#: ground size of a pixel at the GCPs), and at least MIN_MAX_RMSE_M metres. GCPs
+#: read off the reference frame are off by a pixel or two; a residual RMS of
+#: ten pixels means a wrong point, a wrong frame or a bent one (lens
+#: distortion), and every position built from it would be off as much.
+MAX_RMSE_PX = 10.0
+MIN_MAX_RMSE_M = 0.5
 
 #: Below this share of the ROI spanned by the GCPs' hull, the report warns.
 MIN_ROI_SPAN = 0.4
@@ -78,13 +87,16 @@ def check_gcps_in_frame(
 ) -> None:
     """Refuse GCPs whose pixel lies outside the reference frame.
 
+    The pixel is a value written in the recipe, wrong for this video: a
+    recipe error (exit 2), found as soon as the video's size is known.
+
     Raises:
-        CalibrationError: Naming the flight and the GCP.
+        RecipeError: Naming the flight and the GCP.
     """
     w, h = size
     for i, (u, v) in enumerate(np.asarray(pixels, float).reshape(-1, 2)):
         if not (0 <= u <= w - 1 and 0 <= v <= h - 1):
-            raise CalibrationError(
+            raise RecipeError(
                 f"{where}.{_gcp_name(i, ids)}.pixel: [{u:g}, {v:g}] is outside the {w}x{h} "
                 "reference frame; expected pixel coordinates of the reference frame "
                 "(read them with dtdata reference-frame)"
@@ -266,6 +278,7 @@ def calibration_report(
         "conditionNumber": round(cond, 2),
         "metresPerPixel": round(cal.metres_per_pixel(cal.pixels.mean(0)), 5),
         "homography": cal.H.tolist(),
+        "fitOrigin": [float(cal.origin[0]), float(cal.origin[1])],
         "geo": geo,
         "distances": distances,
         "gcps": gcps,
@@ -380,7 +393,11 @@ def ransac_inliers(
 ) -> np.ndarray:
     """GCPs that agree with the RANSAC homography within ``threshold_m`` (boolean mask)."""
     px = np.asarray(pixels, float) if lens is None else lens.undistort(pixels)
-    _, mask = cv2.findHomography(px, np.asarray(world, float), cv2.RANSAC, threshold_m, maxIters=5000, confidence=0.999)
+    wd = np.asarray(world, float)
+    centre = wd.mean(axis=0)
+    if float(np.hypot(*centre)) > RECENTRE_BEYOND_M:  # UTM-size numbers: fit about the centroid, as fit_homography does
+        wd = wd - centre
+    _, mask = cv2.findHomography(px, wd, cv2.RANSAC, threshold_m, maxIters=5000, confidence=0.999)
     if mask is None:
         return np.ones(len(px), bool)
     return mask.ravel().astype(bool)
@@ -420,8 +437,11 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
         The calibration and the report (:func:`calibration_report`).
 
     Raises:
-        CalibrationError: GCPs outside the frame, or a set that defines no
-            homography; the message names the flight and the GCP.
+        RecipeError: A GCP's pixel outside the frame.
+        CalibrationError: A set that defines no homography, or a fit whose
+            residual RMS exceeds ``calibration.max_rmse_m`` (the message
+            holds the whole report, and says when the world frame is also
+            a mirror image); it names the flight and the GCP.
     """
     where = f"{flight.field_path} ({flight.id})"
     pixels = np.array([g.pixel for g in flight.gcps], float).reshape(-1, 2)
@@ -457,13 +477,61 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
         {"between": [a, b], "m": m, "residualM": round(r, 4)} for a, b, m, r in flight.gcp_distances
     ] or None
     rep = calibration_report(flight.id, flight.field_path, cal, flight.roi, size, ids, geo, distances)
-    rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
     rep["rejected"] = rejected
     for r in rejected:
         name = f"gcps[{r['index']}]" + ("" if r["id"] is None else f" (id {r['id']})")
         rep["warnings"].append(
             f"{where}: RANSAC left out {name}: {r['residualM']:.2f} m off the fit of the others"
         )
+    default = default_max_rmse(cal)
+    limit = default if flight.gcp_max_rmse_m is None else flight.gcp_max_rmse_m
+    rep["maxRmseM"] = round(limit, 4)
+    if cal.rmse_m > limit:
+        raise CalibrationError(_failed_fit_message(where, cal, rep, limit, flight.gcp_max_rmse_m is None))
+    rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
     for w in rep["warnings"]:
         log.warning("%s", w)
     return cal, rep
+
+
+def default_max_rmse(cal: Calibration) -> float:
+    """The default ``calibration.max_rmse_m`` of a fit: :data:`MAX_RMSE_PX` pixels of ground, at least :data:`MIN_MAX_RMSE_M`.
+
+    The ground size of a pixel is the median over the GCPs (an oblique view's
+    far GCPs see more ground per pixel than its near ones).
+
+    Example:
+        >>> from dtdata.geometry.calibrate import fit_homography
+        >>> px = [(0, 0), (1000, 0), (1000, 500), (0, 500), (400, 300)]
+        >>> round(default_max_rmse(fit_homography(px, [(u / 10, -v / 10) for u, v in px])), 6)
+        1.0
+    """
+    mpp = [cal.metres_per_pixel(p) for p in cal.pixels]
+    finite = [m for m in mpp if np.isfinite(m)]
+    return max(MIN_MAX_RMSE_M, MAX_RMSE_PX * float(np.median(finite))) if finite else MIN_MAX_RMSE_M
+
+
+def _failed_fit_message(where: str, cal: Calibration, rep: dict[str, Any], limit: float, is_default: bool) -> str:
+    """The error of a fit beyond ``calibration.max_rmse_m``: one line of what and why, then the report."""
+    how = (
+        f"the default: {MAX_RMSE_PX:g} px of ground at {limit / MAX_RMSE_PX * 100:.1f} cm/px, at least {MIN_MAX_RMSE_M:g} m"
+        if is_default and limit > MIN_MAX_RMSE_M
+        else f"the default, at least {MIN_MAX_RMSE_M:g} m" if is_default else "as the recipe sets it"
+    )
+    head = (
+        f"{where}.gcps: calibration failed: the GCPs' residual RMS is {cal.rmse_m:.2f} m, over "
+        f"calibration.max_rmse_m {limit:.2f} m ({how})"
+    )
+    if mirrored(cal.pixels, cal.world):
+        head += (
+            "; the world coordinates are also a mirror image of the pixels (a left-handed ground frame): "
+            "both were found. Fix the mirror first (swap x and y, or flip the sign of y), then the GCPs the "
+            "report names"
+        )
+    else:
+        head += (
+            "; check the GCPs the report names (a wrong pixel or position, or points bent by lens "
+            "distortion: give camera), leave blunders out with calibration.fit: ransac, or raise "
+            "calibration.max_rmse_m"
+        )
+    return head + "\n" + report_text(rep)

@@ -60,10 +60,12 @@ def homography_covariance(cal: Calibration) -> np.ndarray | None:
     n = len(px)
     if n < 5:
         return None
-    H = cal.H / cal.H[2, 2]
+    # In the fit's own frame: with UTM-size coordinates the user-frame
+    # parameters would make J^T J numerically singular.
+    H = cal.local_H / cal.local_H[2, 2]
     h8 = H.ravel()[:8]
     J = _jacobian(h8, px).reshape(2 * n, 8)
-    r = (_apply(h8, px) - cal.world).ravel()
+    r = (_apply(h8, px) - cal.local_world).ravel()
     s2 = float(r @ r) / (2 * n - 8)
     try:
         return s2 * np.linalg.inv(J.T @ J)
@@ -78,7 +80,7 @@ def calibration_std(
     pts = np.asarray(points_px, float).reshape(-1, 2)
     if cov is None or len(pts) == 0:
         return np.full(len(pts), np.nan)
-    H = cal.H / cal.H[2, 2]
+    H = cal.local_H / cal.local_H[2, 2]
     J = _jacobian(H.ravel()[:8], cal.undistort(pts))  # (N, 2, 8)
     var = np.einsum("nik,kl,nil->n", J, cov, J)
     return np.sqrt(np.maximum(var, 0.0))

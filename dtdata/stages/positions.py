@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import numpy as np
@@ -105,19 +106,25 @@ def track_kinematics(
         if sel.sum() < (1 if exact_boxes else tr.min_track_frames):
             continue
         frames = tracked.frame[sel] - first
-        ground, boxes_ref, fitted, noise = ground_points(
+        ground, boxes_ref, fitted, noise, fallback = ground_points(
             flight, tracked.boxes_ref[sel], frames, cal, camera, nadir, fps, below[sel]
         )
-        measured.append((tid, sel, frames, ground, boxes_ref, fitted, noise))
+        measured.append((tid, sel, frames, ground, boxes_ref, fitted, noise, fallback))
     # Sideways is measured across the road's direction (a track that is mostly a lane change has its own tilted).
     axis = travel_axis([m[3] for m in measured])
-    for tid, sel, frames, ground, boxes_ref, fitted, noise in measured:
+    for tid, sel, frames, ground, boxes_ref, fitted, noise, fallback in measured:
         kin = smooth_track(
             frames, ground, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window, sm.outlier_m, noise,
             lateral_jerk_std=sm.lateral_jerk_std, travel_axis=axis,
         )
         n = len(kin.frames)
         pos = frames - kin.frames[0]
+        if fallback.any():
+            # A box whose footprint could not be fitted measured no footprint: flag its row as one the
+            # smoother filled in (its box centre counted only as a loose measurement).
+            interpolated = kin.interpolated.copy()
+            interpolated[pos[fallback]] = True
+            kin = dataclasses.replace(kin, interpolated=interpolated)
         boxes = np.full((n, 4), np.nan)
         boxes[pos] = tracked.boxes_frame[sel]
         # Cut boxes are not measurements, but inside the track's span they
@@ -163,43 +170,31 @@ def ground_points(
     nadir: np.ndarray,
     fps: float,
     reaches_below: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, tuple[float, float, str | None] | None, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, str | None] | None, np.ndarray | None, np.ndarray]:
     """Ground positions of one track's boxes by the flight's anchor rule.
 
     ``reaches_below`` marks the boxes whose bottom edge reaches into a
     nearer vehicle's box (see :func:`resolve_edges`). Returns the ground
     points (N, 2), the boxes to measure the size from (footprints of the
-    cuboid parallax for a top-down ``center``), and for ``footprint`` the
+    cuboid parallax for a top-down ``center``), for ``footprint`` the
     fitted (length, width, class: None to class by that size) and each
-    position's noise (None otherwise).
+    position's noise (None otherwise), and (N,) True where the footprint
+    fit failed: those boxes fall back to their centre on the ground, with
+    a noise of ``_FALLBACK_NOISE_M``. The footprint fit never raises: a
+    camera or boxes it cannot work with make every box fall back.
     """
     anchor = resolved_anchor(flight)
+    none = np.zeros(len(frames), bool)
     if anchor == "footprint" and camera is not None:
-        sm = flight.settings.smoothing
-        corners = np.stack([boxes_ref[:, [0, 1]], boxes_ref[:, [2, 1]], boxes_ref[:, [2, 3]], boxes_ref[:, [0, 3]]], 1)
-        u = cal.undistort(corners.reshape(-1, 2)).reshape(-1, 4, 2)
-        boxes_u = np.c_[u[..., 0].min(1), u[..., 1].min(1), u[..., 0].max(1), u[..., 1].max(1)]
-        start = cal.to_ground(box_anchor(boxes_ref, "center", flight.view))
-        # Heading from a first smoothing of the box centres (a rough track is enough).
-        kin0 = smooth_track(frames, start, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
-        heading = kin0.heading[frames - kin0.frames[0]]
-        prior = np.tile(VEHICLE_DIMS_M["unknown"], (len(frames), 1))
-        # First measure the size with a loose prior, then fit with the class's.
-        xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
-        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        cls: str | None = classify_size(length, width)
-        if flight.view == "oblique":
-            cls, fits = fit_class(camera, boxes_u, heading, xy, cls)
-        else:
-            # Seen from above, height hardly shows in a box, and the blob's margin
-            # (top-down boxes keep it) makes a car fit a van's priors better:
-            # the class stays the one of the fitted size.
-            fits = footprint_candidates(camera, boxes_u, heading, np.tile(VEHICLE_DIMS_M[cls], (len(frames), 1)), xy)
-            cls = None
-        xy, dims = resolve_edges(fits, reaches_below, boxes_ref, frames)
-        xy, dims = resolve_lengths(camera, boxes_u, boxes_ref, frames, heading, xy, dims)
-        length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
-        return xy, boxes_ref, (length, width, cls), size_noise(dims, sm.position_noise_m)
+        try:
+            with np.errstate(all="ignore"):
+                return _footprint_points(flight, boxes_ref, frames, cal, camera, fps, reaches_below)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            log.warning("%s: the footprint fit failed (%s); positions of this track are box centres", flight.id, exc)
+            start = cal.to_ground(box_anchor(boxes_ref, "center", flight.view))
+            length, width = _size_on_ground(boxes_ref, cal, None)
+            noise = np.full(len(frames), _FALLBACK_NOISE_M)
+            return start, boxes_ref, (length, width, None), noise, np.ones(len(frames), bool)
     plain = "center" if anchor == "footprint" else anchor
     anchors = box_anchor(boxes_ref, plain, flight.view)
     if flight.view == "top-down" and plain == "center":
@@ -209,7 +204,57 @@ def ground_points(
         height = CLASS_HEIGHT_M[classify_size(length, width)]
         boxes_ref = top_down_footprint(boxes_ref, nadir, height, flight.altitude)
         anchors = box_anchor(boxes_ref, "center", flight.view)
-    return cal.to_ground(anchors), boxes_ref, None, None
+    return cal.to_ground(anchors), boxes_ref, None, None, none
+
+
+# Noise (m) of a position that falls back to the box centre because its footprint fit failed.
+_FALLBACK_NOISE_M = 2.0
+
+
+def _footprint_points(
+    flight: Flight,
+    boxes_ref: np.ndarray,
+    frames: np.ndarray,
+    cal: Calibration,
+    camera: CameraGeometry,
+    fps: float,
+    reaches_below: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, str | None], np.ndarray, np.ndarray]:
+    """The ``footprint`` anchor of :func:`ground_points`; boxes no fit explains keep their centre, flagged."""
+    sm = flight.settings.smoothing
+    corners = np.stack([boxes_ref[:, [0, 1]], boxes_ref[:, [2, 1]], boxes_ref[:, [2, 3]], boxes_ref[:, [0, 3]]], 1)
+    u = cal.undistort(corners.reshape(-1, 2)).reshape(-1, 4, 2)
+    boxes_u = np.c_[u[..., 0].min(1), u[..., 1].min(1), u[..., 0].max(1), u[..., 1].max(1)]
+    start = cal.to_ground(box_anchor(boxes_ref, "center", flight.view))
+    # Heading from a first smoothing of the box centres (a rough track is enough).
+    kin0 = smooth_track(frames, start, fps, sm.method, sm.position_noise_m, sm.jerk_std, sm.window)
+    heading = kin0.heading[frames - kin0.frames[0]]
+    prior = np.tile(VEHICLE_DIMS_M["unknown"], (len(frames), 1))
+    # First measure the size with a loose prior, then fit with the class's.
+    xy, dims = footprint_centres(camera, boxes_u, heading, prior, start, prior_sd=(0.5, 0.6, 0.6))
+    length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+    cls: str | None = classify_size(length, width)
+    if flight.view == "oblique":
+        cls, fits = fit_class(camera, boxes_u, heading, xy, cls)
+    else:
+        # Seen from above, height hardly shows in a box, and the blob's margin
+        # (top-down boxes keep it) makes a car fit a van's priors better:
+        # the class stays the one of the fitted size.
+        fits = footprint_candidates(camera, boxes_u, heading, np.tile(VEHICLE_DIMS_M[cls], (len(frames), 1)), xy)
+        cls = None
+    xy, dims = resolve_edges(fits, reaches_below, boxes_ref, frames)
+    xy, dims = resolve_lengths(camera, boxes_u, boxes_ref, frames, heading, xy, dims)
+    failed = fits.failed | ~np.isfinite(xy).all(axis=1) | ~np.isfinite(dims).all(axis=1)
+    if failed.all():
+        raise ValueError(f"no box of {len(frames)} could be fitted")
+    if failed.any():
+        xy, dims = xy.copy(), dims.copy()
+        xy[failed] = start[failed]
+        dims[failed] = np.median(dims[~failed], axis=0)
+    length, width = (float(v) for v in np.median(dims[:, :2], axis=0))
+    noise = size_noise(dims, sm.position_noise_m)
+    noise[failed] = _FALLBACK_NOISE_M
+    return xy, boxes_ref, (length, width, cls), noise, failed
 
 
 def settled(mine: np.ndarray, whole: np.ndarray, run: int = _SETTLED_RUN) -> np.ndarray:
