@@ -23,8 +23,25 @@ resolution and is scaled back to full-resolution pixels.
 Every frame gets its quality: inlier count, median reprojection error of
 the inliers in full-resolution pixels, and coverage (the share of the frame
 inside the convex hull of the inliers). A frame whose quality falls below
-the limits is marked ``ok=False`` and keeps the last good transform; it is
-never passed off as registered.
+the limits is marked ``ok=False`` and keeps the last good transform (and
+anchor -1); it is never passed off as registered.
+
+A drone that is not hovering is seen in two ways, and its frames are
+flagged ``ok=False`` too, keeping their own transform and anchor:
+
+- the reference has mostly left the view: less than ``min_view_share`` of
+  the reference frame (of its region of interest, with a mask) is inside
+  the frame, measured on a grid of reference points mapped into the frame
+  (:func:`view_share`); such frames are flagged;
+- one plane no longer explains the motion (parallax of a travelling camera
+  over buildings and trees): over the last ``plane_frames`` frames, the
+  median inlier error fills more than ``max_plane_error`` of the RANSAC
+  band, or fewer than ``min_plane_share`` of the features followed are
+  inliers; that frame and every later one are flagged.
+
+The thresholds come from measurements (see :data:`MIN_VIEW_SHARE`,
+:data:`MAX_PLANE_ERROR`): hovering synthetic flights with the strongest
+drift and real 4K footage stay well inside them.
 
 Example:
     >>> reg = Registrar(reference_bgr)  # doctest: +SKIP
@@ -42,7 +59,7 @@ import numpy as np
 
 from dtdata.types import FrameTransform
 
-__all__ = ["Registrar", "RegistrationLimits", "identity_transform", "transforms_table"]
+__all__ = ["Registrar", "RegistrationLimits", "identity_transform", "transforms_table", "view_share"]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +68,24 @@ log = logging.getLogger(__name__)
 _REFRESH_AFTER = 10
 # Grey-level difference (after warping) above which a pixel counts as moved.
 _MOTION_THRESHOLD = 25
+# A hovering drone keeps most of the reference in view: the synthetic
+# flights with the strongest drift (jitter 10) keep 62 % or more over 10 s
+# at 30 m, 76 % at 50 m, 84 % at 80 m; real 4K footage keeps 100 %. Below
+# half, the reference area has mostly left the view (jitter 10 at 30 m for
+# 30 s and more gets there: 22 to 52 % at 30 s). Measured 2026-12-21.
+MIN_VIEW_SHARE = 0.5
+# One plane explains a hovering drone's view: the inliers' median error
+# stays within a small part of the RANSAC band (at most 0.14 of it in the
+# median over 10 frames on the synthetic flights, 0.05 on real 4K
+# footage), and most features followed are inliers (0.45 and more in the
+# median over 10 frames, even in dense traffic at 30 m, 0.95 on real 4K).
+# A travelling camera over buildings fills the band with parallax (0.27 to
+# 0.39 of it) or leaves most features off the plane. Measured 2026-12-21.
+MAX_PLANE_ERROR = 0.2
+MIN_PLANE_SHARE = 0.25
+PLANE_FRAMES = 10
+# Grid (columns, rows) of reference points the view share is measured on.
+_SHARE_GRID = (64, 36)
 
 
 @dataclass(frozen=True)
@@ -69,6 +104,17 @@ class RegistrationLimits:
         keyframe_coverage: When a frame's inliers cover less than this share
             of what the reference's (or keyframe's) features span, the frame
             becomes a keyframe.
+        min_view_share: Smallest share of the reference frame (of its region
+            of interest, when the registrar has a mask) that a frame may
+            still show; below it the drone is not hovering and the frame is
+            flagged.
+        max_plane_error: Largest median inlier error, as a share of the
+            RANSAC threshold, that one plane may leave (over ``plane_frames``).
+        min_plane_share: Smallest share of the followed features that one
+            plane (the homography) must explain (over ``plane_frames``).
+        plane_frames: Frames over which the medians of the two are taken;
+            once either misses its limit, one plane no longer explains the
+            motion: that frame and every later one are flagged.
     """
 
     min_inliers: int = 12
@@ -76,6 +122,10 @@ class RegistrationLimits:
     min_coverage: float = 0.1
     min_inlier_fraction: float = 0.1
     keyframe_coverage: float = 0.6
+    min_view_share: float = MIN_VIEW_SHARE
+    max_plane_error: float = MAX_PLANE_ERROR
+    min_plane_share: float = MIN_PLANE_SHARE
+    plane_frames: int = PLANE_FRAMES
 
 
 def identity_transform(frame: int) -> FrameTransform:
@@ -153,6 +203,12 @@ class Registrar:
         self._refreshed = False
         self._last_good: tuple[int, np.ndarray, np.ndarray] | None = None  # (frame, grey, H to ref)
         self._last_h = np.eye(3)  # last good frame(small) -> reference(small)
+        self._share_pts = _grid_points(None if mask is None else self._small_mask(mask, None), self._small_size)
+        self._plane: list[tuple[float, float]] = []  # (error / band, share on the plane) of recent frames
+        self.plane_lost: int | None = None
+        """Frame from which one plane no longer explained the motion (None: never)."""
+        self.left_view: tuple[int, float] | None = None
+        """First frame that showed less than ``min_view_share`` of the reference, and its share."""
         log.debug("registrar: %d reference features at scale %.3f", len(self._ref.pts), self.scale)
 
     @property
@@ -206,10 +262,10 @@ class Registrar:
 
     # -- registration ----------------------------------------------------------
 
-    def _track(self, anchor: _Anchor, cur: np.ndarray) -> tuple[np.ndarray | None, int, float, float]:
-        """Register ``cur`` to ``anchor``: (H cur->anchor, inliers, error px, coverage)."""
+    def _track(self, anchor: _Anchor, cur: np.ndarray) -> tuple[np.ndarray | None, int, float, float, int]:
+        """Register ``cur`` to ``anchor``: (H cur->anchor, inliers, error px, coverage, features followed)."""
         if len(anchor.pts) < self.limits.min_inliers:
-            return None, 0, float("nan"), 0.0
+            return None, 0, float("nan"), 0.0, 0
         ref_pts = anchor.pts.reshape(-1, 1, 2)
         guess = cv2.perspectiveTransform(ref_pts.astype(np.float64), np.linalg.inv(anchor.last))
         guess = guess.astype(np.float32)
@@ -228,11 +284,11 @@ class Registrar:
         good = (st.ravel() == 1) & (st2.ravel() == 1) & (fb < 1.0) & inside
         src, dst = p[good], anchor.pts[good]
         if len(src) < self.limits.min_inliers:
-            return None, len(src), float("nan"), self._coverage(src)
+            return None, len(src), float("nan"), self._coverage(src), len(src)
         thr = max(0.5, self.ransac_px * self.scale)
         H, inl = cv2.findHomography(src, dst, cv2.RANSAC, thr, maxIters=2000, confidence=0.995)
         if H is None:
-            return None, 0, float("nan"), 0.0
+            return None, 0, float("nan"), 0.0, len(src)
         inl = inl.ravel().astype(bool)
         if inl.sum() >= 8:
             # Refine on the inliers by least squares (RANSAC keeps a minimal-sample fit).
@@ -241,7 +297,7 @@ class Registrar:
                 H = H2
         proj = cv2.perspectiveTransform(src[inl].reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
         err = float(np.median(np.linalg.norm(proj - dst[inl], axis=1))) / self.scale if inl.any() else float("nan")
-        return H, int(inl.sum()), err, self._coverage(src[inl])
+        return H, int(inl.sum()), err, self._coverage(src[inl]), len(src)
 
     def _acceptable(self, n: int, err: float, cov: float, anchor: _Anchor) -> bool:
         lim = self.limits
@@ -264,15 +320,15 @@ class Registrar:
         """
         cur = self._grey(frame)
         ratio = self.limits.keyframe_coverage
-        H, n, err, cov = self._track(self._ref, cur)
+        H, n, err, cov, followed = self._track(self._ref, cur)
         anchor = self._ref
         ref_ok = H is not None and self._acceptable(n, err, cov, anchor)
         if (not ref_ok or cov < ratio * anchor.base_cov) and self._keyframes:
             # The view has moved away from the reference: try the latest keyframe.
             kf = self._keyframes[-1]
-            Hk, nk, errk, covk = self._track(kf, cur)
+            Hk, nk, errk, covk, fk = self._track(kf, cur)
             if Hk is not None and self._acceptable(nk, errk, covk, kf) and (not ref_ok or covk > cov):
-                H, n, err, cov, anchor = Hk, nk, errk, covk, kf
+                H, n, err, cov, followed, anchor = Hk, nk, errk, covk, fk, kf
         if H is None or not self._acceptable(n, err, cov, anchor):
             self._new_keyframe()
             return self._failed(index, n, err, cov)
@@ -284,9 +340,46 @@ class Registrar:
             self._mask_moving(cur, h_ref)
         if cov < ratio * anchor.base_cov:
             self._new_keyframe()
+        share = self._view_share(h_ref)
+        plane = n / followed if followed else 0.0
+        hovering = self._hovering(index, share, err, plane)
         return FrameTransform(
-            index, self._to_full(h_ref), n, err, ok=True, coverage=cov, anchor=anchor.frame
+            index, self._to_full(h_ref), n, err, ok=hovering, coverage=cov, anchor=anchor.frame
         )
+
+    def _hovering(self, index: int, share: float, error_px: float, plane: float) -> bool:
+        """False once the flight is seen not to hover at frame ``index``: the
+        reference has mostly left the view, or one plane has stopped explaining
+        the motion (from then on)."""
+        lim = self.limits
+        band = max(0.5, self.ransac_px * self.scale)
+        if self.plane_lost is None and index != self._ref.frame:
+            self._plane = [*self._plane[-(lim.plane_frames - 1):], (error_px * self.scale / band, plane)]
+            if len(self._plane) >= lim.plane_frames:
+                err, on = np.median(np.array(self._plane), axis=0)
+                if err > lim.max_plane_error or on < lim.min_plane_share:
+                    self.plane_lost = index
+                    log.info(
+                        "%sframe %d: one plane no longer explains the motion (median inlier error %.0f%% of "
+                        "the RANSAC band, %.0f%% of the features on the plane); flagged from here on",
+                        self._label, index, 100 * err, 100 * on,
+                    )
+        if share < lim.min_view_share and self.left_view is None:
+            self.left_view = (index, share)
+            log.info(
+                "%sframe %d: only %.0f%% of the reference frame is still in view; flagged",
+                self._label, index, 100 * share,
+            )
+        return share >= lim.min_view_share and self.plane_lost is None
+
+    def _view_share(self, h_ref: np.ndarray) -> float:
+        """Share of the reference grid points (inside the mask) that the frame
+        with transform ``h_ref`` (frame -> reference, reduced pixels) shows."""
+        try:
+            inv = np.linalg.inv(h_ref)
+        except np.linalg.LinAlgError:
+            return 0.0
+        return _view_share_of(inv, self._share_pts, self._small_size)
 
     def _mask_moving(self, cur: np.ndarray, h_ref: np.ndarray) -> None:
         """Leave out reference features on pixels that moved (vehicles)."""
@@ -339,6 +432,59 @@ class Registrar:
         return FrameTransform(
             index, self._to_full(self._last_h), inliers, err, ok=False, coverage=cov, anchor=-1
         )
+
+
+def _grid_points(mask: np.ndarray | None, size: tuple[int, int]) -> np.ndarray:
+    """Points of a :data:`_SHARE_GRID` over an image of ``size`` (w, h), those on ``mask`` (non-zero) only."""
+    w, h = size
+    gx, gy = _SHARE_GRID
+    u, v = np.meshgrid((np.arange(gx) + 0.5) * w / gx, (np.arange(gy) + 0.5) * h / gy)
+    pts = np.c_[u.ravel(), v.ravel()]
+    if mask is not None:
+        m = np.asarray(mask)
+        keep = m[np.minimum(pts[:, 1].astype(int), m.shape[0] - 1), np.minimum(pts[:, 0].astype(int), m.shape[1] - 1)] > 0
+        pts = pts[keep]
+    return pts
+
+
+def _view_share_of(ref_to_frame: np.ndarray, pts: np.ndarray, size: tuple[int, int]) -> float:
+    """Share of the reference points ``pts`` that land inside a frame of ``size`` (w, h).
+
+    A point whose image falls behind the camera (past the horizon) counts as
+    out of view.
+    """
+    if not len(pts):
+        return 1.0
+    q = np.c_[pts, np.ones(len(pts))] @ np.asarray(ref_to_frame, float).T
+    wq = q[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = q[:, 0] / wq, q[:, 1] / wq
+    inside = (wq > 0) & (x >= 0) & (y >= 0) & (x <= size[0]) & (y <= size[1])
+    return float(inside.mean())
+
+
+def view_share(H: np.ndarray, size: tuple[int, int], mask: np.ndarray | None = None) -> float:
+    """Share of the reference frame (or of ``mask`` on it) that a frame still shows.
+
+    Args:
+        H: The frame's homography to the reference (frame pixels -> reference pixels).
+        size: ``(width, height)`` of the frames (and of the reference).
+        mask: Optional uint8 mask of the reference (non-zero: counted), e.g. the
+            region of interest.
+
+    Returns:
+        0 to 1; 1 for a frame that shows all of it.
+
+    Example:
+        >>> shifted = np.array([[1.0, 0, 160], [0, 1, 0], [0, 0, 1]])  # view moved half a frame right
+        >>> round(view_share(shifted, (320, 180)), 2)
+        0.5
+    """
+    try:
+        inv = np.linalg.inv(np.asarray(H, float))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return _view_share_of(inv, _grid_points(mask, size), size)
 
 
 def transforms_table(transforms: list[FrameTransform], fps: float, first: int = 0) -> dict[str, np.ndarray]:
