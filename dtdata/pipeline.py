@@ -19,12 +19,8 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
-import errno
-import hashlib
 import json
 import logging
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +31,7 @@ import pyarrow.parquet as pq
 from dtdata.building import stage_cache
 from dtdata.building.executor import (
     Interrupted,
+    check_inputs,
     default_jobs,
     files_digest,
     flight_files,
@@ -42,18 +39,24 @@ from dtdata.building.executor import (
     recorded_key,
     run_tasks,
 )
-from dtdata.building.lock import LOCK_NAME, BuildLock
-from dtdata.building.output import MARKER, BuildFolder, write_json_atomic
+from dtdata.building.lock import BuildLock
+from dtdata.building.output import (
+    BuildFolder,
+    first_missing,
+    os_error_message,
+    remove_created,
+    write_json_atomic,
+)
 from dtdata.dataset.tables import tracks_meta_table, tracks_table
 from dtdata.errors import InputError, OutputError, SchemaError
 from dtdata.geometry.ground import camera_from_calibration
 from dtdata.geometry.report import calibrate_flight
 from dtdata.recipe import Flight, Recipe, load_recipe
-from dtdata.resources import synth_version
 from dtdata.stages.common import Progress, Timer, noop
 from dtdata.stages.frames import frame_range, reference_image, region_mask
 from dtdata.stages.manifest import flight_manifest
 from dtdata.stages.positions import track_kinematics
+from dtdata.stages.source import resolve_video
 from dtdata.stages.tables import (
     add_geo,
     add_position_std,
@@ -150,8 +153,8 @@ def build(
     for f in recipe.flights:
         folder.check_recording_slot(f.id)
     # Check every input before writing anything.
-    _check_inputs(recipe)
-    created = _first_missing(folder.path)
+    check_inputs(recipe)
+    created = first_missing(folder.path)
     try:
         folder.path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -165,7 +168,7 @@ def build(
         raise
     except BaseException:
         if created is not None:
-            _remove_created(created, folder.path)
+            remove_created(created, folder.path)
         raise
 
 
@@ -214,69 +217,6 @@ def _run_flights(
     return BuildResult(folder.path, tuple(results[f.id] for f in recipe.flights))
 
 
-#: What each file a recipe may name is, for messages.
-_FILE_ROLES = {
-    "truth": "ground truth file",
-    "tracks.path": "tracks file",
-    "detector.path": "detections file",
-    "detector.model": "ONNX model",
-    "tracker.reid_model": "re-identification model",
-}
-
-
-def _check_inputs(recipe: Recipe) -> None:
-    """Every file the recipe names exists (and each video opens), before anything is written.
-
-    Raises:
-        InputError: Naming the file and its recipe field.
-    """
-    for f in recipe.flights:
-        for name, path in flight_files(f).items():
-            if name == "video":
-                probe(path)
-            elif not path.exists():
-                what = _FILE_ROLES.get(name, "file")
-                raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")
-
-
-def _first_missing(path: Path) -> Path | None:
-    """The topmost folder of ``path`` (itself or a parent) that does not exist yet."""
-    missing = None
-    for p in (path.absolute(), *path.absolute().parents):
-        if p.exists():
-            break
-        missing = p
-    return missing
-
-
-def _remove_created(top: Path, build_path: Path) -> None:
-    """Remove a build folder this build created, where it holds no recording and nothing of anyone else's.
-
-    Only dtdata's own entries (marker, caches, dataset view, locks, staging)
-    are removed; the folders up to ``top`` go only when empty.
-    """
-    path = build_path.absolute()
-    if not path.is_dir():
-        return
-    ours = {MARKER, LOCK_NAME, ".cache", "_dataset"}
-    entries = list(path.iterdir())
-    if any(e.name not in ours and not e.name.startswith(".") for e in entries):
-        return  # a recording (or a file someone put there): keep everything
-    for e in entries:
-        if e.name in ours or e.name.startswith((".staging-", ".old", ".stage-", "._dataset")):
-            if e.is_dir() and not e.is_symlink():
-                shutil.rmtree(e, ignore_errors=True)
-            else:
-                e.unlink(missing_ok=True)
-    for p in (path, *path.parents):
-        try:
-            p.rmdir()
-        except OSError:
-            return
-        if p == top:
-            return
-
-
 def _flight_task(
     recipe: Recipe, flight_id: str, folder_path: str, key: str, progress: Progress | None = None
 ) -> RecordingResult:
@@ -296,21 +236,7 @@ def _flight_task(
         stage_cache.bind_inputs(folder.cache, flight.id, files_digest(files, folder.cache))
         return _build_flight(recipe, flight, folder, progress or noop, key)
     except OSError as exc:
-        raise OutputError(_os_error_message(flight, folder, exc)) from None
-
-
-def _os_error_message(flight: Flight, folder: BuildFolder, exc: OSError) -> str:
-    where = f" ({exc.filename})" if exc.filename else ""
-    if exc.errno == errno.ENOSPC or "No space left on device" in str(exc):
-        what = "the disk is full"
-        todo = "free some space (or choose another --out) and run the build again: it builds only what is missing"
-    else:
-        what = exc.strerror or str(exc)
-        todo = "fix the cause and run the build again: it builds only what is missing"
-    return (
-        f"{flight.field_path} ({flight.id}): {what}{where}; the recording was not written and "
-        f"the recordings already finished in {folder.path} are intact. {todo.capitalize()}"
-    )
+        raise OutputError(os_error_message(f"{flight.field_path} ({flight.id})", folder.path, exc)) from None
 
 
 def _skipped(flight_id: str, target: Path) -> RecordingResult:
@@ -345,7 +271,7 @@ def resolve_flight(
     folder = BuildFolder(out if out is not None else recipe.output, dataset=recipe.name)
     if flight.synthetic is not None:
         folder.ensure()
-    flight, video, _ = _resolve_video(flight, folder, noop)
+    flight, video, _ = resolve_video(flight, folder, noop)
     return flight, video, probe(video)
 
 
@@ -364,7 +290,7 @@ def _build_flight(
         video, truth = flight.tracks.path, flight.truth
         info = tracks_info(flight, imported)
     else:
-        flight, video, truth = _resolve_video(flight, folder, progress)
+        flight, video, truth = resolve_video(flight, folder, progress)
         info = probe(video)
     timer.add("synthesize+probe", t0)
     first, stop = frame_range(flight, info)
@@ -435,45 +361,3 @@ def _build_flight(
         write_json_atomic(staging / "manifest.json", manifest)
     log.info("%s: %d tracks over %d frames", flight.id, len(meta), num_frames)
     return RecordingResult(flight.id, folder.path / flight.id, len(meta), num_frames, timer.timings, reused=reused)
-
-
-def _resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
-    """The flight's video; a synthetic flight is rendered (once) into the cache."""
-    if flight.synthetic is None:
-        assert flight.video is not None
-        return flight, flight.video, flight.truth
-    from dtdata.synth import render_flight
-
-    spec = flight.synthetic
-    # A render of another dtdata version or renderer is not reused.
-    made_by = {"spec": spec.to_dict(), "renderer": synth_version()}
-    key = hashlib.sha256(json.dumps(made_by, sort_keys=True).encode()).hexdigest()[:12]
-    cache = folder.cache / "synth" / f"{flight.id}-{key}"
-    done = cache / "done.json"
-    if not done.is_file():
-        tmp = cache.with_name(cache.name + ".tmp")
-        # Renders of this flight left by an interrupted run (of this spec or an earlier one).
-        for stale in cache.parent.glob(f"{flight.id}-" + "[0-9a-f]" * 12 + ".tmp"):
-            shutil.rmtree(stale, ignore_errors=True)
-        tmp.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            res = render_flight(
-                spec, tmp, progress=lambda d, t: progress(flight.id, "synthesize", d, t), flight_id=flight.id
-            )
-            gcps = [{"pixel": list(p), "world": list(w)} for p, w in res.gcps]
-            write_json_atomic(tmp / "done.json", {"gcps": gcps})
-            shutil.rmtree(cache, ignore_errors=True)
-            tmp.rename(cache)
-        finally:
-            # Interrupted (Ctrl-C) or failed: no half-made render stays behind.
-            shutil.rmtree(tmp, ignore_errors=True)
-    gcp_data = json.loads(done.read_text())["gcps"]
-    if not flight.gcps:
-        from dtdata.recipe import GCP
-
-        gcps = tuple(GCP(pixel=tuple(g["pixel"]), world=tuple(g["world"])) for g in gcp_data)
-        flight = dataclasses.replace(flight, gcps=gcps)
-    truth = flight.truth or cache / "truth.parquet"
-    return flight, cache / "video.mp4", truth
-
-

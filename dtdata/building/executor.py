@@ -679,3 +679,30 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
 def _ray_task(fn: Callable[..., Any], args: tuple) -> Any:
     _limit_threads(1)
     return fn(*args, progress=None)
+
+
+#: What each file a recipe may name is, for messages.
+FILE_ROLES = {
+    "truth": "ground truth file",
+    "tracks.path": "tracks file",
+    "detector.path": "detections file",
+    "detector.model": "ONNX model",
+    "tracker.reid_model": "re-identification model",
+}
+
+
+def check_inputs(recipe: Any) -> None:
+    """Every file the recipe names exists (and each video opens), before anything is written.
+
+    Raises:
+        InputError: Naming the file and its recipe field.
+    """
+    from dtdata.video.decode import probe
+
+    for f in recipe.flights:
+        for name, path in flight_files(f).items():
+            if name == "video":
+                probe(path)
+            elif not path.exists():
+                what = FILE_ROLES.get(name, "file")
+                raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")

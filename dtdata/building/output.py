@@ -23,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import logging
 import os
@@ -35,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from dtdata import __version__
+from dtdata.building.lock import LOCK_NAME
 from dtdata.errors import OutputError, UsageError
 
 log = logging.getLogger(__name__)
@@ -393,3 +395,56 @@ class BuildFolder:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         return view
+
+
+def first_missing(path: Path) -> Path | None:
+    """The topmost folder of ``path`` (itself or a parent) that does not exist yet."""
+    missing = None
+    for p in (path.absolute(), *path.absolute().parents):
+        if p.exists():
+            break
+        missing = p
+    return missing
+
+
+def remove_created(top: Path, build_path: Path) -> None:
+    """Remove a build folder this build created, where it holds no recording and nothing of anyone else's.
+
+    Only dtdata's own entries (marker, caches, dataset view, locks, staging)
+    are removed; the folders up to ``top`` go only when empty.
+    """
+    path = build_path.absolute()
+    if not path.is_dir():
+        return
+    ours = {MARKER, LOCK_NAME, ".cache", "_dataset"}
+    entries = list(path.iterdir())
+    if any(e.name not in ours and not e.name.startswith(".") for e in entries):
+        return  # a recording (or a file someone put there): keep everything
+    for e in entries:
+        if e.name in ours or e.name.startswith((".staging-", ".old", ".stage-", "._dataset")):
+            if e.is_dir() and not e.is_symlink():
+                shutil.rmtree(e, ignore_errors=True)
+            else:
+                e.unlink(missing_ok=True)
+    for p in (path, *path.parents):
+        try:
+            p.rmdir()
+        except OSError:
+            return
+        if p == top:
+            return
+
+
+def os_error_message(where_in_recipe: str, folder: Path, exc: OSError) -> str:
+    """One line for a file system error while a flight was built: what, where, and that finished work is intact."""
+    where = f" ({exc.filename})" if exc.filename else ""
+    if exc.errno == errno.ENOSPC or "No space left on device" in str(exc):
+        what = "the disk is full"
+        todo = "free some space (or choose another --out) and run the build again: it builds only what is missing"
+    else:
+        what = exc.strerror or str(exc)
+        todo = "fix the cause and run the build again: it builds only what is missing"
+    return (
+        f"{where_in_recipe}: {what}{where}; the recording was not written and "
+        f"the recordings already finished in {folder} are intact. {todo.capitalize()}"
+    )

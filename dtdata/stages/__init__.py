@@ -8,6 +8,8 @@ output (:mod:`dtdata.types`) on; :mod:`dtdata.pipeline` calls them in the
 order of the walk of one flight. Benchmarks and tests run a single stage
 through them:
 
+- :mod:`~dtdata.stages.source`: the flight's video (a synthetic flight rendered
+  once into the build cache);
 - :mod:`~dtdata.stages.frames`: frame range, region mask, registration to the
   reference frame, background samples and background;
 - :mod:`~dtdata.stages.detection`: the detector and its processing scale,
