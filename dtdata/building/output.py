@@ -41,7 +41,7 @@ from dtdata.errors import OutputError, UsageError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BuildFolder", "write_json_atomic", "swap_into_place", "MARKER", "check_parents", "writer_lock", "clean_stale"]
+__all__ = ["BuildFolder", "write_json_atomic", "write_text_atomic", "swap_into_place", "MARKER", "check_parents", "writer_lock", "clean_stale"]
 
 MARKER = ".dtdata-build.json"
 RECORDING_MARKER = "manifest.json"
@@ -208,15 +208,21 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     return data if isinstance(data, dict) else None
 
 
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file in the same folder."""
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder: the file is
+    replaced whole or not at all (an OSError leaves the old one, and no temporary file)."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     try:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=str) + "\n", encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` through a temporary file in the same folder."""
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
 
 
 def swap_into_place(staging: Path, target: Path, trash: Path, what: str) -> None:

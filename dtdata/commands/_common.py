@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import difflib
 import functools
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -58,16 +57,13 @@ def write_output_file(path: Path, text: str, option: str) -> None:
 
     Nothing is left half-written: the file is replaced whole or not at all.
     """
+    from dtdata.building.output import write_text_atomic
+
     check_output_file(path, option)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
+        write_text_atomic(path, text)
     except OSError as exc:
         raise OutputError(f"{option} {path}: cannot write the file: {exc.strerror or exc}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def unknown_command_message(name: str, known: list[str], where: str = "dtdata") -> str:

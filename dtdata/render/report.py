@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from dtdata import __version__
+from dtdata.building.output import write_text_atomic
 from dtdata.errors import DtdataError, OutputError
 from dtdata.evaluate import MIN_TRACK_SECONDS
 from dtdata.render.plots import Plot, plot_recordings
@@ -350,15 +351,10 @@ def write_report(
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
     target = out / REPORT_FILE
-    tmp = out / f".{REPORT_FILE}.{uuid.uuid4().hex[:8]}.tmp"
     try:
-        tmp.write_text(page, encoding="utf-8")
-        os.replace(tmp, target)
+        write_text_atomic(target, page)
     except OSError as exc:
         raise OutputError(f"{target}: cannot write the report: {exc.strerror}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return target
 
 
