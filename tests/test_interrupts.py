@@ -232,3 +232,22 @@ def test_a_bug_in_one_flight_of_a_serial_build_still_builds_the_others(
     ).read_bytes()
     # The dataset view was written, with the flight that was built.
     assert sorted(p.name for p in (out / "_dataset" / "tracks").iterdir()) == ["recording=f2"]
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_other_commands_stop_on_a_signal_with_the_shells_exit_code(tmp_path: Path, sig: int, code: int) -> None:
+    # Not only build: synth stopped mid-render says so in one line and leaves no half-made flight.
+    out = tmp_path / "flight"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dtdata.cli", "synth", "--seconds", "60", "--resolution", "320x180", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    while not (out.exists() and any(out.iterdir())) and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith(f"Interrupted ({signal.Signals(sig).name})")
+    assert not (out / "video.mp4").exists() and not (out / "recipe.yaml").exists()

@@ -19,12 +19,24 @@ __all__ = ["handle_errors", "ProgressPrinter", "progress_line", "SuggestingGroup
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn a DtdataError into a one-line message on stderr and its exit code."""
+    """Turn a DtdataError into a one-line message on stderr and its exit code.
+
+    Ctrl-C and SIGTERM stop the command with one line and the shell's codes,
+    130 and 143 (not click's "Aborted!" and 1); what the command writes is
+    staged, so nothing half-written is kept.
+    """
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from dtdata.building.executor import Interrupted, signals_as_interrupts
+
         try:
-            return fn(*args, **kwargs)
+            with signals_as_interrupts():
+                return fn(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            stop = exc if isinstance(exc, Interrupted) else Interrupted()
+            click.echo(f"Interrupted ({stop.signal_name}): stopped; nothing half-written was kept", err=True)
+            sys.exit(stop.exit_code)
         except DtdataError as exc:
             message = str(exc).splitlines() or [type(exc).__name__]
             click.echo(f"Error: {message[0]}", err=True)
