@@ -24,8 +24,11 @@ def plot(ctx: click.Context, build: Path, out: Path | None) -> None:
     recordings on one axis. A figure whose data is absent (no lanes, no
     manifest) is listed as skipped, with the reason.
     """
+    from dtdata.building.output import check_parents
     from dtdata.render.plots import plot_build
 
+    if out is not None:
+        check_parents(out, "plots")
     quiet = ctx.obj["quiet"]
     printer = ProgressPrinter(not quiet, unit="recordings")
     plots = plot_build(build, out, progress=lambda d, t: printer(build.name, "plot", d, t))

@@ -23,9 +23,11 @@ def reference_frame(ctx: click.Context, recipe: Path, flight_id: str, out: Path,
     the image in any viewer that shows the cursor position (or use --grid)
     to read them.
     """
+    from dtdata.building.output import check_parents
     from dtdata.pipeline import reference_image, resolve_flight
     from dtdata.video.reference import write_reference_image
 
+    check_parents(out, "image")
     flight, video, _ = resolve_flight(recipe, flight_id)
     write_reference_image(out, reference_image(flight, video), grid)
     if not ctx.obj["quiet"]:

@@ -24,8 +24,11 @@ def report(ctx: click.Context, build: Path, out: Path | None, clip_seconds: floa
     A missing table, a moved video or an empty recording is marked on the
     page instead of stopping it.
     """
+    from dtdata.building.output import check_parents
     from dtdata.render.report import write_report
 
+    if out is not None:
+        check_parents(out, "report")
     quiet = ctx.obj["quiet"]
     printer = ProgressPrinter(not quiet, unit="recordings")
     path = write_report(
