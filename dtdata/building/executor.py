@@ -692,11 +692,15 @@ FILE_ROLES = {
 
 
 def check_inputs(recipe: Any) -> None:
-    """Every file the recipe names exists (and each video opens), before anything is written.
+    """Every file the recipe names exists, each video opens and each flight's GCPs give a
+    calibration, before anything is written.
 
     Raises:
         InputError: Naming the file and its recipe field.
+        RecipeError, CalibrationError: A flight's GCPs (see
+            :func:`dtdata.geometry.report.calibrate_flight`).
     """
+    from dtdata.geometry.report import calibrate_flight
     from dtdata.video.decode import probe
 
     for f in recipe.flights:
@@ -706,3 +710,9 @@ def check_inputs(recipe: Any) -> None:
             elif not path.exists():
                 what = FILE_ROLES.get(name, "file")
                 raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")
+    # The GCPs of every flight with a video are fitted now, so a poor fit of a later flight
+    # stops the build before an earlier one is built (a synthetic flight's come with its render).
+    for f in recipe.flights:
+        if f.video is not None and f.gcps:
+            info = probe(f.video)
+            calibrate_flight(f, (info.width, info.height), log_warnings=False)

@@ -426,12 +426,15 @@ def _camera_check(
     }
 
 
-def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration, dict[str, Any]]:
+def calibrate_flight(
+    flight: Flight, size: tuple[int, int], log_warnings: bool = True
+) -> tuple[Calibration, dict[str, Any]]:
     """Fit a flight's ground calibration and make its report.
 
     Args:
         flight: The flight, with its GCPs in local metres (see :mod:`dtdata.recipe`).
         size: Reference frame ``(width, height)`` in pixels.
+        log_warnings: Log the report's warnings (off for a check whose fit is made again later).
 
     Returns:
         The calibration and the report (:func:`calibration_report`).
@@ -489,7 +492,7 @@ def calibrate_flight(flight: Flight, size: tuple[int, int]) -> tuple[Calibration
     if cal.rmse_m > limit:
         raise CalibrationError(_failed_fit_message(where, cal, rep, limit, flight.gcp_max_rmse_m is None))
     rep["camera"] = _camera_check(flight, cal, size, rep["warnings"], where)
-    for w in rep["warnings"]:
+    for w in rep["warnings"] if log_warnings else ():
         log.warning("%s", w)
     return cal, rep
 

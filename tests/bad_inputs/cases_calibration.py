@@ -30,6 +30,16 @@ def _build(folder: Path, assets: Assets, **flight: object) -> list[str]:
 
 
 
+def _second_flight_fails(folder: Path, assets: Assets) -> list[str]:
+    """Two flights of one video; the second's GCPs hold a blunder."""
+    assets.copy_video(folder)
+    recipe = assets.recipe()
+    second = dict(recipe["flights"][0], id="f2", gcps=_gcps(assets, world=_blunder))
+    recipe["flights"].append(second)
+    write_yaml(folder / "recipe.yaml", recipe)
+    return ["build", "recipe.yaml"]
+
+
 def _calibrate(folder: Path, assets: Assets, **flight: object) -> list[str]:
     _build(folder, assets, **flight)
     return ["calibrate", "recipe.yaml", "--flight", "f1"]
@@ -141,6 +151,13 @@ CASES = [
         lambda f, a: _calibrate(f, a, gcps=_gcps(a, pixel=lambda i, p: [p[0], -5.0] if i == 0 else p)),
         2,
         r"flights\[0\] \(f1\)\.gcps\[0\]\.pixel: .* is outside the 320x180",
+    ),
+    Case(
+        # Found before the first flight is built: no build folder is made.
+        "cal-second-flight-fails-before-the-first-is-built",
+        _second_flight_fails,
+        1,
+        r"flights\[1\] \(f2\)\.gcps: calibration failed",
     ),
     Case(
         "cal-fit-beyond-max-rmse",
