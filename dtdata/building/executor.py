@@ -703,16 +703,17 @@ def check_inputs(recipe: Any) -> None:
     from dtdata.geometry.report import calibrate_flight
     from dtdata.video.decode import probe
 
+    sizes: dict[str, tuple[int, int]] = {}
     for f in recipe.flights:
         for name, path in flight_files(f).items():
             if name == "video":
-                probe(path)
+                info = probe(path)
+                sizes[f.id] = (info.width, info.height)
             elif not path.exists():
                 what = FILE_ROLES.get(name, "file")
                 raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")
     # The GCPs of every flight with a video are fitted now, so a poor fit of a later flight
     # stops the build before an earlier one is built (a synthetic flight's come with its render).
     for f in recipe.flights:
-        if f.video is not None and f.gcps:
-            info = probe(f.video)
-            calibrate_flight(f, (info.width, info.height), log_warnings=False)
+        if f.id in sizes and f.gcps:
+            calibrate_flight(f, sizes[f.id], log_warnings=False)
