@@ -114,19 +114,50 @@ def evaluate_tracks(
         write_output_file(json_out, json.dumps(data, indent=2, default=str) + "\n", "--json")
     for line in _format_tracks_table(results):
         click.echo(line)
-_BOX_FORMATS = ["mot", "visdrone", "yolo", "cvat-video", "cvat-mot"]
+#: Formats of PREDICTIONS: :data:`dtdata.formats.detections.FORMATS` (kept here so that
+#: ``--help`` imports no reader).
+_BOX_FORMATS = ["mot", "visdrone", "yolo", "yolo-obb", "dota", "cvat-video", "cvat-images", "cvat-mot"]
+_TRUTH_FORMATS = ["mot", "yolo", "yolo-obb", "dota", "cvat-images", "cvat-video"]
+_ORIENTED_HINT = "yolo-obb, dota, or CVAT XML with rotated boxes or polygons"
+
+
+def _metrics_table(result: dict) -> list[str]:
+    lines = [f"{'class':<12} {'gt':>7} {'pred':>7} {'prec':>6} {'recall':>6} {'AP50':>6} {'AP50-95':>7}"]
+    for name, m in result.items():
+        lines.append(
+            f"{name:<12} {m.num_gt:>7} {m.num_pred:>7} {m.precision:>6.3f} {m.recall:>6.3f} {m.ap50:>6.3f} {m.ap50_95:>7.3f}"
+        )
+    return lines
+
+
+def _confusion_lines(table) -> list[str]:  # noqa: ANN001 - a ConfusionTable
+    truth = sorted(set(table.counts) | set(table.missed))
+    pred = sorted({p for row in table.counts.values() for p in row} | set(table.false))
+    corner = "truth \\ pred"
+    width = max([len(corner), *(len(t) for t in truth), len("false")])
+    cols = [max(6, len(p)) for p in pred]
+    head = f"{corner:<{width}} " + " ".join(f"{p:>{c}}" for p, c in zip(pred, cols, strict=True)) + f" {'missed':>6}"
+    lines = [head]
+    for t in truth:
+        row = table.counts.get(t, {})
+        cells = " ".join(f"{row.get(p, 0):>{c}}" for p, c in zip(pred, cols, strict=True))
+        lines.append(f"{t:<{width}} {cells} {table.missed.get(t, 0):>6}")
+    cells = " ".join(f"{table.false.get(p, 0):>{c}}" for p, c in zip(pred, cols, strict=True))
+    lines.append(f"{'false':<{width}} {cells} {'':>6}")
+    return lines
 
 
 @evaluate.command("detections")
 @click.argument("predictions", type=click.Path(exists=True, path_type=Path))
-@click.option("--truth", "truth", type=click.Path(exists=True, path_type=Path), required=True, help="Ground truth: MOTChallenge gt.txt (e.g. from `dtdata synth`) or a folder of YOLO per-frame txt.")
-@click.option("--format", "pred_format", type=click.Choice(_BOX_FORMATS), default="mot", show_default=True, help="Format of PREDICTIONS.")
-@click.option("--truth-format", type=click.Choice(["mot", "yolo"]), default="mot", show_default=True, help="Format of --truth.")
-@click.option("--frame-size", default=None, metavar="WxH", help="Frame size in pixels; needed for YOLO files (normalised boxes).")
-@click.option("--names", default=None, metavar="NAME,...", help="Class names of numeric classes 0, 1, ... in YOLO files (and 1, 2, ... in MOT files).")
+@click.option("--truth", "truth", type=click.Path(exists=True, path_type=Path), required=True, help="Ground truth: MOTChallenge gt.txt (e.g. from `dtdata synth`), a YOLO or YOLO OBB label file or folder of per-frame files, DOTA txt, or CVAT XML.")
+@click.option("--format", "pred_format", type=click.Choice(_BOX_FORMATS), default="mot", show_default=True, help="Format of PREDICTIONS (yolo-obb may carry a 10th column, the confidence).")
+@click.option("--truth-format", type=click.Choice(_TRUTH_FORMATS), default="mot", show_default=True, help="Format of --truth.")
+@click.option("--frame-size", default=None, metavar="WxH", help="Frame size in pixels; needed for YOLO and YOLO OBB files (normalised boxes).")
+@click.option("--names", default=None, metavar="NAME,...", help="Class names of numeric classes 0, 1, ... in YOLO and YOLO OBB files (and 1, 2, ... in MOT files); a class without a name is an error.")
 @click.option("--iou", type=click.FloatRange(0, 1, min_open=True), default=0.5, show_default=True, help="IoU for precision and recall.")
+@click.option("--iou-kind", type=click.Choice(["axis", "oriented", "both"]), default=None, help="IoU of the axis-aligned boxes, of the oriented boxes, or both tables. Default: both when predictions and truth both have oriented boxes, else axis.")
 @click.option("--class-agnostic", is_flag=True, help="Match boxes regardless of class.")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the metrics as JSON.")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write the metrics as JSON: the axis-IoU metrics by class at the top level, beside them \"oriented\" (by class), \"confusion\" and \"heading\".")
 @handle_errors
 def evaluate_detections(
     predictions: Path,
@@ -136,16 +167,26 @@ def evaluate_detections(
     frame_size: str | None,
     names: str | None,
     iou: float,
+    iou_kind: str | None,
     class_agnostic: bool,
     json_out: Path | None,
 ) -> None:
     """Precision, recall and AP of PREDICTIONS against --truth, per class.
 
     Prints precision and recall at --iou, AP@0.5 and AP@0.5:0.95 (COCO,
-    101 recall points) for every class and over all.
+    101 recall points) for every class and over all, with the IoU of the
+    axis-aligned boxes, of the oriented boxes, or both; then the classes
+    of class-agnostic matches (a confusion table) and, when both sides have
+    oriented boxes, how often their long axes agree within 10 degrees.
     """
+    from dtdata.detect.metrics import (
+        HEADING_WITHIN_DEG,
+        confusion_table,
+        frames_from_rows,
+        heading_errors,
+        heading_summary,
+    )
     from dtdata.detect.metrics import evaluate_detections as run
-    from dtdata.detect.metrics import frames_from_rows
     from dtdata.errors import UsageError
     from dtdata.formats.detections import read_boxes
 
@@ -165,14 +206,39 @@ def evaluate_detections(
         mot_names = {k + 1: n for k, n in enumerate(parts)}
 
     def load(path: Path, fmt: str):  # noqa: ANN202
-        return read_boxes(path, fmt, size, yolo_names if fmt == "yolo" else mot_names)
+        return read_boxes(path, fmt, size, yolo_names if fmt in ("yolo", "yolo-obb") else mot_names)
 
     pred, gt = load(predictions, pred_format), load(truth, truth_format)
-    result = run(frames_from_rows(pred, gt), iou_threshold=iou, class_aware=not class_agnostic)
+    both_oriented = pred.oriented is not None and gt.oriented is not None
+    if iou_kind is None:
+        iou_kind = "both" if both_oriented else "axis"
+    kinds = ["axis", "oriented"] if iou_kind == "both" else [iou_kind]
+    if "oriented" in kinds and not both_oriented:
+        side, fmt = ("PREDICTIONS", pred_format) if pred.oriented is None else ("--truth", truth_format)
+        raise UsageError(f"--iou-kind {iou_kind}: {side} ({fmt}) have no oriented boxes; oriented boxes come from {_ORIENTED_HINT}")
+    frames = frames_from_rows(pred, gt)
+    results = {k: run(frames, iou_threshold=iou, class_aware=not class_agnostic, iou_kind=k) for k in kinds}
+    match_kind = kinds[-1]
+    confusion = confusion_table(frames, iou, match_kind)
+    heading = heading_summary(heading_errors(frames, iou, match_kind)) if both_oriented else None
     if json_out is not None:
-        write_output_file(json_out, json.dumps({k: v.to_dict() for k, v in result.items()}, indent=2) + "\n", "--json")
-    click.echo(f"{'class':<12} {'gt':>7} {'pred':>7} {'prec':>6} {'recall':>6} {'AP50':>6} {'AP50-95':>7}")
-    for name, m in result.items():
-        click.echo(
-            f"{name:<12} {m.num_gt:>7} {m.num_pred:>7} {m.precision:>6.3f} {m.recall:>6.3f} {m.ap50:>6.3f} {m.ap50_95:>7.3f}"
-        )
+        axis = results["axis"] if "axis" in results else run(frames, iou_threshold=iou, class_aware=not class_agnostic)
+        data: dict = {k: v.to_dict() for k, v in axis.items()}
+        if "oriented" in results:
+            data["oriented"] = {k: v.to_dict() for k, v in results["oriented"].items()}
+        data["confusion"] = {"iou_kind": match_kind, **confusion.to_dict()}
+        if heading is not None:
+            data["heading"] = {"iou_kind": match_kind, **heading}
+        write_output_file(json_out, json.dumps(data, indent=2) + "\n", "--json")
+    for k in kinds:
+        click.echo(f"{k} IoU >= {iou:g}")
+        for line in _metrics_table(results[k]):
+            click.echo(line)
+        click.echo("")
+    click.echo(f"confusion (matched regardless of class, {match_kind} IoU >= {iou:g}):")
+    for line in _confusion_lines(confusion):
+        click.echo(line)
+    if heading is not None:
+        share = heading["share_within"]
+        shown = "n/a" if heading["matched"] == 0 else f"{100 * share:.1f} %"
+        click.echo(f"heading within {HEADING_WITHIN_DEG:g}°: {shown} of {heading['matched']} matched")

@@ -1,10 +1,18 @@
-"""CVAT exports: "CVAT for video 1.1" XML and "MOT 1.1".
+"""CVAT exports: "CVAT for video 1.1" and "CVAT for images 1.1" XML, and "MOT 1.1".
 
 CVAT for video 1.1 holds ``<track id label>`` elements with one ``<box
 frame xtl ytl xbr ybr outside ...>`` per keyframe (and, with interpolation
 on export, per frame); boxes with ``outside="1"`` mark where a track ends and
-are skipped. Frames are 0-based. Boxes outside tracks (``<image>``
-elements) are read as detections without an id.
+are skipped. Frames are 0-based. CVAT for images 1.1 holds ``<image id name
+width height>`` elements with ``<box label xtl ytl xbr ybr>`` and ``<polygon
+label points="x,y;x,y;...">``: the image id is the frame, and they are
+detections without a track id (either reader reads both kinds of element).
+
+A box's ``rotation`` attribute (degrees, clockwise on screen, about the box
+centre) makes it an oriented box, and a polygon gives the smallest rotated
+rectangle around it (its ``boxes`` row is the polygon's axis-aligned hull).
+When a file has either, ``BoxRows.oriented`` holds every row's oriented
+box, the unrotated ones at angle 0 or 90.
 
 MOT 1.1 is a folder (or its zip) with ``gt/gt.txt`` (``frame, id, left,
 top, width, height, not_ignored, class, visibility``, 1-based frames) and
@@ -21,10 +29,13 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
+from dtdata.boxes import corners_to_oriented, oriented_to_axis, wrap_angle
 from dtdata.errors import InputError
 from dtdata.formats.detections import BoxRows, _fields
 
-__all__ = ["read_cvat_video", "read_cvat_mot"]
+__all__ = ["read_cvat_video", "read_cvat_images", "read_cvat_mot"]
 
 
 def _float(path: Path, el: ET.Element, key: str, where: str) -> float:
@@ -37,8 +48,64 @@ def _float(path: Path, el: ET.Element, key: str, where: str) -> float:
         raise InputError(f"{path}: {where}: {key}={raw!r} is not a number") from None
 
 
-def read_cvat_video(path: str | Path) -> BoxRows:
-    """Read a "CVAT for video 1.1" ``annotations.xml``."""
+class _Shapes:
+    """Rows gathered from a CVAT XML file, with each row's oriented box."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.f: list[int] = []
+        self.t: list[int] = []
+        self.b: list[list[float]] = []
+        self.o: list[list[float]] = []
+        self.lab: list[str] = []
+        self.turned = False  # a rotation attribute or a polygon was seen
+
+    def box(self, el: ET.Element, frame: int, tid: int, label: str, where: str) -> None:
+        path = self.path
+        x1, y1 = _float(path, el, "xtl", where), _float(path, el, "ytl", where)
+        x2, y2 = _float(path, el, "xbr", where), _float(path, el, "ybr", where)
+        if x2 <= x1 or y2 <= y1:
+            raise InputError(f"{path}: {where}: expected xbr > xtl and ybr > ytl")
+        w, h = x2 - x1, y2 - y1
+        angle = 0.0
+        if el.get("rotation") is not None:
+            angle = _float(path, el, "rotation", where)
+            self.turned = True
+        long_side = 0.0 if w >= h else 90.0
+        o = [(x1 + x2) / 2, (y1 + y2) / 2, max(w, h), min(w, h), float(wrap_angle(angle + long_side))]
+        self._add(frame, tid, label, oriented_to_axis(np.array(o))[0].tolist() if angle else [x1, y1, x2, y2], o)
+
+    def polygon(self, el: ET.Element, frame: int, tid: int, label: str, where: str) -> None:
+        raw = el.get("points")
+        if raw is None:
+            raise InputError(f"{self.path}: {where}: missing attribute 'points'")
+        try:
+            pts = np.array([[float(v) for v in p.split(",")] for p in raw.strip().split(";")], np.float64)
+        except ValueError:
+            pts = np.zeros((0, 3))
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.isfinite(pts).all():
+            raise InputError(f"{self.path}: {where}: points={raw[:60]!r}; expected three or more 'x,y' pairs separated by ';'")
+        x, y = pts[:, 0], pts[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        if area < 1.0:
+            raise InputError(f"{self.path}: {where}: degenerate polygon of {area:.3g} px²; expected at least 1 px²")
+        self.turned = True
+        box = [*pts.min(axis=0).tolist(), *pts.max(axis=0).tolist()]
+        self._add(frame, tid, label, box, corners_to_oriented(pts[None])[0].tolist())
+
+    def _add(self, frame: int, tid: int, label: str, box: list[float], oriented: list[float]) -> None:
+        self.f.append(frame)
+        self.t.append(tid)
+        self.b.append(box)
+        self.o.append(oriented)
+        self.lab.append(label)
+
+    def rows(self) -> BoxRows:
+        oriented = self.o if self.turned else None
+        return BoxRows.from_lists(self.f, self.t, self.b, [1.0] * len(self.f), self.lab, str(self.path), oriented=oriented)
+
+
+def _read_cvat_xml(path: str | Path, kind: str) -> BoxRows:
     path = Path(path)
     try:
         root = ET.parse(path).getroot()
@@ -46,8 +113,8 @@ def read_cvat_video(path: str | Path) -> BoxRows:
         line = exc.position[0] if exc.position else "?"
         raise InputError(f"{path}: line {line}: not well-formed XML ({exc.msg if hasattr(exc, 'msg') else exc})") from None
     if root.tag != "annotations":
-        raise InputError(f"{path}: root element is <{root.tag}>; expected <annotations> (CVAT for video 1.1)")
-    f, t, b, s, lab = [], [], [], [], []
+        raise InputError(f"{path}: root element is <{root.tag}>; expected <annotations> ({kind})")
+    rows = _Shapes(path)
     for tr in root.iter("track"):
         tid_raw = tr.get("id")
         try:
@@ -55,30 +122,51 @@ def read_cvat_video(path: str | Path) -> BoxRows:
         except ValueError:
             raise InputError(f"{path}: <track id={tid_raw!r}>: expected an integer id") from None
         label = tr.get("label", "unknown")
-        for box in tr.iter("box"):
-            where = f"track {tid_raw} box at frame {box.get('frame')}"
-            if box.get("outside", "0") == "1":
+        for shape in tr:
+            if shape.tag not in ("box", "polygon"):
                 continue
-            frame = _float(path, box, "frame", where)
-            x1, y1 = _float(path, box, "xtl", where), _float(path, box, "ytl", where)
-            x2, y2 = _float(path, box, "xbr", where), _float(path, box, "ybr", where)
-            if x2 <= x1 or y2 <= y1:
-                raise InputError(f"{path}: {where}: expected xbr > xtl and ybr > ytl")
-            f.append(int(frame))
-            t.append(tid)
-            b.append([x1, y1, x2, y2])
-            s.append(1.0)
-            lab.append(label)
+            where = f"track {tid_raw} {shape.tag} at frame {shape.get('frame')}"
+            if shape.get("outside", "0") == "1":
+                continue
+            frame = int(_float(path, shape, "frame", where))
+            if shape.tag == "box":
+                rows.box(shape, frame, tid, label, where)
+            else:
+                rows.polygon(shape, frame, tid, label, where)
     for img in root.iter("image"):
         frame = int(_float(path, img, "id", f"<image name={img.get('name')!r}>"))
-        for box in img.iter("box"):
-            where = f"image {frame} box"
-            f.append(frame)
-            t.append(-1)
-            b.append([_float(path, box, k, where) for k in ("xtl", "ytl", "xbr", "ybr")])
-            s.append(1.0)
-            lab.append(box.get("label", "unknown"))
-    return BoxRows.from_lists(f, t, b, s, lab, str(path))
+        for shape in img:
+            if shape.tag not in ("box", "polygon"):
+                continue
+            where = f"image {frame} {shape.tag}"
+            label = shape.get("label", "unknown")
+            if shape.tag == "box":
+                rows.box(shape, frame, -1, label, where)
+            else:
+                rows.polygon(shape, frame, -1, label, where)
+    return rows.rows()
+
+
+def read_cvat_video(path: str | Path) -> BoxRows:
+    """Read a "CVAT for video 1.1" ``annotations.xml`` (tracks; images' shapes too).
+
+    Example:
+        >>> rows = read_cvat_video("annotations.xml")  # doctest: +SKIP
+        >>> rows.track_id[:3]  # doctest: +SKIP
+        array([1, 1, 2])
+    """
+    return _read_cvat_xml(path, "CVAT for video 1.1")
+
+
+def read_cvat_images(path: str | Path) -> BoxRows:
+    """Read a "CVAT for images 1.1" ``annotations.xml``: each ``<image id>`` is frame ``id``.
+
+    Example:
+        >>> rows = read_cvat_images("annotations.xml")  # doctest: +SKIP
+        >>> rows.oriented is None  # doctest: +SKIP
+        False
+    """
+    return _read_cvat_xml(path, "CVAT for images 1.1")
 
 
 def _mot_files(path: Path) -> tuple[str, str | None, str]:

@@ -1,9 +1,10 @@
 """Detections and tracks that other tools wrote: MOTChallenge, VisDrone-MOT, YOLO txt.
 
-:class:`BoxRows` is what these readers and those of :mod:`dtdata.formats.cvat` return:
-0-based frame numbers, track ids (``-1`` where a file has none), boxes
-``x1, y1, x2, y2`` in pixels, scores and class names. :func:`read_boxes`
-picks the reader by format name.
+:class:`BoxRows` is what these readers and those of :mod:`dtdata.formats.cvat`
+and :mod:`dtdata.formats.labels` (YOLO OBB, DOTA) return: 0-based frame
+numbers, track ids (``-1`` where a file has none), boxes ``x1, y1, x2, y2``
+in pixels, scores and class names, and, for oriented formats, the oriented
+boxes. :func:`read_boxes` picks the reader by format name.
 
 Example:
     >>> rows = read_boxes("gt.txt", "mot")  # doctest: +SKIP
@@ -25,7 +26,7 @@ from dtdata.types import Detections
 __all__ = ["BoxRows", "read_boxes", "read_mot", "read_visdrone", "read_yolo", "FORMATS"]
 
 #: Format names accepted by :func:`read_boxes`.
-FORMATS = ("mot", "visdrone", "yolo", "cvat-video", "cvat-mot")
+FORMATS = ("mot", "visdrone", "yolo", "yolo-obb", "dota", "cvat-video", "cvat-images", "cvat-mot")
 
 
 @dataclass(frozen=True)
@@ -35,10 +36,18 @@ class BoxRows:
     Attributes:
         frame: (N,) 0-based frame numbers.
         track_id: (N,) track ids; -1 where the file has none.
-        boxes: (N, 4) ``x1, y1, x2, y2`` in pixels.
+        boxes: (N, 4) ``x1, y1, x2, y2`` in pixels (for an oriented box, its
+            axis-aligned hull).
         scores: (N,) confidence (1 where the file has none).
         labels: (N,) class names (``unknown`` where the file has none).
         source: The file they were read from.
+        oriented: Optional (N, 5) oriented boxes ``cx, cy, length, width,
+            angle`` in pixels and degrees, as :attr:`dtdata.types.Detections.oriented`
+            (``length >= width``, the long side's angle from +x in (-90, 90],
+            y down); None where the format has only axis-aligned boxes.
+        ignore: Optional (N,) bool: boxes the file marks as not to be scored
+            (DOTA's ``difficult``); evaluation neither misses them nor counts
+            a detection on them as false.
     """
 
     frame: np.ndarray
@@ -47,6 +56,8 @@ class BoxRows:
     scores: np.ndarray
     labels: np.ndarray
     source: str = ""
+    oriented: np.ndarray | None = None
+    ignore: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -60,8 +71,17 @@ class BoxRows:
         scores: list[float],
         labels: list[str],
         source: str,
+        oriented: list[list[float]] | np.ndarray | None = None,
+        ignore: list[bool] | np.ndarray | None = None,
     ) -> BoxRows:
-        """Build from Python lists, sorted by frame then track id."""
+        """Build from Python lists, sorted by frame then track id (``oriented`` and ``ignore`` alike).
+
+        Example:
+            >>> rows = BoxRows.from_lists([1, 0], [-1, -1], [[0, 0, 2, 1], [5, 5, 6, 6]], [1, 1],
+            ...                           ["car", "bus"], "x.txt", oriented=[[1, 0.5, 2, 1, 0], [5.5, 5.5, 1, 1, 0]])
+            >>> rows.labels.tolist(), rows.oriented[:, 0].tolist()
+            (['bus', 'car'], [5.5, 1.0])
+        """
         f = np.asarray(frame, np.int64)
         t = np.asarray(track_id, np.int64)
         order = np.lexsort((t, f))
@@ -72,6 +92,8 @@ class BoxRows:
             scores=np.asarray(scores, np.float64)[order],
             labels=np.asarray(labels, dtype=object)[order],
             source=source,
+            oriented=None if oriented is None else np.asarray(oriented, np.float64).reshape(-1, 5)[order],
+            ignore=None if ignore is None else np.asarray(ignore, bool).reshape(-1)[order],
         )
 
     def frames(self) -> np.ndarray:
@@ -87,7 +109,7 @@ class BoxRows:
         return {int(self.frame[g[0]]): g for g in groups}
 
     def detections(self, frame: int, rows: np.ndarray | None, space: str = "frame") -> Detections:
-        """The boxes of one frame as :class:`~dtdata.types.Detections`."""
+        """The boxes of one frame as :class:`~dtdata.types.Detections` (oriented boxes included)."""
         if rows is None or len(rows) == 0:
             return Detections.empty(frame, space=space)
         return Detections(
@@ -95,6 +117,7 @@ class BoxRows:
             boxes=self.boxes[rows],
             scores=self.scores[rows],
             space=space,
+            oriented=None if self.oriented is None else self.oriented[rows],
             labels=self.labels[rows],
         )
 
@@ -108,15 +131,23 @@ def read_boxes(
     """Read detections or tracks in one of :data:`FORMATS`.
 
     Args:
-        path: The file (or, for ``yolo``, a folder of per-frame files; for
-            ``cvat-mot``, the export folder, its zip, or its ``gt.txt``).
-        fmt: ``mot``, ``visdrone``, ``yolo``, ``cvat-video`` or ``cvat-mot``.
-        frame_size: ``(width, height)`` in pixels; needed by ``yolo``, whose
-            boxes are normalised.
-        class_names: Numeric class -> name, for ``mot`` and ``yolo``.
+        path: The file (or, for ``yolo``, ``yolo-obb`` and ``dota``, a folder
+            of per-frame files; for ``cvat-mot``, the export folder, its zip,
+            or its ``gt.txt``).
+        fmt: ``mot``, ``visdrone``, ``yolo``, ``yolo-obb``, ``dota``,
+            ``cvat-video``, ``cvat-images`` or ``cvat-mot``.
+        frame_size: ``(width, height)`` in pixels; needed by ``yolo`` and
+            ``yolo-obb``, whose boxes are normalised.
+        class_names: Numeric class -> name, for ``mot``, ``yolo`` and
+            ``yolo-obb`` (a YOLO class missing from it is an error).
 
     Raises:
         InputError: Missing file, or a malformed row (naming file and line).
+
+    Example:
+        >>> rows = read_boxes("labels/", "yolo-obb", (3840, 2160), {0: "bus", 1: "car"})  # doctest: +SKIP
+        >>> rows.oriented[:1]  # doctest: +SKIP
+        array([[ 48.8, 1102.3, 50.9, 22.6, 0.]])
     """
     path = Path(path)
     if not path.exists():
@@ -125,14 +156,22 @@ def read_boxes(
         return read_mot(path, class_names)
     if fmt == "visdrone":
         return read_visdrone(path)
-    if fmt == "yolo":
+    if fmt in ("yolo", "yolo-obb"):
         if frame_size is None:
             raise InputError(f"{path}: YOLO boxes are normalised; the frame size is needed to read them")
-        return read_yolo(path, frame_size, class_names)
-    if fmt == "cvat-video":
-        from dtdata.formats.cvat import read_cvat_video
+        if fmt == "yolo":
+            return read_yolo(path, frame_size, class_names)
+        from dtdata.formats.labels import read_yolo_obb
 
-        return read_cvat_video(path)
+        return read_yolo_obb(path, frame_size, class_names)
+    if fmt == "dota":
+        from dtdata.formats.labels import read_dota
+
+        return read_dota(path)
+    if fmt in ("cvat-video", "cvat-images"):
+        from dtdata.formats.cvat import read_cvat_images, read_cvat_video
+
+        return read_cvat_video(path) if fmt == "cvat-video" else read_cvat_images(path)
     if fmt == "cvat-mot":
         from dtdata.formats.cvat import read_cvat_mot
 
@@ -258,6 +297,50 @@ def read_visdrone(path: str | Path) -> BoxRows:
     return BoxRows.from_lists(f, t, b, s, lab, str(path))
 
 
+def _class_name(path: Path, lineno: int, value: float, names: Mapping[int, str] | None) -> str:
+    """The name of a numeric class of a YOLO line: ``names[k]``, or ``class<k>`` when no names are given.
+
+    Raises:
+        InputError: The class is not a whole number from 0, or ``names`` lacks it.
+
+    Example:
+        >>> _class_name(Path("a.txt"), 3, 1.0, {0: "bus", 1: "car"})
+        'car'
+        >>> _class_name(Path("a.txt"), 3, 5.0, {0: "bus", 1: "car"})
+        Traceback (most recent call last):
+        dtdata.errors.InputError: a.txt: line 3: class 5 is not in --names (bus, car)
+    """
+    if value < 0 or value != int(value):
+        raise InputError(f"{path}: line {lineno}: class {value:g} is not a class number (0, 1, 2, ...)")
+    k = int(value)
+    if names is None:
+        return f"class{k}"
+    if k not in names:
+        known = ", ".join(str(names[i]) for i in sorted(names))
+        raise InputError(f"{path}: line {lineno}: class {k} is not in --names ({known})")
+    return str(names[k])
+
+
+def _frame_of_file(file: Path, frame_base: int, what: str = "YOLO per-frame files") -> int:
+    """The frame of a per-frame file: the trailing number of its name less ``frame_base``.
+
+    Example:
+        >>> _frame_of_file(Path("clip_12.txt"), 1)
+        11
+    """
+    digits = ""
+    for ch in reversed(file.stem):
+        if not ch.isdigit():
+            break
+        digits = ch + digits
+    if not digits:
+        raise InputError(f"{file}: the file name has no frame number; expected {what} <name>_<frame>.txt")
+    frame = int(digits) - frame_base
+    if frame < 0:
+        raise InputError(f"{file}: frame {digits} is before the first frame ({frame_base})")
+    return frame
+
+
 def read_yolo(
     path: str | Path,
     frame_size: tuple[int, int],
@@ -266,29 +349,27 @@ def read_yolo(
 ) -> BoxRows:
     """YOLO per-frame txt: a folder of ``<name>_<frame>.txt`` with ``class cx cy w h [conf]`` lines.
 
-    Coordinates are normalised to [0, 1] by the frame size. The frame is the
-    trailing number of the file name, counted from ``frame_base`` (1, as
-    Ultralytics names the files of a video), so ``clip_1.txt`` is frame 0.
-    Classes are named with ``class_names`` (default: ``class<k>``).
+    Coordinates are normalised to [0, 1] by the frame size and scaled by it
+    (``x = cx * width``, as :mod:`dtdata.formats.labels` reads YOLO OBB). The
+    frame is the trailing number of the file name, counted from
+    ``frame_base`` (1, as Ultralytics names the files of a video), so
+    ``clip_1.txt`` is frame 0. Classes are named with ``class_names``
+    (default: ``class<k>``; a class missing from a given mapping is an error).
     """
     path = Path(path)
     files = sorted(path.glob("*.txt")) if path.is_dir() else [path]
     if not files:
         raise InputError(f"{path}: no .txt files; expected YOLO per-frame files <name>_<frame>.txt")
+    return _yolo_rows([(file, _frame_of_file(file, frame_base)) for file in files], frame_size, class_names, str(path))
+
+
+def _yolo_rows(
+    files: list[tuple[Path, int]], frame_size: tuple[int, int], class_names: Mapping[int, str] | None, source: str
+) -> BoxRows:
+    """The boxes of YOLO txt files, each file with its frame."""
     w, h = frame_size
     f, t, b, s, lab = [], [], [], [], []
-    for file in files:
-        stem = file.stem
-        digits = ""
-        for ch in reversed(stem):
-            if not ch.isdigit():
-                break
-            digits = ch + digits
-        if not digits:
-            raise InputError(f"{file}: the file name has no frame number; expected <name>_<frame>.txt")
-        frame = int(digits) - frame_base
-        if frame < 0:
-            raise InputError(f"{file}: frame {digits} is before the first frame ({frame_base})")
+    for file, frame in files:
         for n, line in _lines(file):
             v = _fields(file, n, line, None, 5, "class cx cy w h [conf], normalised to [0, 1]")
             cx, cy, bw, bh = v[1:5]
@@ -296,10 +377,9 @@ def read_yolo(
                 raise InputError(
                     f"{file}: line {n}: expected cx, cy in [0, 1] and w, h in (0, 1] (normalised), got {line.strip()!r}"
                 )
+            lab.append(_class_name(file, n, v[0], class_names))
             f.append(frame)
             t.append(-1)
             b.append([(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h])
             s.append(v[5] if len(v) > 5 else 1.0)
-            k = int(v[0])
-            lab.append((class_names or {}).get(k, f"class{k}"))
-    return BoxRows.from_lists(f, t, b, s, lab, str(path))
+    return BoxRows.from_lists(f, t, b, s, lab, source)
