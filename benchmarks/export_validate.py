@@ -101,7 +101,7 @@ def make_recording(folder: Path, vehicles: int, seconds: float, seed: int = 0) -
             "traveledDistance": (g.xCenter.max() - g.xCenter.min()).to_numpy(),
             "minSpeed": g.speed.min().to_numpy(), "maxSpeed": g.speed.max().to_numpy(),
             "meanSpeed": g.speed.mean().to_numpy(), "numDetections": g.size().to_numpy(),
-            "drivingDirection": np.where(g.xVelocity.first() > 0, 2, 1), "numLaneChanges": 0,
+            "drivingDirection": np.where(g.xVelocity.first() > 0, 2, 1), "stationary": False, "numLaneChanges": 0,
             "minDHW": g.dhw.min().to_numpy(), "minTHW": g.thw.min().to_numpy(), "minTTC": g.ttc.min().to_numpy(),
             "meanPositionStd": np.nan, "flagShort": False, "flagSpeedOutOfRange": False,
             "flagClassUnstable": False, "flagIdSwitch": False, "flagOverlap": False,
@@ -113,7 +113,7 @@ def make_recording(folder: Path, vehicles: int, seconds: float, seed: int = 0) -
             {
                 "recordingId": "hw", "datasetName": "bench", "frameRate": FPS, "duration": frames / FPS,
                 "numFrames": frames, "numTracks": len(ids), "numCars": int(counts.get("car", 0)), "numVans": 0,
-                "numTrucks": int(counts.get("truck", 0)), "numBuses": 0, "numMotorcycles": 0,
+                "numTrucks": int(counts.get("truck", 0)), "numBuses": 0, "numMotorcycles": 0, "numStationaryVehicles": 0,
                 "totalDrivenDistance": float(meta.traveledDistance.sum()),
                 "totalDrivenTime": float(meta.numFrames.sum() / FPS), "altitude": 100.0, "view": "top-down",
                 "frameWidth": 3840, "frameHeight": 2160, "numGcps": 6, "numDegradedFrames": 0,

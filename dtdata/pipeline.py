@@ -327,7 +327,7 @@ def _build_flight(
     num_frames = len(transforms)
     tracks = add_geo(tracks_table(inputs, info.fps), flight)
     tracks = add_position_std(tracks, cal, transforms)
-    meta = tracks_meta_table(inputs, info.fps)
+    meta = tracks_meta_table(inputs, info.fps, flight.settings.smoothing.stationary_radius_m)
     if len(meta):
         meta["meanPositionStd"] = meta["trackId"].map(tracks.groupby("trackId")["positionStd"].mean())
     timer.add("tables", t0)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from dtdata.dataset.stationary import STATIONARY_RADIUS_M
 from dtdata.errors import CalibrationError, RecipeError
 from dtdata.geometry.calibrate import gcp_geometry_problems
 from dtdata.geometry.gcps import GeoFrame, layout_from_distances, mirrored
@@ -123,6 +124,7 @@ class SmoothingSettings:
     lateral_jerk_std: float = 1.0
     window: int = 5
     outlier_m: float = 1.0
+    stationary_radius_m: float = STATIONARY_RADIUS_M
 
 
 @dataclass(frozen=True)

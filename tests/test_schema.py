@@ -140,7 +140,9 @@ def json_rows(df: pd.DataFrame) -> list[dict]:
 def test_schema_files_pass_the_meta_schema(table: str) -> None:
     raw = json.loads((REPO / "schemas" / f"{table}.schema.json").read_text(encoding="utf-8"))
     jsonschema.Draft202012Validator.check_schema(raw)
-    assert raw["x-version"] == schema.schema_version(table) == "1.0.0"
+    # tracksMeta.stationary and recordingMeta.numStationaryVehicles came with 1.1.0.
+    expected = {"tracks": "1.0.0", "tracksMeta": "1.1.0", "recordingMeta": "1.1.0"}[table]
+    assert raw["x-version"] == schema.schema_version(table) == expected
     assert raw["required"] == list(raw["properties"]) == [c.name for c in schema.columns(table)]
     assert raw["additionalProperties"] is False
     assert schema.load_schema(table) == raw

@@ -22,12 +22,18 @@ Definitions (see docs/interactions.md):
   the estimated footprints overlap; such tracks carry ``flagOverlap``.
 - ``ttc = dhw / (lonVelocity_ego - lonVelocity_preceding)`` (s), only when
   the ego is closing in (closing speed above 0.01 m/s) and ``dhw > 0``.
+- stationary vehicles (tracksMeta.stationary): one whose median position
+  lies outside every lane has no lane on any row and so is nobody's
+  neighbour; one inside a lane (broken down on the road) keeps its lane and
+  is the preceding vehicle of the one behind it, with its dhw and ttc.
 
 Example:
     >>> out, changes = annotate(tracks, lane_map, lengths, fps=30.0)  # doctest: +SKIP
 """
 
 from __future__ import annotations
+
+from collections.abc import Collection
 
 import numpy as np
 import pandas as pd
@@ -51,6 +57,7 @@ def annotate(
     fps: float,
     margin_m: float = HYSTERESIS_MARGIN_M,
     min_seconds: float = HYSTERESIS_SECONDS,
+    stationary: Collection[int] = (),
 ) -> tuple[pd.DataFrame, dict[int, int]]:
     """Fill the lane, lon/lat, neighbour and headway columns of a tracks table.
 
@@ -62,6 +69,9 @@ def annotate(
             that vehicle's dhw, thw and ttc stay null).
         fps: Frame rate, for the hysteresis duration.
         margin_m, min_seconds: Lane-change hysteresis.
+        stationary: Ids of stationary tracks: one whose median position lies
+            outside every lane gets no lane on any row (so no neighbours and
+            no headways), however its positions jitter across a lane edge.
 
     Returns:
         ``(tracks, lane_changes)``: a copy of the table with the columns
@@ -82,8 +92,12 @@ def annotate(
     tid = out["trackId"].to_numpy()
     order = np.argsort(tid, kind="stable")
     bounds = np.flatnonzero(np.diff(tid[order])) + 1
+    standing = {int(t) for t in stationary}
     for rows in np.split(order, bounds):
         if len(rows) == 0:
+            continue
+        if int(tid[rows[0]]) in standing and lane_map.locate(np.median(xy[rows], axis=0))[0][0] == 0:
+            changes[int(tid[rows[0]])] = 0  # standing beside the road: no lane
             continue
         seq, n = lane_sequence(
             raw[rows], {i: offset[rows, k] for i, k in col_of.items()}, half, margin_m, min_frames
@@ -193,16 +207,22 @@ def _nearest(cost: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return np.where(found, ids[j], 0)
 
 
-def overlapping_tracks(tracks: pd.DataFrame, lengths: dict[int, float], widths: dict[int, float]) -> set[int]:
+def overlapping_tracks(
+    tracks: pd.DataFrame, lengths: dict[int, float], widths: dict[int, float], stationary: Collection[int] = ()
+) -> set[int]:
     """Track ids whose ground footprint overlaps another vehicle's in some frame.
 
     Footprints are rectangles of the track's length and width, centred on
     the row's position and turned to its heading; overlap is tested with
-    separating axes. Vehicles of unknown size are not tested.
+    separating axes. A stationary vehicle's heading is noise, so a pair with
+    one (``stationary``: track ids) overlaps only where the discs of the two
+    widths do, the part of a footprint that every heading covers. Vehicles
+    of unknown size are not tested.
     """
     if len(tracks) == 0:
         return set()
     found: set[int] = set()
+    standing = {int(t) for t in stationary}
     f = tracks["frame"].to_numpy()
     tid = tracks["trackId"].to_numpy(np.int64)
     xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)
@@ -220,7 +240,13 @@ def overlapping_tracks(tracks: pd.DataFrame, lengths: dict[int, float], widths: 
         reach = (np.hypot(L[rows], W[rows])[:, None] + np.hypot(L[rows], W[rows])[None, :]) / 2
         ii, jj = np.nonzero(np.triu(d < reach, 1))
         for i, j in zip(rows[ii], rows[jj], strict=True):
-            if tid[i] != tid[j] and _rects_overlap(xy[i], h[i], L[i], W[i], xy[j], h[j], L[j], W[j]):
+            if tid[i] == tid[j]:
+                continue
+            if int(tid[i]) in standing or int(tid[j]) in standing:
+                hit = bool(np.hypot(*(xy[i] - xy[j])) < (W[i] + W[j]) / 2)
+            else:
+                hit = _rects_overlap(xy[i], h[i], L[i], W[i], xy[j], h[j], L[j], W[j])
+            if hit:
                 found.update((int(tid[i]), int(tid[j])))
     return found
 

@@ -16,7 +16,14 @@ ax, ay     m/s²     stated acceleration (NaN: not checked)
 length     m        footprint length along the heading (NaN: unknown)
 width      m        footprint width (NaN: unknown)
 heading    rad      footprint direction (NaN: 0, axis-aligned)
+stationary -        optional: the track stands still (else from x, y)
 ========== ======== ===============================================
+
+A stationary track (:mod:`dtdata.dataset.stationary`: at least 2 s long,
+no position farther than 1 m from its median) has a zero speed and a heading that is noise, so
+the checks meant for driving vehicles leave it alone: no ``speed-mismatch``
+(its speed is noise against a zero median), and in ``overlap`` a pair with
+a stationary vehicle is tested with heading-free footprints.
 
 Example:
     >>> import pandas as pd
@@ -32,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from dtdata.dataset.stationary import stationary_rows
 from dtdata.validation.engine import Report
 
 __all__ = [
@@ -64,6 +72,15 @@ def _id(value: object) -> str:
     return str(int(f)) if f.is_integer() else str(f)
 
 
+def _stationary(c: pd.DataFrame) -> np.ndarray:
+    """Per row of a canonical frame, whether its track stands still (its ``stationary`` column, else from x, y)."""
+    if "stationary" in c:
+        return c["stationary"].eq(True).to_numpy(bool)
+    if not {"trackId", "time", "x", "y"} <= set(c.columns):
+        return np.zeros(len(c), dtype=bool)
+    return stationary_rows(*(c[k].to_numpy(float) for k in ("trackId", "time", "x", "y")))
+
+
 def check_motion(
     report: Report,
     table: str,
@@ -74,10 +91,12 @@ def check_motion(
 ) -> None:
     """Speed against the derivative of position; acceleration and jerk bounds.
 
-    Adds ``speed-mismatch`` (one per track, at its first row),
+    Adds ``speed-mismatch`` (one per track, at its first row; not for a
+    stationary track, whose speed is noise about zero),
     ``implausible-acceleration`` and ``implausible-jerk`` (per row).
     """
     c = c.sort_values(["trackId", "time"], kind="stable")
+    still = _stationary(c)
     tid = c["trackId"].to_numpy()
     same = np.r_[False, tid[1:] == tid[:-1]]
     t = c["time"].to_numpy(float)
@@ -89,7 +108,7 @@ def check_motion(
         with np.errstate(invalid="ignore", divide="ignore"):
             derived = np.hypot(np.r_[np.nan, np.diff(x)], np.r_[np.nan, np.diff(y)]) / dt
         stated = (s + np.r_[np.nan, s[:-1]]) / 2
-        ok = step & np.isfinite(derived) & np.isfinite(stated)
+        ok = step & np.isfinite(derived) & np.isfinite(stated) & ~still
         frame = pd.DataFrame({"tid": tid[ok], "diff": np.abs(derived - stated)[ok], "s": stated[ok]})
         stats = frame.groupby("tid").agg(diff=("diff", "median"), s=("s", "median"), n=("diff", "size"))
         abs_tol, rel_tol = SPEED_TOLERANCE
@@ -154,12 +173,17 @@ def check_overlaps(report: Report, table: str, c: pd.DataFrame, column: str | No
     Rows are sorted by frame and x; candidate pairs are rows of the same
     frame whose x differ by less than the largest footprint diagonal, found by
     comparing each row with the next, the one after, ... until none is close.
+    Where footprints are turned by a heading, a stationary vehicle's heading
+    is noise: a pair with one overlaps only where the discs of their widths
+    (each shrunk by the margin) do, the part of a footprint every heading covers.
     """
     need = {"frame", "x", "y", "length", "width"}
     if not need <= set(c.columns):
         return
+    still_all = _stationary(c) if "heading" in c else np.zeros(len(c), dtype=bool)
     keep = np.isfinite(c["length"]) & np.isfinite(c["width"]) & (c["length"] > 0) & (c["width"] > 0)
-    c = c[keep & np.isfinite(c["x"]) & np.isfinite(c["y"])]
+    keep = (keep & np.isfinite(c["x"]) & np.isfinite(c["y"])).to_numpy(bool)
+    c, still_all = c[keep], still_all[keep]
     if len(c) < 2:
         return
     heading = c["heading"].to_numpy(float) if "heading" in c else np.zeros(len(c))
@@ -168,6 +192,7 @@ def check_overlaps(report: Report, table: str, c: pd.DataFrame, column: str | No
     frame, x = frame[order], x[order]
     y = c["y"].to_numpy(float)[order]
     h = np.nan_to_num(heading[order])
+    still = still_all[order]
     half = np.clip(c[["length", "width"]].to_numpy(float)[order] / 2 - OVERLAP_MARGIN, 0, None)
     ids, rows = c["trackId"].to_numpy()[order], c["row"].to_numpy()[order]
     reach = np.hypot(half[:, 0], half[:, 1])
@@ -184,6 +209,10 @@ def check_overlaps(report: Report, table: str, c: pd.DataFrame, column: str | No
         near = np.hypot(x[j] - x[i], y[j] - y[i]) < reach[i] + reach[j]
         i, j = i[near], j[near]
         hit = _overlapping(p, half, h, i, j)
+        either = still[i] | still[j]
+        if either.any():
+            disc = np.hypot(x[j] - x[i], y[j] - y[i]) < half[i, 1] + half[j, 1]
+            hit = np.where(either, disc, hit)
         found_i.append(i[hit])
         found_j.append(j[hit])
     if not found_i:

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from dtdata.dataset.kinematics import Kinematics
+from dtdata.dataset.stationary import STATIONARY_RADIUS_M, is_stationary
 from dtdata.vehicles import classify_size
 
 __all__ = ["TrackInput", "tracks_table", "tracks_meta_table", "NEIGHBOUR_COLUMNS"]
@@ -149,13 +150,22 @@ def _empty_tracks() -> pd.DataFrame:
     return arrow_schema("tracks").empty_table().to_pandas()
 
 
-def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
-    """One row per track: extent in time, class, size, speed summary and flags."""
+def tracks_meta_table(
+    tracks: list[TrackInput], fps: float, stationary_radius_m: float = STATIONARY_RADIUS_M
+) -> pd.DataFrame:
+    """One row per track: extent in time, class, size, speed summary and flags.
+
+    A track is ``stationary`` when it lasts at least 2 s and no smoothed
+    position lies farther than ``stationary_radius_m`` from its median
+    position (:func:`dtdata.dataset.stationary.is_stationary`); a stationary
+    vehicle's zero speed does not raise ``flagSpeedOutOfRange``.
+    """
     rows = []
     for t in tracks:
         k = t.kin
         speed = k.speed
         step = np.hypot(np.diff(k.x), np.diff(k.y))
+        standing = is_stationary(k.x, k.y, len(k.frames) / fps, stationary_radius_m)
         rows.append(
             {
                 "trackId": t.track_id,
@@ -171,15 +181,15 @@ def tracks_meta_table(tracks: list[TrackInput], fps: float) -> pd.DataFrame:
                 "meanSpeed": float(speed.mean()),
                 "numDetections": int((~k.interpolated).sum()),
                 "drivingDirection": _driving_direction(k),
+                "stationary": standing,
                 "numLaneChanges": None,
                 "minDHW": None,
                 "minTHW": None,
                 "minTTC": None,
                 "meanPositionStd": None,
                 "flagShort": len(k.frames) / fps < MIN_TRACK_SECONDS,
-                "flagSpeedOutOfRange": not (
-                    SPEED_RANGE_KMH[0] <= float(speed.mean()) * 3.6 <= SPEED_RANGE_KMH[1]
-                ),
+                "flagSpeedOutOfRange": not standing
+                and not (SPEED_RANGE_KMH[0] <= float(speed.mean()) * 3.6 <= SPEED_RANGE_KMH[1]),
                 "flagClassUnstable": t.class_unstable,
                 "flagIdSwitch": t.id_switch,
                 "flagOverlap": False,

@@ -33,7 +33,7 @@ from dtdata.building.output import check_parents, clean_stale, swap_into_place, 
 from dtdata.errors import InputError, OutputError, UsageError
 from dtdata.io import recording_folders
 from dtdata.validation.engine import validate_path
-from dtdata.validation.schema import TABLES, columns, schema_version
+from dtdata.validation.schema import TABLES, columns, parse_version, schema_version
 
 __all__ = [
     "Recording",
@@ -44,6 +44,7 @@ __all__ = [
     "EXPORT_MARKER",
     "parse_version",
     "FEET",
+    "num_stationary",
 ]
 
 #: Marker file in an export folder: format, source build and recording ids.
@@ -74,20 +75,6 @@ class Recording:
     def frame_rate(self) -> float:
         """Frames per second of the recording (recordingMeta.frameRate)."""
         return float(self.recordingMeta["frameRate"].iloc[0])
-
-
-def parse_version(text: str) -> tuple[int, ...]:
-    """``"1.2.0"`` -> ``(1, 2, 0)``; non-numeric parts count as 0.
-
-    Example:
-        >>> parse_version("1.10.2") > parse_version("1.9")
-        True
-    """
-    out = []
-    for part in str(text).split("."):
-        digits = "".join(ch for ch in part if ch.isdigit())
-        out.append(int(digits) if digits else 0)
-    return tuple(out)
 
 
 def newer_schema_versions(folder: Path) -> list[tuple[str, str, str]]:
@@ -164,6 +151,20 @@ def read_build(path: str | Path) -> list[Recording]:
         rec_id = str(tables[2]["recordingId"].iloc[0]) if len(tables[2]) else folder.name
         out.append(Recording(rec_id, *tables, manifest=manifest, folder=folder))
     return out
+
+
+def num_stationary(rec: Recording) -> int | None:
+    """How many of the recording's vehicles are stationary, for the export's ``export.json``.
+
+    recordingMeta.numStationaryVehicles, else the tracksMeta.stationary
+    flags; None for a build written before schema 1.1.0 (no such columns).
+    """
+    r = rec.recordingMeta
+    if "numStationaryVehicles" in r and len(r) and pd.notna(r["numStationaryVehicles"].iloc[0]):
+        return int(r["numStationaryVehicles"].iloc[0])
+    if "stationary" in rec.tracksMeta:
+        return int(rec.tracksMeta["stationary"].eq(True).sum())
+    return None
 
 
 def _video_path(rec: Recording) -> Path | None:

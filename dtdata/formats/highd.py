@@ -39,6 +39,7 @@ from dtdata.formats._common import (
     Exporter,
     Recording,
     nullable_ids,
+    num_stationary,
     ordered,
     read_export,
     reference_image,
@@ -241,6 +242,7 @@ class HighdExporter(Exporter):
                     "recordingId": rec.recording_id,
                     "datasetName": r.get("datasetName"),
                     "date": r.get("date") if isinstance(r.get("date"), str) else None,
+                    "numStationaryVehicles": num_stationary(rec),
                 }
             )
         _write_index(folder, index)

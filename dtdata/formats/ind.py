@@ -30,6 +30,7 @@ from dtdata.formats._common import (
     EXPORT_MARKER,
     Exporter,
     Recording,
+    num_stationary,
     ordered,
     read_export,
     reference_image,
@@ -129,6 +130,7 @@ class IndExporter(Exporter):
                     "datasetName": r.get("datasetName"),
                     "date": r.get("date") if isinstance(r.get("date"), str) else None,
                     "startTime": r.get("startTime") if isinstance(r.get("startTime"), str) else None,
+                    "numStationaryVehicles": num_stationary(rec),
                 }
             )
         (folder / EXPORT_MARKER).write_text(json.dumps({"recordings": index}, indent=2) + "\n", encoding="utf-8")

@@ -27,7 +27,14 @@ import numpy as np
 import pandas as pd
 
 from dtdata.errors import InputError
-from dtdata.formats._common import EXPORT_MARKER, Exporter, Recording, ordered, read_export
+from dtdata.formats._common import (
+    EXPORT_MARKER,
+    Exporter,
+    Recording,
+    num_stationary,
+    ordered,
+    read_export,
+)
 
 __all__ = ["MotExporter", "COLUMNS", "read_mot"]
 
@@ -122,7 +129,14 @@ class MotExporter(Exporter):
             path = folder / f"{rec.recording_id}.txt"
             _lines(rec).to_csv(path, header=False, index=False, float_format=f"%.{DECIMALS}f", lineterminator="\n")
             written.append(path)
-            index.append({"file": path.name, "recordingId": rec.recording_id, "frameRate": rec.frame_rate})
+            index.append(
+                {
+                    "file": path.name,
+                    "recordingId": rec.recording_id,
+                    "frameRate": rec.frame_rate,
+                    "numStationaryVehicles": num_stationary(rec),
+                }
+            )
         (folder / EXPORT_MARKER).write_text(json.dumps({"recordings": index}, indent=2) + "\n", encoding="utf-8")
         return written
 

@@ -48,6 +48,7 @@ from dtdata.formats._common import (
     Exporter,
     Recording,
     nullable_ids,
+    num_stationary,
     ordered,
     read_export,
     wrap_heading,
@@ -233,6 +234,7 @@ class NgsimExporter(Exporter):
                     "datasetName": r.get("datasetName"),
                     "sourceFrameRate": float(r["frameRate"]),
                     "startMs": _start_ms(rec),
+                    "numStationaryVehicles": num_stationary(rec),
                 }
             )
         (folder / EXPORT_MARKER).write_text(json.dumps({"recordings": index}, indent=2) + "\n", encoding="utf-8")

@@ -21,7 +21,7 @@ import pandas as pd
 
 from dtdata.errors import InputError
 from dtdata.formats._common import Exporter, Recording, write_csv
-from dtdata.validation.schema import TABLES, columns
+from dtdata.validation.schema import TABLES, columns, may_lack
 
 __all__ = ["CsvExporter", "read_table_csv"]
 
@@ -29,6 +29,8 @@ __all__ = ["CsvExporter", "read_table_csv"]
 def _for_csv(table: str, df: pd.DataFrame) -> pd.DataFrame:
     out = {}
     for c in columns(table):
+        if c.name not in df and may_lack(c, None):
+            continue  # a build of an earlier schema version, written as it is
         s = df[c.name]
         if c.kind == "boolean":
             out[c.name] = s.map({True: "true", False: "false"}).astype(object)
@@ -42,6 +44,9 @@ def _for_csv(table: str, df: pd.DataFrame) -> pd.DataFrame:
 def read_table_csv(path: Path, table: str) -> pd.DataFrame:
     """Read one ``<table>.csv`` written by :class:`CsvExporter` into typed columns.
 
+    A column added in a later schema version (``x-since``) may be absent: an
+    export of an older build lacks it.
+
     Raises:
         InputError: The file is missing, a column is absent, or a cell cannot
             be read as the column's type (names the row and column).
@@ -54,6 +59,8 @@ def read_table_csv(path: Path, table: str) -> pd.DataFrame:
         raise InputError(f"{path}: cannot read as CSV: {exc}") from None
     out = {}
     for c in columns(table):
+        if c.name not in raw.columns and may_lack(c, None):
+            continue  # an export of a build of an earlier schema version
         if c.name not in raw.columns:
             raise InputError(f"{path}: column {c.name!r} is missing")
         text = raw[c.name]

@@ -139,22 +139,45 @@ def _overview(recs: list[Recording]) -> str:
     return _table(head, rows)
 
 
+def _stationary(rec: Recording) -> int | None:
+    """Stationary vehicles of a recording (tracksMeta.stationary); None when its tables predate the column."""
+    m = rec.tracksMeta
+    if m is None or "stationary" not in m:
+        return None
+    return int(m["stationary"].eq(True).sum())
+
+
+def _stationary_total(recs: list[Recording]) -> str:
+    """"N stationary vehicles" over the build, or why the number is not known."""
+    counts = [_stationary(r) for r in recs]
+    known = [n for n in counts if n is not None]
+    if not known:
+        return "stationary vehicles not recorded (tables from before tracksMeta.stationary)"
+    n = sum(known)
+    text = f"{n} stationary vehicle{'' if n == 1 else 's'}"
+    return text if len(known) == len(counts) else f"{text} (in {len(known)} of {len(counts)} recordings)"
+
+
 def _counts(recs: list[Recording]) -> str:
     present = [c for c in _CLASSES if any(
         r.tracksMeta is not None and (r.tracksMeta["class"] == c).any() for r in recs)]
     rows, total = [], dict.fromkeys(present, 0)
+    standing = 0
     for r in recs:
         if r.tracksMeta is None:
-            rows.append([_e(r.recording_id)] + ['<span class="bad">no tracksMeta</span>'] * max(1, len(present)))
+            rows.append([_e(r.recording_id)] + ['<span class="bad">no tracksMeta</span>'] * (max(1, len(present)) + 1))
             continue
         vc = r.tracksMeta["class"].value_counts()
         row = [_e(r.recording_id)]
         for c in present:
             row.append(str(int(vc.get(c, 0))))
             total[c] += int(vc.get(c, 0))
+        n = _stationary(r)
+        row.append("&ndash;" if n is None else str(n))
+        standing += n or 0
         rows.append(row)
-    rows.append(["<b>all</b>"] + [f"<b>{total[c]}</b>" for c in present])
-    return _table(["recording"] + present if present else ["recording", "(no vehicles)"], rows)
+    rows.append(["<b>all</b>"] + [f"<b>{total[c]}</b>" for c in present] + [f"<b>{standing}</b>"])
+    return _table((["recording"] + present if present else ["recording", "(no vehicles)"]) + ["stationary"], rows)
 
 
 def _flags(recs: list[Recording], reports: dict[str, Any]) -> str:
@@ -381,7 +404,9 @@ def _page(
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{_e(name)}: dtdata report</title><style>{_CSS}</style><script>{_JS}</script></head><body>",
         f"<h1>{_e(name)}</h1>",
-        f"<p>Build <code>{_e(build)}</code>, {len(recs)} recording(s). Report written "
+        f"<p>Build <code>{_e(build)}</code>, {len(recs)} recording(s), "
+        f"{sum(len(r.tracksMeta) for r in recs if r.tracksMeta is not None)} vehicles, "
+        f"{_stationary_total(recs)}. Report written "
         f"{datetime.now(UTC).isoformat(timespec='seconds')} by dtdata {_e(__version__)}.</p>",
         '<p id="img-warning" class="missing"></p>',
     ]
@@ -392,7 +417,10 @@ def _page(
         parts += [f'<p class="missing">{_e(rid)}: {_e(m)}</p>' for rid, m in missing]
         parts += [f'<p class="missing">{_e(rid)}: no vehicles (the tracks table is empty)</p>' for rid in empty]
     parts += ["<h2>Recordings</h2>", _overview(recs)]
-    parts += ["<h2>Vehicles by class</h2>", _counts(recs)]
+    parts += ["<h2>Vehicles by class</h2>",
+              "<p>Tracks of each class, and the stationary ones among them (vehicles that never move more "
+              "than the recipe's <code>smoothing.stationary_radius_m</code>, 1 m by default, from their "
+              "median position: parked or standing the whole time).</p>", _counts(recs)]
     parts += ["<h2>Flags and schema checks</h2>",
               "<p>Tracks with each tracksMeta flag; share of tracks rows with each row flag; "
               "the result of <code>dtdata validate</code>.</p>", _flags(recs, reports)]

@@ -92,9 +92,16 @@ def lanes_and_neighbours(
     fps: float,
     picture: PictureSampler | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, LaneMap]:
-    """Lanes, neighbours, headways and overlaps; their per-track summaries in tracksMeta."""
-    xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)
-    vxy = tracks[["xVelocity", "yVelocity"]].to_numpy(np.float64)
+    """Lanes, neighbours, headways and overlaps; their per-track summaries in tracksMeta.
+
+    Stationary vehicles (tracksMeta.stationary) do not shape the lanes, and
+    one outside every lane gets no lane and no neighbours (see
+    :func:`dtdata.dataset.interactions.annotate`).
+    """
+    standing = {int(t) for t in meta.loc[meta["stationary"].eq(True), "trackId"]}
+    driving = ~tracks["trackId"].isin(standing).to_numpy()
+    xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)[driving]
+    vxy = tracks[["xVelocity", "yVelocity"]].to_numpy(np.float64)[driving]
     lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes", picture)
     for w in lane_map.warnings:
         log.warning("%s: %s", flight.id, w)
@@ -103,8 +110,8 @@ def lanes_and_neighbours(
     spec = flight.lanes
     margin = spec.hysteresis_m if spec else HYSTERESIS_MARGIN_M
     seconds = spec.hysteresis_s if spec else HYSTERESIS_SECONDS
-    tracks, changes = annotate(tracks, lane_map, lengths, fps, margin, seconds)
-    overlap = overlapping_tracks(tracks, lengths, widths)
+    tracks, changes = annotate(tracks, lane_map, lengths, fps, margin, seconds, standing)
+    overlap = overlapping_tracks(tracks, lengths, widths, standing)
     meta = meta.copy()
     if lane_map.lanes:
         meta["numLaneChanges"] = pd.array([changes.get(int(t)) for t in meta["trackId"]], dtype="Int32")
@@ -153,6 +160,7 @@ def recording_meta(
     }
     for cls, col in _CLASS_COUNTS.items():
         row[col] = int(counts.get(cls, 0))
+    row["numStationaryVehicles"] = int(meta["stationary"].eq(True).sum())
     row.update(
         {
             "totalDrivenDistance": float(meta["traveledDistance"].sum()) if len(meta) else 0.0,

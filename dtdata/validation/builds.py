@@ -139,6 +139,9 @@ def _check_recording(report: Report, folder: Path, prefix: str, max_rows: int) -
     if size is not None and not size.index.duplicated().any():
         c["length"] = pd.Series(c["trackId"]).map(size["length"]).to_numpy(float)
         c["width"] = pd.Series(c["trackId"]).map(size["width"]).to_numpy(float)
+    if {"trackId", "stationary"} <= set(meta) and not meta["trackId"].duplicated().any():
+        standing = pd.Series(c["trackId"]).map(meta.set_index("trackId")["stationary"])
+        c["stationary"] = standing.eq(True).to_numpy(bool)
     c = c[np.isfinite(c.trackId) & np.isfinite(c.time) & np.isfinite(c.x) & np.isfinite(c.y)]
     plausibility.check_motion(report, label, c, speed_column="speed", acceleration_column="xAcceleration")
     plausibility.check_overlaps(report, label, c, "xCenter")

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from dtdata.dataset import plausibility
+from dtdata.dataset.stationary import stationary_rows
 from dtdata.validation.checks import (
     NEIGHBOUR_COLUMNS,
     check_one_row,
@@ -295,7 +296,12 @@ def _highd_lanes(report: Report, labels: dict[str, str], tr: pd.DataFrame, rm: p
         expected = np.where(inside, first_id + k - 1, expected)
         near |= np.min(np.abs(yc[:, None] - m[None, :]), axis=1) < LANE_MARGIN
     ids = numbers(tr, "id")
-    off = np.isfinite(yc) & np.isnan(expected) & ~near
+    x, w, frame, fps = numbers(tr, "x"), numbers(tr, "width"), numbers(tr, "frame"), scalar(rm, "frameRate")
+    # A vehicle standing still outside the lanes (parked on the shoulder) does not say the lanes miss the road.
+    standing = np.zeros(len(tr), bool)
+    if ids is not None and x is not None and w is not None and frame is not None and fps:
+        standing = stationary_rows(ids, frame / fps, x + w / 2, yc)
+    off = np.isfinite(yc) & np.isnan(expected) & ~near & ~standing
     first_off = first_row_per_track(np.flatnonzero(off), ids)
     report.add_rows(
         L, "y", "lane-coverage", first_off,

@@ -5,7 +5,7 @@
 checks each with :func:`dtdata.validation.tables.check_table`, then
 cross-checks them: track ids known to both tables,
 numFrames/numDetections/initialFrame/finalFrame against the track's rows,
-numTracks and the class counts against tracksMeta, frames below numFrames,
+numTracks, the class counts and numStationaryVehicles against tracksMeta, frames below numFrames,
 time = frame / frameRate within :data:`~dtdata.validation.schema.TIME_TOLERANCE_S`
 and duration = numFrames / frameRate. These are the schema layer of
 ``dtdata validate``: :mod:`dtdata.validation.builds` adds neighbours,
@@ -109,7 +109,16 @@ def _check_recording_row(
         report, "recordingMeta", "numTracks", stated, meta_rows,
         f"numTracks = {_fmt(stated)} but tracksMeta has {meta_rows} rows",
     )  # fmt: skip
-    if meta is None or "class" not in meta:
+    if meta is None:
+        return
+    if "stationary" in meta:
+        stated = scalar(rec, "numStationaryVehicles")
+        n = int(pc.sum(pc.fill_null(meta["stationary"], False)).as_py() or 0)
+        check_count(
+            report, "recordingMeta", "numStationaryVehicles", stated, n,
+            f"numStationaryVehicles = {_fmt(stated)} but tracksMeta has {n} track(s) with stationary true",
+        )  # fmt: skip
+    if "class" not in meta:
         return
     classes = meta["class"].drop_null().to_numpy(zero_copy_only=False).astype(str)
     names, found = np.unique(classes, return_counts=True)

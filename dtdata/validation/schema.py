@@ -64,7 +64,8 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
     (
         "count-mismatch",
         "a count disagrees with the rows it counts: tracksMeta.numFrames and numDetections, "
-        "recordingMeta.numTracks and numCars ... numMotorcycles, or recordingMeta not having exactly one row",
+        "recordingMeta.numTracks, numCars ... numMotorcycles and numStationaryVehicles, or recordingMeta not having "
+        "exactly one row",
     ),
     (
         "frame-range",
@@ -101,7 +102,11 @@ RULE_DESCRIPTIONS: tuple[tuple[str, str], ...] = (
         "lane-mismatch",
         "a row's laneId is not the lane that its centre lies in according to the recording's lane markings",
     ),
-    ("lane-coverage", "a vehicle's centre lies outside every lane of the lane markings: the lanes do not cover the road"),
+    (
+        "lane-coverage",
+        "a moving vehicle's centre lies outside every lane of the lane markings: the lanes do not cover the road "
+        "(a vehicle standing still off the lanes, as a parked car, is not counted)",
+    ),
     (
         "unit",
         "(warning) a column's typical value does not fit its unit (vehicle lengths in metres where feet are "
@@ -146,6 +151,7 @@ _PROPERTY_KEYS = frozenset(
         "exclusiveMinimum",
         "enum",
         "pattern",
+        "x-since",
     }
 )
 _CLASS_COUNTS = (
@@ -182,6 +188,8 @@ class Column:
         enum: Allowed values of a text column, if restricted.
         description: One sentence on what the value means and how it is measured.
         pattern: Regular expression that a text value must match, if any.
+        since: Schema version that added the column (``x-since``); a table
+            written with an earlier version may lack it. None: every version has it.
 
     Example:
         >>> columns("tracks")[0].name, columns("tracks")[0].arrow_type
@@ -198,6 +206,7 @@ class Column:
     enum: tuple[str, ...] | None = None
     description: str = ""
     pattern: str | None = None
+    since: str | None = None
 
     @property
     def kind(self) -> str:
@@ -256,6 +265,11 @@ def _check_conventions(schema: dict[str, Any], where: str) -> None:
             raise SchemaError(f"{at}: needs a text 'x-unit' (\"\" for none) and a 'description'")
         if name in schema["x-primaryKey"] and "null" in types:
             raise SchemaError(f"{at}: a primary key column cannot be nullable")
+        since = prop.get("x-since")
+        if since is not None and (
+            not isinstance(since, str) or parse_version(since) > parse_version(schema["x-version"])
+        ):
+            raise SchemaError(f"{at}: x-since {since!r} must be a version no newer than x-version {schema['x-version']!r}")
 
 
 @functools.cache
@@ -296,6 +310,37 @@ def load_schema(table: str) -> dict[str, Any]:
     return copy.deepcopy(_load(table))
 
 
+def parse_version(text: str) -> tuple[int, ...]:
+    """``"1.2.0"`` -> ``(1, 2, 0)``; non-numeric parts count as 0.
+
+    Example:
+        >>> parse_version("1.10.2") > parse_version("1.9")
+        True
+    """
+    out = []
+    for part in str(text).split("."):
+        digits = "".join(ch for ch in part if ch.isdigit())
+        out.append(int(digits) if digits else 0)
+    return tuple(out)
+
+
+def may_lack(column: Column, version: str | None) -> bool:
+    """Whether a table written with schema ``version`` may lack ``column``.
+
+    A column added in a later schema version (``x-since``) may be absent from
+    a table of an earlier version, and from one whose version is unknown (a
+    DataFrame, a CSV export); every other column must be present.
+
+    Example:
+        >>> c = Column("stationary", "bool", "", False, since="1.1.0")
+        >>> may_lack(c, "1.0.0"), may_lack(c, None), may_lack(c, "1.1.0")
+        (True, True, False)
+    """
+    if column.since is None:
+        return False
+    return version is None or parse_version(version) < parse_version(column.since)
+
+
 def schema_version(table: str) -> str:
     """Return the version of a table's schema (``x-version``).
 
@@ -334,6 +379,7 @@ def _columns(table: str) -> tuple[Column, ...]:
                 enum=tuple(e for e in enum if e is not None) if enum is not None else None,
                 description=prop["description"],
                 pattern=prop.get("pattern"),
+                since=prop.get("x-since"),
             )
         )
     return tuple(out)
@@ -542,13 +588,16 @@ def markdown() -> str:
                 allowed = f"matches `{c.pattern}`"
             else:
                 allowed = _range_text(c)
+            meaning = c.description
+            if c.since is not None:
+                meaning += f" Added in schema version {c.since}: tables written before may lack the column."
             cells = [
                 f"`{c.name}`",
                 c.arrow_type,
                 c.unit,
                 "yes" if c.nullable else "no",
                 allowed,
-                c.description,
+                meaning,
             ]
             lines.append("| " + " | ".join(_cell(x) for x in cells) + " |")
     lines += [

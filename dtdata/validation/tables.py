@@ -31,6 +31,7 @@ from dtdata.validation.schema import (
     _columns,
     _fmt,
     _load,
+    may_lack,
 )
 
 __all__ = ["check_table", "validate_table"]
@@ -247,6 +248,13 @@ def _column_names(data: pd.DataFrame | pa.Table) -> list[str]:
     return list(data.column_names)
 
 
+def _written_version(data: pd.DataFrame | pa.Table) -> str | None:
+    """The schema version an Arrow table was written with (its ``dtdata.schema_version``), None if unknown."""
+    meta = data.schema.metadata if isinstance(data, pa.Table) else None
+    version = (meta or {}).get(b"dtdata.schema_version")
+    return version.decode(errors="replace") if version else None
+
+
 def check_table(report: Report, table: str, data: pd.DataFrame | pa.Table) -> dict[str, pa.Array]:
     """Validate one table into ``report``; return its usable columns, cast to schema types.
 
@@ -258,6 +266,9 @@ def check_table(report: Report, table: str, data: pd.DataFrame | pa.Table) -> di
     Returns:
         Column name -> Arrow array of the schema's type, bad values null; a
         column that is missing or of the wrong type as a whole is left out.
+        A column added in a later schema version than the table was written
+        with (``x-since``; :func:`~dtdata.validation.schema.may_lack`) may be
+        absent without a failure.
 
     Raises:
         TypeError: ``data`` is neither a DataFrame nor an Arrow table.
@@ -295,7 +306,10 @@ def check_table(report: Report, table: str, data: pd.DataFrame | pa.Table) -> di
                 Failure(table, name, None, "extra-column", f"column {name!r} appears {times} times")
             )
     usable: dict[str, pa.Array] = {}
+    version = _written_version(data)
     for col in cols:
+        if col.name not in names and may_lack(col, version):
+            continue
         if col.name not in names:
             report.add(
                 Failure(
