@@ -35,6 +35,8 @@ COMMANDS: dict[str, str] = {
     "render": "dtdata.commands.render:render",
     "plot": "dtdata.commands.plot:plot",
     "report": "dtdata.commands.report:report",
+    "detect": "dtdata.commands.detect:detect",
+    "train-detector": "dtdata.commands.train_detector:train_detector",
 }
 
 

@@ -77,7 +77,7 @@ class DetectorSettings:
     model: str | None = None
     class_map: dict[str, str | None] | None = None
     class_names: tuple[str, ...] | None = None
-    score_threshold: float = 0.25
+    score_threshold: float | None = None
     nms_iou: float = 0.45
     tile_size: int | None = None
     tile_overlap: float = 0.2
@@ -625,6 +625,8 @@ def _detector_paths(settings: Settings, base_dir: Path, where: str) -> Settings:
     if d.name == "onnx":
         if not d.model:
             raise RecipeError(f"{where}.detector.model: required for the onnx detector (an .onnx file)")
+        changes["model"] = str(base_dir / d.model)
+    if d.name == "learned" and d.model:
         changes["model"] = str(base_dir / d.model)
     if d.name == "file":
         for key in ("path", "format"):

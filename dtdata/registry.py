@@ -24,6 +24,7 @@ __all__ = ["PLUGINS", "resolve", "available"]
 PLUGINS: dict[str, dict[str, str]] = {
     "detector": {
         "motion": "dtdata.detect.motion:MotionDetector",
+        "learned": "dtdata.detect.learned:LearnedDetector",
         "onnx": "dtdata.detect.onnx:OnnxDetector",
         "file": "dtdata.detect.precomputed:FileDetector",
     },

@@ -96,6 +96,18 @@ def detection_scale(flight: Flight, info: VideoInfo, cal: Calibration | None) ->
 
 def coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> float:
     """Largest ground size of one reference pixel (m, square root of its area) over a grid of the picture."""
+    mpp = _grid_metres_per_px(flight, info, cal)
+    return float(mpp.max()) if np.all(np.isfinite(mpp)) else float("inf")
+
+
+def median_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> float | None:
+    """Median ground size of one reference pixel (m) over the region of interest; None where unknown."""
+    mpp = _grid_metres_per_px(flight, info, cal)
+    mpp = mpp[np.isfinite(mpp) & (mpp > 0)]
+    return float(np.median(mpp)) if len(mpp) else None
+
+
+def _grid_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> np.ndarray:
     xs = np.linspace(0.5, info.width - 1.5, 13)
     ys = np.linspace(0.5, info.height - 1.5, 13)
     p = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
@@ -103,8 +115,7 @@ def coarsest_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) ->
         roi = np.array(flight.roi, np.float32).reshape(-1, 1, 2)
         inside = np.array([cv2.pointPolygonTest(roi, (float(x), float(y)), False) >= 0 for x, y in p])
         p = p[inside] if inside.any() else p
-    mpp = metres_per_px(cal.to_ground, p)
-    return float(mpp.max()) if np.all(np.isfinite(mpp)) else float("inf")
+    return metres_per_px(cal.to_ground, p)
 
 
 def make_detector(
@@ -119,13 +130,17 @@ def make_detector(
                 d.model,
                 class_map=d.class_map,
                 class_names=d.class_names,
-                score_threshold=d.score_threshold,
+                score_threshold=0.25 if d.score_threshold is None else d.score_threshold,
                 iou_threshold=d.nms_iou,
                 tile_size=d.tile_size,
                 tile_overlap=d.tile_overlap,
             )
         except RecipeError as exc:
             raise RecipeError(f"{flight.field_path}.detector.{exc}") from None
+    if d.name == "learned":
+        return registry.resolve("detector", "learned")(
+            d.model, score_threshold=d.score_threshold, gsd=None if cal is None else median_metres_per_px(flight, info, cal)
+        )
     if d.name == "file":
         return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
     small = (background.shape[1], background.shape[0])
@@ -315,9 +330,21 @@ def detection_cache(
         "gcps": [(g.pixel, g.world) for g in flight.gcps],
     }
     d = flight.settings.detector
-    if d.name == "onnx" and d.model:
-        settings["model_sha256"] = file_sha256(Path(d.model), cache_dir) if Path(d.model).is_file() else None
+    model = model_file(d)
+    if model is not None:
+        settings["model_sha256"] = file_sha256(model, cache_dir) if model.is_file() else None
     return DetectionCache(cache_dir, flight.id), cache_key(file_sha256(video, cache_dir), settings), settings
+
+
+def model_file(d: Any) -> Path | None:
+    """The model file a detector reads (the shipped one for ``learned`` without ``model``)."""
+    if d.name == "onnx" and d.model:
+        return Path(d.model)
+    if d.name == "learned":
+        from dtdata.detect.learned import default_model_path
+
+        return Path(d.model) if d.model else default_model_path()
+    return None
 
 
 def cached_detections(

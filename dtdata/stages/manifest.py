@@ -61,6 +61,7 @@ def flight_manifest(
             "video": {"path": str(video.resolve()), "sha256": file_sha256(video, cache_dir), "bytes": video.stat().st_size},
             "truth": None if truth is None else {"path": str(truth.resolve()), "sha256": file_sha256(truth, cache_dir)},
         },
+        "detector": _detector_record(flight, cache_dir),
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
         "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},
         "calibration": {
@@ -93,3 +94,15 @@ def flight_manifest(
             "filterpy": getattr(filterpy, "__version__", "unknown"),
         },
     }
+
+
+def _detector_record(flight: Flight, cache_dir: Path | None) -> dict[str, Any]:
+    """Which detector found the vehicles, and the model file it read (path and SHA-256)."""
+    from dtdata.stages.detection import model_file
+
+    d = flight.settings.detector
+    model = model_file(d)
+    out: dict[str, Any] = {"name": d.name, "model": None}
+    if model is not None and model.is_file():
+        out["model"] = {"path": str(model.resolve()), "sha256": file_sha256(model, cache_dir), "bytes": model.stat().st_size}
+    return out

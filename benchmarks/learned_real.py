@@ -1,0 +1,149 @@
+"""The learned detector on real 4K frames: precision, recall, classes, headings, speed, and the sites it never saw.
+
+Reads ../shared/data/drift (DRIFT dataset, AIxMobility Lab, CC BY 4.0):
+
+- ``frame/A_frame_0027`` (the test frame, never trained on): precision and
+  recall at IoU 0.5, axis-aligned and oriented, class-agnostic; the
+  per-class confusion table; recall on the vehicles that have no box at
+  IoU >= 0.5 in the training frame ``A_frame_0000`` (the ones the model
+  cannot have memorised); headings within 10 degrees (modulo 180);
+- ``od_small.mp4``: the model's time per 4K frame and a decode-detect
+  pass side by side with decoding alone (``--throughput N`` frames);
+- ``sites/Site[B-I].jpg`` (``--sites DIR``): the detections drawn on each
+  of the eight sites, for looking at (no labels).
+
+The scale comes from the cars' length in pixels: 54 px in these frames
+(``--car-px``), as the build takes it from the ground sampling distance.
+
+    python benchmarks/learned_real.py
+    python benchmarks/learned_real.py --throughput 20 --sites docs/img
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from dtdata.boxes import oriented_to_corners
+from dtdata.detect.learned import LearnedDetector
+from dtdata.detect.metrics import (
+    FrameBoxes,
+    confusion_table,
+    evaluate_detections,
+    heading_errors,
+    heading_summary,
+)
+from dtdata.formats.labels import read_labels
+
+DRIFT = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "drift"
+NAMES = ["bus", "car", "truck"]
+
+
+def _truth(name: str):  # noqa: ANN202
+    return read_labels(DRIFT / "frame" / f"{name}.txt", "yolo-obb", (3840, 2160), NAMES)
+
+
+def _frame(det, gt, ignore=None) -> FrameBoxes:  # noqa: ANN001
+    return FrameBoxes(
+        pred=det.boxes, pred_scores=det.scores, pred_labels=det.labels,
+        gt=gt.boxes, gt_labels=gt.labels, gt_ignore=np.zeros(len(gt), bool) if ignore is None else ignore,
+        pred_oriented=det.oriented, gt_oriented=gt.oriented,
+    )  # fmt: skip
+
+
+def accuracy(det: LearnedDetector) -> dict:
+    img = cv2.imread(str(DRIFT / "frame" / "A_frame_0027.jpg"))
+    gt, train = _truth("A_frame_0027"), _truth("A_frame_0000")
+    t0 = time.perf_counter()
+    d = det.detect(img, 0, space="frame")
+    seconds = time.perf_counter() - t0
+    fb = _frame(d, gt)
+    out = {"vehicles": len(gt), "detections": len(d), "seconds": round(seconds, 3), "scale": round(det.scale, 4)}
+    for kind in ("axis", "oriented"):
+        m = evaluate_detections([fb], iou_kind=kind, class_aware=False)["all"]
+        out[kind] = {"precision": round(m.precision, 4), "recall": round(m.recall, 4), "ap50": round(m.ap50, 4)}
+    # Vehicles the training frame does not hold (no training box at IoU >= 0.5).
+    from dtdata.boxes import iou_matrix
+
+    seen = iou_matrix(gt.boxes, train.boxes).max(axis=1) >= 0.5 if len(train) else np.zeros(len(gt), bool)
+    m_new = evaluate_detections([_frame(d, gt, ignore=seen)], class_aware=False)["all"]
+    out["new_vehicles"] = {"count": int((~seen).sum()), "recall": round(m_new.recall, 4)}
+    out["confusion"] = confusion_table([fb], 0.5, "axis").to_dict()
+    out["heading"] = heading_summary(heading_errors([fb], 0.5, "axis"), 10.0)
+    return out
+
+
+def throughput(det: LearnedDetector, n: int) -> dict:
+    from dtdata.video.decode import iter_frames
+
+    video = DRIFT / "od_small.mp4"
+    t0 = time.perf_counter()
+    for _ in iter_frames(video, 0, n):
+        pass
+    decode = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model = 0.0
+    for _, frame in iter_frames(video, 0, n):
+        t1 = time.perf_counter()
+        det.detect(frame, 0, space="frame")
+        model += time.perf_counter() - t1
+    both = time.perf_counter() - t0
+    return {
+        "frames": n, "decode_s_per_frame": round(decode / n, 4), "detect_s_per_frame": round(model / n, 4),
+        "decode_and_detect_s_per_frame": round(both / n, 4), "ratio_to_decode": round(both / decode, 2),
+    }  # fmt: skip
+
+
+def sites(det: LearnedDetector, out: Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    counts = {}
+    tiles = []
+    for path in sorted((DRIFT / "sites").glob("Site*.jpg")):
+        img = cv2.imread(str(path))
+        d = det.detect(img, 0, space="frame")
+        counts[path.stem] = len(d)
+        pic = img.copy()
+        for c in oriented_to_corners(d.oriented):
+            cv2.polylines(pic, [np.round(c).astype(np.int32)], True, (0, 0, 255), 3, cv2.LINE_AA)
+        small = cv2.resize(pic, (960, 540), interpolation=cv2.INTER_AREA)
+        cv2.putText(small, f"{path.stem}: {len(d)}", (12, 36), cv2.FONT_HERSHEY_SIMPLEX, 1.1, (255, 255, 255), 3, cv2.LINE_AA)
+        tiles.append(small)
+        cv2.imwrite(str(out / f"learned_{path.stem}.jpg"), cv2.resize(pic, (1920, 1080), interpolation=cv2.INTER_AREA), [cv2.IMWRITE_JPEG_QUALITY, 80])
+    if tiles:
+        rows = [np.hstack(tiles[i : i + 2]) for i in range(0, len(tiles) - 1, 2)]
+        sheet = np.vstack(rows)
+        cv2.putText(sheet, "DRIFT dataset, AIxMobility Lab (CC BY 4.0)", (12, sheet.shape[0] - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA)
+        cv2.imwrite(str(out / "learned_sites.jpg"), sheet, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", type=Path, default=None, help="model (default: the shipped one)")
+    ap.add_argument("--car-px", type=float, default=54.0, help="car length in these frames, px")
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--throughput", type=int, default=0, help="time this many frames of od_small.mp4")
+    ap.add_argument("--sites", type=Path, default=None, help="draw the eight sites' detections into this folder")
+    args = ap.parse_args(argv)
+    if not DRIFT.is_dir():
+        print(f"{DRIFT} is absent: the DRIFT frames are needed", file=sys.stderr)
+        return 1
+    probe_det = LearnedDetector(args.model)
+    det = LearnedDetector(args.model, scale=probe_det.car_px / args.car_px, threads=args.threads)
+    result = {"model": str(det.path), "accuracy": accuracy(det)}
+    if args.throughput:
+        result["throughput"] = throughput(det, args.throughput)
+    if args.sites is not None:
+        result["sites"] = sites(det, args.sites)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

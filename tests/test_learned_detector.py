@@ -1,0 +1,184 @@
+"""The learned detector: targets and decoding agree, crops carry their boxes, a tiny model trains,
+exports and runs, a resumed run gives the same model, and the shipped model finds the vehicles
+of the real DRIFT test frame."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from dtdata.boxes import oriented_to_axis, oriented_to_corners
+from dtdata.cli import main
+from dtdata.detect.learned.decode import decode_heads, suppress
+from dtdata.detect.learned.samples import LabelledImage, crop_sample, encode_targets
+from dtdata.detect.learned.scenes import CLASSES, HELD_OUT_STYLE, STYLES, render_scene
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "drift" / "frame"
+
+
+def _heads_from_targets(t: dict, size: int, stride: int) -> np.ndarray:
+    """The head a perfect model would give for these targets."""
+    k = len(CLASSES)
+    hh = size // stride
+    heads = np.zeros((7 + k, hh, hh), np.float32)
+    heads[0] = t["heat"]
+    for j, i in enumerate(t["index"]):
+        y, x = divmod(int(i), hh)
+        heads[1 + t["cls"][j], y, x] = 1.0
+        heads[1 + k : 3 + k, y, x] = t["size"][j]
+        heads[3 + k : 5 + k, y, x] = t["angle"][j]
+        heads[5 + k : 7 + k, y, x] = t["offset"][j]
+    return heads
+
+
+def test_targets_decode_back_to_the_boxes() -> None:
+    rng = np.random.default_rng(3)
+    img, boxes, classes = render_scene(rng, 256, car_px=30.0)
+    assert len(boxes) >= 3
+    t = encode_targets(boxes, classes, 256, stride=4)
+    heads = _heads_from_targets(t, 256, 4)
+    out, scores, cls = decode_heads(heads, len(CLASSES), 4, 0.5)
+    # Every vehicle whose centre cell is its own comes back exactly.
+    assert len(out) == len(np.unique(t["index"]))
+    d = np.linalg.norm(out[:, None, :2] - boxes[None, :, :2], axis=2)
+    j = d.argmin(axis=1)
+    assert np.allclose(out[:, :2], boxes[j, :2], atol=1e-3)
+    assert np.allclose(out[:, 2:4], boxes[j, 2:4], rtol=1e-3)
+    dang = np.abs((out[:, 4] - boxes[j, 4] + 90) % 180 - 90)
+    assert dang.max() < 1e-3
+    assert (cls == classes[j]).all()
+
+
+def test_suppress_keeps_neighbours_and_drops_a_second_peak_of_one_vehicle() -> None:
+    boxes = np.array([[100, 100, 60, 12, 0], [110, 100, 60, 12, 0], [100, 114, 30, 12, 0.0]])
+    keep = suppress(boxes, np.array([0.9, 0.5, 0.8]))
+    assert sorted(keep.tolist()) == [0, 2]
+
+
+def test_crop_keeps_boxes_on_their_vehicles() -> None:
+    """White rotated rectangles on black: after scaling, rotating and mirroring, each box's centre
+    is white and a box's corners hold the rectangle."""
+    rng = np.random.default_rng(0)
+    img = np.zeros((800, 1200, 3), np.uint8)
+    boxes = []
+    for _ in range(25):
+        b = [rng.uniform(100, 1100), rng.uniform(100, 700), 60.0, 24.0, rng.uniform(-89, 90)]
+        pts = oriented_to_corners(np.array([b]))[0]
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (255, 255, 255))
+        boxes.append(b)
+    item = LabelledImage(img, np.array(boxes), np.zeros(25, np.int64))
+    for seed in range(6):
+        crop, b, _ = crop_sample(np.random.default_rng(seed), item, 192, (20.0, 40.0))
+        for cx, cy, length, _width, _ang in b:
+            if not (4 <= cx < 188 and 4 <= cy < 188):
+                continue
+            assert crop[int(round(cy)), int(round(cx))].mean() > 200
+            assert 20 * 0.99 <= length <= 40 * 1.01
+
+
+def test_scenes_cover_every_class_and_the_held_out_style() -> None:
+    seen: set[int] = set()
+    for i in range(40):
+        _, boxes, classes = render_scene(np.random.default_rng(i), 192, 24.0)
+        seen |= set(classes.tolist())
+        assert ((boxes[:, 2] >= boxes[:, 3]) & (boxes[:, 4] > -90) & (boxes[:, 4] <= 90)).all()
+    assert seen == set(range(len(CLASSES)))
+    def brightness(style: str) -> float:
+        return float(np.mean([np.median(render_scene(np.random.default_rng(i), 96, 24.0, style=style)[0]) for i in range(16)]))
+
+    assert brightness(HELD_OUT_STYLE) > brightness("rural") + 25  # snow-covered ground
+    assert HELD_OUT_STYLE not in STYLES
+    with pytest.raises(ValueError, match="unknown scene style"):
+        render_scene(np.random.default_rng(0), 64, 24.0, style="night")
+
+
+def _tiny_config(tmp_path: Path, **kw: object) -> dict:
+    cfg = {"synthetic_share": 1.0, "epochs": 3, "steps_per_epoch": 8, "batch": 4, "crop": 96, "width": 8,
+           "val_crops": 4, "workers": 0, "threads": 1, "lr": 0.005}  # fmt: skip
+    cfg.update(kw)
+    path = tmp_path / "train.yaml"
+    path.write_text(json.dumps(cfg))
+    return cfg
+
+
+def test_a_tiny_model_trains_exports_and_detects(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    _tiny_config(tmp_path)
+    out = tmp_path / "m.onnx"
+    r = CliRunner().invoke(main, ["train-detector", str(tmp_path / "train.yaml"), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    hist = json.loads((tmp_path / "m.ckpt" / "history.json").read_text())
+    assert len(hist) == 3
+    assert hist[-1]["loss"]["heat"] < hist[0]["loss"]["heat"]
+    from dtdata.detect.learned import LearnedDetector
+
+    det = LearnedDetector(out, score_threshold=0.0)
+    img, _, _ = render_scene(np.random.default_rng(1), 128, 24.0)
+    d = det.detect(img, 7)
+    assert d.frame == 7 and d.oriented is not None and len(d) > 0
+    assert np.allclose(d.boxes, oriented_to_axis(d.oriented))
+    assert set(d.labels) <= set(CLASSES)
+
+
+def test_a_resumed_run_gives_the_same_model(tmp_path: Path) -> None:
+    """A run stopped after its first epoch and resumed ends with the weights of an unbroken run."""
+    pytest.importorskip("torch")
+    import torch
+
+    from dtdata.detect.learned.config import TrainConfig
+    from dtdata.detect.learned.train import train
+
+    kw = dict(synthetic_share=1.0, epochs=2, steps_per_epoch=3, batch=2, crop=64, width=8, val_crops=2, workers=0, threads=1)
+    train(TrainConfig(out=str(tmp_path / "a.onnx"), **kw), [], [])
+
+    def stop_after_first_epoch(line: str) -> None:
+        if line.startswith("epoch {") and json.loads(line[6:])["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    b = TrainConfig(out=str(tmp_path / "b.onnx"), **kw)
+    with pytest.raises(KeyboardInterrupt):
+        train(b, [], [], progress=stop_after_first_epoch)
+    assert not (tmp_path / "b.onnx").exists()
+    train(b, [], [], resume=True)
+    wa = torch.load(tmp_path / "a.ckpt" / "last.pt", weights_only=False)["model"]
+    wb = torch.load(tmp_path / "b.ckpt" / "last.pt", weights_only=False)["model"]
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    other = TrainConfig(out=str(tmp_path / "b.onnx"), **{**kw, "seed": 1})
+    from dtdata.errors import InputError
+
+    with pytest.raises(InputError, match="the checkpoint comes from other settings"):
+        train(other, [], [], resume=True)
+
+
+def test_learned_detector_refuses_foreign_and_broken_models(tmp_path: Path) -> None:
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper
+
+    from dtdata.detect.learned import LearnedDetector
+    from dtdata.errors import InputError
+
+    bad = tmp_path / "broken.onnx"
+    bad.write_bytes(b"not a model at all")
+    with pytest.raises(InputError, match="broken.onnx: not a readable ONNX model"):
+        LearnedDetector(bad)
+    x = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, "h", "w"])
+    y = helper.make_tensor_value_info("heads", TensorProto.FLOAT, [1, 3, "h", "w"])
+    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["heads"])], "g", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    foreign = tmp_path / "yolo.onnx"
+    onnx.save(model, foreign)
+    with pytest.raises(InputError, match="yolo.onnx: not a model in dtdata's own layout"):
+        LearnedDetector(foreign)
+    for k, v in {"dtdata_model": "centernet-obb/1", "classes": '["car", "bus"]', "stride": "4", "car_px": "28"}.items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
+    wrong = tmp_path / "wrong.onnx"
+    onnx.save(model, wrong)
+    with pytest.raises(InputError, match=r"wrong.onnx: output .* does not match dtdata's layout; expected one output \(N, 9"):
+        LearnedDetector(wrong)
