@@ -6,7 +6,9 @@ prints one Markdown table row per flight with the metrics of
 
     python benchmarks/accuracy.py --seconds 8 --resolution 1280x720
 
-Use --quick for a two-flight smoke run.
+and the learned detector's column from the same command with
+``--detector learned``. Use --quick for a two-flight smoke run, --only to
+pick flights by name.
 """
 
 from __future__ import annotations
@@ -40,29 +42,30 @@ COLUMNS = [
     ("speedErrorMedianKmh", "speed err. median (km/h)", "{:.2f}"),
     ("speedErrorP95Kmh", "speed err. p95 (km/h)", "{:.2f}"),
     ("speedBiasKmh", "speed bias (km/h)", "{:+.2f}"),
+    ("speedRmseKmh", "speed RMSE (km/h)", "{:.2f}"),
 ]
 
 
-def run_case(root: Path, altitude: int, view: str, density: str, seconds: float, resolution: str, seed: int) -> dict:
+def run_case(
+    root: Path, altitude: int, view: str, density: str, seconds: float, resolution: str, seed: int,
+    detector: str | None = None,
+) -> dict:  # fmt: skip
     name = f"{altitude}m-{view}-{density}"
     recipe = root / f"{name}.yaml"
+    flight: dict = {
+        "id": name,
+        "synthetic": {
+            "altitude": altitude, "view": view, "density": density,
+            "seconds": seconds, "resolution": resolution, "seed": seed,
+        },
+    }  # fmt: skip
+    if detector:
+        flight["detector"] = {"name": detector}
     recipe.write_text(
         yaml.safe_dump(
             {
                 "dataset": {"name": "accuracy", "output": "out"},
-                "flights": [
-                    {
-                        "id": name,
-                        "synthetic": {
-                            "altitude": altitude,
-                            "view": view,
-                            "density": density,
-                            "seconds": seconds,
-                            "resolution": resolution,
-                            "seed": seed,
-                        },
-                    }
-                ],
+                "flights": [flight],
             }
         )
     )
@@ -80,14 +83,19 @@ def main() -> None:
     ap.add_argument("--resolution", default="1280x720")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="two flights only")
+    ap.add_argument("--only", help="only flights whose name contains this")
+    ap.add_argument("--detector", help="detector name for every flight (default: the recipe default)")
     args = ap.parse_args()
     cases = CASES[2:3] + CASES[6:7] if args.quick else CASES
-    print(f"{args.seconds:g} s at {args.resolution}, seed {args.seed}, default settings\n")
+    if args.only:
+        cases = [c for c in cases if args.only in f"{c[0]}m-{c[1]}-{c[2]}"]
+    settings = f"detector {args.detector}" if args.detector else "default settings"
+    print(f"{args.seconds:g} s at {args.resolution}, seed {args.seed}, {settings}\n")
     print("| flight | " + " | ".join(h for _, h, _ in COLUMNS) + " | build time (s) |")
     print("|---" * (len(COLUMNS) + 2) + "|")
     with tempfile.TemporaryDirectory() as tmp:
         for altitude, view, density in cases:
-            m = run_case(Path(tmp), altitude, view, density, args.seconds, args.resolution, args.seed)
+            m = run_case(Path(tmp), altitude, view, density, args.seconds, args.resolution, args.seed, args.detector)
             cells = [fmt.format(m[k]) for k, _, fmt in COLUMNS]
             print(f"| {m['case']} | " + " | ".join(cells) + f" | {m['seconds']:.1f} |", flush=True)
 
