@@ -182,3 +182,31 @@ def test_learned_detector_refuses_foreign_and_broken_models(tmp_path: Path) -> N
     onnx.save(model, wrong)
     with pytest.raises(InputError, match=r"wrong.onnx: output .* does not match dtdata's layout; expected one output \(N, 9"):
         LearnedDetector(wrong)
+
+
+def test_shipped_model_finds_the_vehicles_of_the_real_test_frame() -> None:
+    """The shipped model on DRIFT's test frame A_frame_0027 (never trained on), at the scale a build
+    takes from its ground sampling distance (cars 54 px long): precision and recall at IoU 0.5,
+    class-agnostic, and the long axes of the matched vehicles."""
+    pytest.importorskip("onnxruntime")
+    if not (DATA / "A_frame_0027.jpg").is_file():
+        pytest.skip(f"{DATA} is absent: the DRIFT test frame is needed")
+    from dtdata.detect.learned import LearnedDetector
+    from dtdata.detect.metrics import FrameBoxes, evaluate_detections, heading_errors, heading_summary
+    from dtdata.formats.labels import read_labels
+
+    probe = LearnedDetector()
+    det = LearnedDetector(scale=probe.car_px / 54.0, threads=2)
+    img = cv2.imread(str(DATA / "A_frame_0027.jpg"))
+    gt = read_labels(DATA / "A_frame_0027.txt", "yolo-obb", (img.shape[1], img.shape[0]), ["bus", "car", "truck"])
+    d = det.detect(img, 0, space="frame")
+    fb = FrameBoxes(
+        pred=d.boxes, pred_scores=d.scores, pred_labels=d.labels, gt=gt.boxes, gt_labels=gt.labels,
+        gt_ignore=np.zeros(len(gt), bool), pred_oriented=d.oriented, gt_oriented=gt.oriented,
+    )  # fmt: skip
+    m = evaluate_detections([fb], iou_kind="axis", class_aware=False)["all"]
+    # The shipped model gives precision 0.871 and recall 0.981 here (docs/model-card.md); the precision
+    # floor sits below the 0.95 aimed for, which the model does not reach.
+    assert m.precision >= 0.84 and m.recall >= 0.95, (m.precision, m.recall, len(d), len(gt))
+    heading = heading_summary(heading_errors([fb], 0.5, "axis"), 10.0)
+    assert heading["share_within"] >= 0.95, heading
