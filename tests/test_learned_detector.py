@@ -192,7 +192,12 @@ def test_shipped_model_finds_the_vehicles_of_the_real_test_frame() -> None:
     if not (DATA / "A_frame_0027.jpg").is_file():
         pytest.skip(f"{DATA} is absent: the DRIFT test frame is needed")
     from dtdata.detect.learned import LearnedDetector
-    from dtdata.detect.metrics import FrameBoxes, evaluate_detections, heading_errors, heading_summary
+    from dtdata.detect.metrics import (
+        FrameBoxes,
+        evaluate_detections,
+        heading_errors,
+        heading_summary,
+    )
     from dtdata.formats.labels import read_labels
 
     probe = LearnedDetector()
@@ -210,3 +215,29 @@ def test_shipped_model_finds_the_vehicles_of_the_real_test_frame() -> None:
     assert m.precision >= 0.84 and m.recall >= 0.95, (m.precision, m.recall, len(d), len(gt))
     heading = heading_summary(heading_errors([fb], 0.5, "axis"), 10.0)
     assert heading["share_within"] >= 0.95, heading
+
+
+def test_detect_without_a_ground_size_finds_the_scale_from_the_cars(tmp_path: Path) -> None:
+    """``dtdata detect`` on a frame of unknown ground size: the real test frame at half size (cars
+    27 px long) gets the scale that brings its cars to the model's length, and its vehicles are found."""
+    pytest.importorskip("onnxruntime")
+    if not (DATA / "A_frame_0027.jpg").is_file():
+        pytest.skip(f"{DATA} is absent: the DRIFT test frame is needed")
+    from dtdata.detect.learned import LearnedDetector
+    from dtdata.detect.metrics import FrameBoxes, evaluate_detections
+    from dtdata.formats.labels import read_labels
+
+    img = cv2.imread(str(DATA / "A_frame_0027.jpg"))
+    small = cv2.resize(img, (1920, 1080), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(tmp_path / "half.png"), small)
+    args = ["detect", str(tmp_path / "half.png"), "--out", str(tmp_path / "p.txt"), "--format", "yolo-obb"]
+    r = CliRunner().invoke(main, [*args, "--names", "bus,car,truck"])
+    assert r.exit_code == 0, r.output
+    scale = float(r.output.rsplit("(scale ", 1)[1].rstrip(")\n"))
+    assert scale == pytest.approx(LearnedDetector().car_px / 27.0, rel=0.1), r.output
+    names = ["bus", "car", "truck"]
+    gt = read_labels(DATA / "A_frame_0027.txt", "yolo-obb", (1920, 1080), names)
+    pred = read_labels(tmp_path / "p.txt", "yolo-obb", (1920, 1080), names)
+    fb = FrameBoxes(pred.boxes, pred.scores, pred.labels, gt.boxes, gt.labels, np.zeros(len(gt), bool))
+    m = evaluate_detections([fb], class_aware=False)["all"]
+    assert m.recall >= 0.95 and m.precision >= 0.8, (m.precision, m.recall)

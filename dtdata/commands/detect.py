@@ -45,8 +45,9 @@ def detect(
     their axis-aligned hulls, one row per box (frame, -1, left, top,
     width, height, score, class: 1 car, 2 van, 3 truck, 4 bus,
     5 motorcycle); yolo-obb holds the four corners, normalised, and the
-    score. Without --gsd or --scale the frames run at their own size (cars
-    12-64 px long work best).
+    score. Without --gsd or --scale the scale comes from the first frame:
+    it runs at trial scales until cars are found, and the median car's
+    length sets the scale (cars 12-150 px long).
     """
     from dtdata.building.output import write_text_atomic
     from dtdata.detect.learned import LearnedDetector
@@ -80,7 +81,17 @@ def detect(
     rows: list[str] = []
     files: dict[str, str] = {}
 
+    estimate = [gsd is None and scale is None]
+
     def emit(index: int, frame) -> int:  # noqa: ANN001
+        if estimate[0]:
+            # No ground size given: the scale comes from the cars of the first frame.
+            estimate[0] = False
+            det.scale, length, n = det.estimate_scale(frame)
+            if n:
+                log.info("scale %.3g: the median of %d cars is %.1f px long (the model runs at %.1f px)", det.scale, n, length, det.car_px)
+            else:
+                log.warning("%s: too few cars found to choose a scale; the frames run at their own size (give --gsd)", source)
         d = det.detect(frame, index, space="frame")
         keep = [i for i, lab in enumerate(d.labels) if (str(lab) in order if fmt == "yolo-obb" else str(lab) in mot_id)]
         for lab in d.labels:

@@ -172,6 +172,34 @@ class LearnedDetector:
         """The resize factor that makes a 4.5 m car ``car_px`` long at ``gsd`` metres per pixel."""
         return self.car_px * gsd / CAR_LENGTH_M
 
+    def estimate_scale(
+        self, frame: np.ndarray, trials: Sequence[float] = (1.0, 0.5, 0.25, 2.0), min_cars: int = 5, score: float = 0.5
+    ) -> tuple[float, float, int]:
+        """The scale that brings this frame's cars to ``car_px``, for frames of unknown ground size.
+
+        The frame runs at each trial scale in turn until one finds at least
+        ``min_cars`` cars at ``score`` or above; the scale is ``car_px``
+        over their median length in frame pixels. Where no trial finds
+        enough, the scale stays as it is.
+
+        Returns:
+            The scale, the median car length in frame pixels (NaN where
+            none) and the number of cars it rests on.
+        """
+        keep = self.scale
+        car = self.classes.index("car") if "car" in self.classes else -1
+        try:
+            for trial in trials:
+                self.scale = float(trial)
+                boxes, scores, classes = self.detect_oriented(frame)
+                ok = (scores >= score) & ((classes == car) if car >= 0 else True)
+                if int(ok.sum()) >= min_cars:
+                    length = float(np.median(boxes[ok, 2]))
+                    return float(np.clip(self.car_px / length, 0.05, 8.0)), length, int(ok.sum())
+        finally:
+            self.scale = keep
+        return keep, float("nan"), 0
+
     def _run(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         h, w = image.shape[:2]
         ph, pw = -h % _PAD, -w % _PAD
