@@ -4,6 +4,7 @@ Each part renders the synthetic flights it needs (once, into --work) and
 prints Markdown table rows for docs/benchmarks.md:
 
     python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 10 --repeat 3
+    python benchmarks/build_scaling.py decode --resolution 3840x2160 --seconds 10 --repeat 1 --detector learned
     python benchmarks/build_scaling.py memory --resolution 1280x720 --altitude 30 --seconds 30 120
     python benchmarks/build_scaling.py jobs --flights 4 --seconds 4
 
@@ -40,14 +41,15 @@ def _recipe(work: Path, name: str, flights: list[dict]) -> Path:
     return path
 
 
-def _flight(fid: str, resolution: str, seconds: float, seed: int, altitude: float = 50) -> dict:
-    # The processing scale is chosen from the calibration (detector.scale: auto), as a user who
-    # wants speed sets it; the default is the full resolution.
+def _flight(fid: str, resolution: str, seconds: float, seed: int, altitude: float = 50, detector: str = "motion") -> dict:
+    # The motion detector's processing scale is chosen from the calibration (detector.scale: auto),
+    # as a user who wants speed sets it; its default is the full resolution. The learned detector
+    # always takes its scale from the calibration.
     return {
         "id": fid,
         "synthetic": {"altitude": altitude, "view": "top-down", "resolution": resolution, "seconds": seconds,
                       "density": "moderate", "seed": seed},
-        "detector": {"scale": "auto"},
+        "detector": {"scale": "auto"} if detector == "motion" else {"name": detector},
     }
 
 
@@ -88,7 +90,7 @@ def _render(recipe: Path) -> Path:
 def decode(args: argparse.Namespace) -> None:
     from dtdata.video.decode import iter_frames
 
-    recipe = _recipe(args.work, "decode", [_flight("d1", args.resolution, args.seconds, 1)])
+    recipe = _recipe(args.work, f"decode-{args.detector}", [_flight("d1", args.resolution, args.seconds, 1, detector=args.detector)])
     out = _render(recipe)
     video = next((out / ".cache" / "synth").glob("d1-*/video.mp4"))
     rows = []
@@ -163,6 +165,7 @@ def main() -> None:
     d.add_argument("--resolution", default="3840x2160")
     d.add_argument("--seconds", type=float, default=10)
     d.add_argument("--repeat", type=int, default=3, help="alternating decode/build rounds (medians)")
+    d.add_argument("--detector", default="motion", help="detector name of the flight (motion or learned)")
     m = sub.add_parser("memory")
     m.add_argument("--resolution", default="1280x720")
     m.add_argument("--seconds", dest="seconds_list", type=float, nargs="+", default=[30, 120])

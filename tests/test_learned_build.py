@@ -60,8 +60,7 @@ def detections(build: Path) -> tuple[list[FrameBoxes], list[FrameBoxes], list[Fr
     from dtdata.geometry.calibrate import fit_homography
     from dtdata.recipe import load_recipe
     from dtdata.stages.detection import iter_detections
-    from dtdata.stages.frames import register_frames
-    from dtdata.video.background import modal_background
+    from dtdata.stages.frames import background_image, register_frames
     from dtdata.video.decode import probe
     from dtdata.video.warp import box_to_frame
 
@@ -71,7 +70,8 @@ def detections(build: Path) -> tuple[list[FrameBoxes], list[FrameBoxes], list[Fr
     transforms, samples, valid = register_frames(
         flight, flight.video, info, 0, info.num_frames, lambda *a: None
     )
-    bg = modal_background(samples, valid=valid)
+    bg = background_image(flight, samples, valid)
+    assert bg is None and not samples, "the learned detector needs no background"
     truth = pd.read_parquet(build / "truth.parquet")
     by_frame = dict(tuple(truth.groupby("frame")))
     out: tuple[list, list, list] = ([], [], [])

@@ -119,7 +119,11 @@ def _grid_metres_per_px(flight: Flight, info: VideoInfo, cal: Calibration) -> np
 
 
 def make_detector(
-    flight: Flight, info: VideoInfo, background: np.ndarray, roi_mask: np.ndarray | None, cal: Calibration | None
+    flight: Flight,
+    info: VideoInfo,
+    background: np.ndarray | None,
+    roi_mask: np.ndarray | None,
+    cal: Calibration | None,
 ) -> Detector:
     """The flight's detector: the built-in one (with its metric scale from the
     calibration), an ONNX model, or imported detections."""
@@ -143,6 +147,8 @@ def make_detector(
         )
     if d.name == "file":
         return registry.resolve("detector", "file")(d.path, d.format, (info.width, info.height), d.space)
+    if background is None:
+        raise ValueError(f"{flight.field_path}: the motion detector needs the flight's background")
     small = (background.shape[1], background.shape[0])
     if small != (info.width, info.height):
         return ScaledDetector(flight, info, background, roi_mask, cal)
@@ -265,7 +271,7 @@ def iter_detections(
     video: Path,
     info: VideoInfo,
     transforms: list[FrameTransform],
-    background: np.ndarray,
+    background: np.ndarray | None,
     roi_mask: np.ndarray | None,
     first: int,
     cal: Calibration | None = None,
@@ -352,7 +358,7 @@ def cached_detections(
     video: Path,
     info: VideoInfo,
     transforms: list[FrameTransform],
-    background: np.ndarray,
+    background: np.ndarray | None,
     roi_mask: np.ndarray | None,
     first: int,
     cal: Calibration | None,

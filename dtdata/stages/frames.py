@@ -121,8 +121,18 @@ def background_samples(
     return samples, valid
 
 
-def background_image(flight: Flight, samples: list[np.ndarray], valid: list[np.ndarray | None]) -> np.ndarray:
-    """The flight's background (``detector.background``: modal or median) from its samples and their masks."""
+def needs_background(flight: Flight) -> bool:
+    """Whether the flight's detector works against a background (only the motion detector does)."""
+    return flight.settings.detector.name == "motion"
+
+
+def background_image(
+    flight: Flight, samples: list[np.ndarray], valid: list[np.ndarray | None]
+) -> np.ndarray | None:
+    """The flight's background (``detector.background``: modal or median) from its samples and their masks;
+    None where its detector needs none (:func:`needs_background`)."""
+    if not needs_background(flight):
+        return None
     if flight.settings.detector.background == "median":
         return median_background(samples, valid)
     return modal_background(samples, valid=valid)
@@ -147,7 +157,7 @@ def register_frames(
     """
     st = flight.settings.stabilization
     total = stop - first
-    n_samples = min(flight.settings.detector.background_frames, max(total, 1))
+    n_samples = min(flight.settings.detector.background_frames, max(total, 1)) if needs_background(flight) else 0
     wanted = set(np.linspace(first, first + max(total, 1) - 1, n_samples).round().astype(int).tolist())
     size = (info.width, info.height)
     scale = detection_scale(flight, info, cal)

@@ -110,7 +110,8 @@ def track_flight(
     else:
         background = background_image(flight, samples, valid)
         del samples, valid
-        timer.add("background", t0)
+        if background is not None:
+            timer.add("background", t0)
         t0 = time.perf_counter()
         tracked = detect_and_track(
             flight, video, info, transforms, background, roi_mask, first, stop, progress, cal, folder.cache
@@ -205,7 +206,7 @@ def detect_and_track(
     video: Path,
     info: VideoInfo,
     transforms: list[FrameTransform],
-    background: np.ndarray,
+    background: np.ndarray | None,
     roi_mask: np.ndarray | None,
     first: int,
     stop: int,
