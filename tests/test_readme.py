@@ -99,12 +99,38 @@ def closest(line: str, actual: list[str]) -> str:
     return max(pool, key=lambda a: difflib.SequenceMatcher(None, line, a).ratio())
 
 
+_NUMBER = re.compile(r"-?\d+\.\d+")
+#: Decimal figures a README line may differ by: the synthetic demo's H.264 frames and float sums are
+#: not bit-exact from machine to machine, which moves the fourth decimal of a metric.
+_FIGURE_TOLERANCE = 0.01
+
+
+def same_line(readme: str, printed: str) -> bool:
+    """``printed`` says what the README line says: the same words and whole numbers, and decimal
+    figures within 1 % of the README's."""
+    if readme == printed:
+        return True
+    a, b = _NUMBER.split(readme), _NUMBER.split(printed)
+    if a != b:
+        return False
+    for x, y in zip(_NUMBER.findall(readme), _NUMBER.findall(printed), strict=True):
+        fx, fy = float(x), float(y)
+        if abs(fx - fy) > _FIGURE_TOLERANCE * max(abs(fx), abs(fy)):
+            return False
+    return True
+
+
+def _find(line: str, actual: list[str], start: int = 0) -> int:
+    return next((k for k in range(start, len(actual)) if same_line(line, actual[k])), -1)
+
+
 def assert_readme_shows(shown: list[str], output: str, what: str) -> None:
     """Each line the README shows appears in ``output``, in the README's order.
 
-    Lines that are only ``...`` stand for output the README leaves out. The
-    failure message names each README line that is not printed and the
-    printed line closest to it.
+    Lines that are only ``...`` stand for output the README leaves out;
+    decimal figures may differ by 1 % (:func:`same_line`). The failure
+    message names each README line that is not printed and the printed line
+    closest to it.
     """
     expected = [normalised(s) for s in shown if normalised(s) and normalised(s) != "..."]
     assert expected, f"{what}: the README shows no output lines to compare"
@@ -112,9 +138,9 @@ def assert_readme_shows(shown: list[str], output: str, what: str) -> None:
     problems = []
     position = 0
     for line in expected:
-        if line in actual[position:]:
-            position = actual.index(line, position) + 1
-        elif line in actual:
+        if _find(line, actual, position) >= 0:
+            position = _find(line, actual, position) + 1
+        elif _find(line, actual) >= 0:
             problems.append(
                 f"  README: {line}\n  actual: (printed, but before the previous README line)"
             )
@@ -230,3 +256,10 @@ def test_documentation_list_links_every_page_once() -> None:
         f"README's Documentation list and docs/ differ: not listed {sorted(set(pages) - set(listed))}, "
         f"listed but absent {sorted(set(listed) - set(pages))}"
     )
+
+
+def test_readme_figures_match_within_rounding_only() -> None:
+    assert same_line("speedRmseKmh 0.4310", "speedRmseKmh 0.4308")
+    assert not same_line("speedRmseKmh 0.4310", "speedRmseKmh 0.4410")
+    assert not same_line("foundVehicles 17", "foundVehicles 16")
+    assert not same_line("speedRmseKmh 0.4310", "speedBiasKmh 0.4310")
