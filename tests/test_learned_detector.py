@@ -241,3 +241,51 @@ def test_detect_without_a_ground_size_finds_the_scale_from_the_cars(tmp_path: Pa
     fb = FrameBoxes(pred.boxes, pred.scores, pred.labels, gt.boxes, gt.labels, np.zeros(len(gt), bool))
     m = evaluate_detections([fb], class_aware=False)["all"]
     assert m.recall >= 0.95 and m.precision >= 0.8, (m.precision, m.recall)
+
+
+@pytest.fixture(scope="module")
+def labelled_video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from dtdata.synth import SynthSpec, render_flight
+
+    out = tmp_path_factory.mktemp("labelled-video")
+    render_flight(SynthSpec(altitude=30, seconds=3, fps=5, resolution=(320, 180), seed=2), out)
+    return out
+
+
+def test_a_video_with_mot_labels_gives_its_labelled_frames(labelled_video: Path) -> None:
+    """A MOTChallenge gt.txt over a video: the frames asked for, spread over the clip, each with
+    exactly its own boxes; a label file of another, longer video is refused naming both."""
+    from dtdata.detect.learned.config import LabelSource
+    from dtdata.detect.learned.data import load_sources
+    from dtdata.errors import InputError
+    from dtdata.formats.detections import read_mot
+
+    video, gt = labelled_video / "video.mp4", labelled_video / "gt.txt"
+    items = load_sources([LabelSource(str(video), str(gt), "mot", frames=3)])
+    rows = read_mot(gt)
+    labelled = np.unique(rows.frame)
+    assert [it.name for it in items] == [f"video.mp4#{i + 1}" for i in labelled[[0, len(labelled) // 2, -1]]]
+    for it in items:
+        frame = int(it.name.rsplit("#", 1)[1]) - 1
+        assert it.image.shape == (180, 320, 3)
+        want = rows.boxes[rows.frame == frame]
+        assert len(it.boxes) == len(want) > 0
+        assert np.allclose(np.sort(oriented_to_axis(it.boxes)[:, 0]), np.sort(want[:, 0]))
+        assert set(np.asarray(CLASSES)[it.classes]) <= {"car", "van", "truck", "bus", "motorcycle"}
+    late = labelled_video / "late.txt"
+    late.write_text("99,1,10,10,20,10,1,1,1\n")
+    with pytest.raises(InputError, match=r"late.txt: labels frame 99 .* video.mp4 has 15 frames"):
+        load_sources([LabelSource(str(video), str(late), "mot")])
+    with pytest.raises(InputError, match=r"video.mp4: a video needs its label file"):
+        load_sources([LabelSource(str(video), None, "mot")])
+
+
+def test_train_detector_takes_a_labelled_video(labelled_video: Path, tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    _tiny_config(tmp_path, epochs=1, synthetic_share=0.5)
+    out = tmp_path / "v.onnx"
+    video, gt = labelled_video / "video.mp4", labelled_video / "gt.txt"
+    args = ["--images", str(video), "--labels", str(gt), "--format", "mot", "--frames", "4"]
+    r = CliRunner().invoke(main, ["train-detector", str(tmp_path / "train.yaml"), "--out", str(out), *args])
+    assert r.exit_code == 0, r.output
+    assert "training on 4 labelled images" in r.output and out.is_file()

@@ -13,10 +13,11 @@ from dtdata.commands._common import check_output_file, handle_errors
 @click.command("train-detector")
 @click.argument("config", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), help="The ONNX file to write (default: the config's out).")
-@click.option("--images", "images", multiple=True, type=click.Path(path_type=Path), help="A labelled image (labels in the .txt of the same name) or a folder of them; repeat for more.")
-@click.option("--labels", "labels", type=click.Path(path_type=Path), help="The label file of a single --images picture, where not beside it.")
-@click.option("--format", "fmt", type=click.Choice(["yolo", "yolo-obb", "dota", "cvat-images"]), default=None, help="Label format of --images (default yolo-obb).")
-@click.option("--names", default=None, metavar="NAME,...", help="Class names of the labels' numeric classes 0, 1, ... (e.g. bus,car,truck for DRIFT).")
+@click.option("--images", "images", multiple=True, type=click.Path(path_type=Path), help="A labelled image (labels in the .txt of the same name), a folder of them, or a video with --labels; repeat for more.")
+@click.option("--labels", "labels", type=click.Path(path_type=Path), help="The label file of a single --images picture or video, where not beside it.")
+@click.option("--format", "fmt", type=click.Choice(["yolo", "yolo-obb", "dota", "cvat-images", "mot", "cvat-video"]), default=None, help="Label format of --images (default yolo-obb; mot or cvat-video for a video).")
+@click.option("--names", default=None, metavar="NAME,...", help="Class names of the labels' numeric classes 0, 1, ... (mot: 1, 2, ...; e.g. bus,car,truck for DRIFT).")
+@click.option("--frames", "frames", type=click.IntRange(1), default=None, help="Labelled frames taken from a video, spread evenly (default 20).")
 @click.option("--epochs", type=click.IntRange(1), default=None, help="Epochs.")
 @click.option("--steps", "steps_per_epoch", type=click.IntRange(1), default=None, help="Steps per epoch.")
 @click.option("--batch", type=click.IntRange(1), default=None, help="Crops per step.")
@@ -33,6 +34,7 @@ def train_detector(
     labels: Path | None,
     fmt: str | None,
     names: str | None,
+    frames: int | None,
     epochs: int | None,
     steps_per_epoch: int | None,
     batch: int | None,
@@ -80,10 +82,11 @@ def train_detector(
         if labels is not None and len(images) != 1:
             raise UsageError("--labels: names the label file of one --images picture; give one --images with it")
         changes["images"] = tuple(
-            LabelSource(str(p), None if labels is None else str(labels), fmt or "yolo-obb", name_list) for p in images
+            LabelSource(str(p), None if labels is None else str(labels), fmt or "yolo-obb", name_list, frames or 20)
+            for p in images
         )
-    elif labels is not None or fmt is not None or names is not None:
-        raise UsageError("--labels, --format and --names describe --images; give --images too")
+    elif labels is not None or fmt is not None or names is not None or frames is not None:
+        raise UsageError("--labels, --format, --names and --frames describe --images; give --images too")
     for key, value in (("epochs", epochs), ("steps_per_epoch", steps_per_epoch), ("batch", batch),
                        ("synthetic_share", synthetic_share), ("seed", seed), ("device", device), ("threads", threads)):  # fmt: skip
         if value is not None:

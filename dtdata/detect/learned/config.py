@@ -25,12 +25,14 @@ __all__ = ["TrainConfig", "LabelSource", "config_from_dict"]
 
 @dataclass(frozen=True)
 class LabelSource:
-    """Labelled images: one image and its label file, or a folder of both."""
+    """Labelled images: one image and its label file, a folder of both, or a video and its labels
+    (``mot`` or ``cvat-video``), of which ``frames`` labelled frames are taken, spread evenly."""
 
     path: str
     labels: str | None = None
     format: str = "yolo-obb"
     names: tuple[str, ...] = ()
+    frames: int = 20
 
 
 @dataclass(frozen=True)
@@ -116,9 +118,14 @@ def _sources(value: Any, where: str, base: Path) -> tuple[LabelSource, ...]:
             v = {"path": v}
         if not isinstance(v, dict) or "path" not in v:
             raise RecipeError(f"{where}[{i}]: expected a mapping with at least 'path'")
-        unknown = set(v) - {"path", "labels", "format", "names"}
+        unknown = set(v) - {"path", "labels", "format", "names", "frames"}
         if unknown:
-            raise RecipeError(f"{where}[{i}]: unknown field {sorted(unknown)[0]!r}; expected path, labels, format, names")
+            raise RecipeError(
+                f"{where}[{i}]: unknown field {sorted(unknown)[0]!r}; expected path, labels, format, names, frames"
+            )
+        frames = v.get("frames", 20)
+        if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
+            raise RecipeError(f"{where}[{i}].frames: expected a whole number of at least 1, got {frames!r}")
         names = v.get("names") or ()
         if isinstance(names, str):
             names = [n.strip() for n in names.split(",")]
@@ -130,6 +137,7 @@ def _sources(value: Any, where: str, base: Path) -> tuple[LabelSource, ...]:
                 labels=None if lab is None else str(Path(lab) if Path(lab).is_absolute() else base / lab),
                 format=str(v.get("format", "yolo-obb")),
                 names=tuple(str(n) for n in names),
+                frames=frames,
             )
         )
     return tuple(out)

@@ -5,7 +5,10 @@ label file, or a folder of images with same-named label files (or the
 Ultralytics ``images/`` + ``labels/`` layout). Label formats are those of
 :func:`dtdata.formats.labels.read_labels` for single pictures: ``yolo``
 (axis-aligned), ``yolo-obb``, ``dota`` and ``cvat-images`` (one XML file
-for the folder). Class names must be classes the model knows
+for the folder). A video comes with one label file for all its frames,
+MOTChallenge (``mot``) or CVAT for video 1.1 (``cvat-video``); of its
+labelled frames, ``frames`` spread evenly over the clip are decoded and
+kept (the rest of the video is streamed past). Class names must be classes the model knows
 (:data:`~dtdata.detect.learned.scenes.CLASSES`, with a few common aliases).
 
 Example:
@@ -17,8 +20,10 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -41,6 +46,9 @@ CLASS_ALIASES = {
     "vehicle": "car",
 }
 _IMAGES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
+_VIDEOS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".ts", ".mts")
+#: Label formats of a video source.
+VIDEO_FORMATS = ("mot", "cvat-video")
 
 
 def class_index(name: str, where: str) -> int:
@@ -74,6 +82,12 @@ def _item(image: Path, labels: Path, src: LabelSource) -> LabelledImage:
     img = _read_image(image)
     h, w = img.shape[:2]
     rows = read_labels(labels, src.format, (w, h), list(src.names) or None)
+    return _labelled(img, image.name, labels, rows)
+
+
+def _labelled(img: np.ndarray, name: str, labels: Path, rows) -> LabelledImage:  # noqa: ANN001
+    """One picture and its rows (:class:`~dtdata.formats.detections.BoxRows` of that picture)."""
+    h, w = img.shape[:2]
     if rows.oriented is not None:
         boxes = np.asarray(rows.oriented, np.float64).reshape(-1, 5)
     else:  # axis-aligned labels: the long side along the box's longer axis
@@ -88,8 +102,47 @@ def _item(image: Path, labels: Path, src: LabelSource) -> LabelledImage:
         raise InputError(f"{labels}: no labelled vehicles; expected at least one box")
     hull = oriented_to_axis(boxes)
     if (hull[:, 2] < -0.5).any() or (hull[:, 3] < -0.5).any() or (hull[:, 0] > w).any() or (hull[:, 1] > h).any():
-        raise InputError(f"{labels}: a box lies outside the {w}x{h} image {image.name}; expected labels of that image")
-    return LabelledImage(image=img, boxes=boxes, classes=classes, name=image.name, ignore=ignore)
+        raise InputError(f"{labels}: a box lies outside the {w}x{h} image {name}; expected labels of that image")
+    return LabelledImage(image=img, boxes=boxes, classes=classes, name=name, ignore=ignore)
+
+
+def _video_items(video: Path, src: LabelSource) -> list[LabelledImage]:
+    """``src.frames`` labelled frames of a video, spread evenly over its labelled frames."""
+    from dtdata.formats.detections import read_boxes
+    from dtdata.video.decode import iter_frames, probe
+
+    if src.format not in VIDEO_FORMATS:
+        raise InputError(f"{video}: labels of a video are {' or '.join(VIDEO_FORMATS)}; got format {src.format!r}")
+    if not src.labels:
+        raise InputError(f"{video}: a video needs its label file (labels: a MOTChallenge txt or CVAT for video 1.1 XML)")
+    labels = Path(src.labels)
+    info = probe(video)
+    names = {k + 1: n for k, n in enumerate(src.names)} if src.format == "mot" and src.names else None
+    rows = read_boxes(labels, src.format, (info.width, info.height), names)
+    if len(rows.frame) and (rows.labels == "unknown").all() and len(src.names) == 1:
+        # A MOT file without a class column: names: [car] says what every box is.
+        rows = dataclasses.replace(rows, labels=np.full(len(rows.frame), src.names[0], dtype=object))
+    frames = np.unique(rows.frame)
+    if not len(frames):
+        raise InputError(f"{labels}: no labelled vehicles; expected at least one box")
+    if frames[-1] >= info.num_frames:
+        raise InputError(
+            f"{labels}: labels frame {frames[-1] + 1} (1-based), but {video.name} has {info.num_frames} frames; "
+            "expected the labels of that video"
+        )
+    pick = np.unique(frames[np.linspace(0, len(frames) - 1, min(src.frames, len(frames))).round().astype(int)])
+    wanted = set(pick.tolist())
+    items = []
+    for i, img in iter_frames(video, int(pick[0]), int(pick[-1]) + 1):
+        if i in wanted:
+            sel = np.flatnonzero(rows.frame == i)
+            picture = SimpleNamespace(
+                boxes=rows.boxes[sel], labels=rows.labels[sel],
+                oriented=None if rows.oriented is None else rows.oriented[sel],
+                ignore=None if rows.ignore is None else rows.ignore[sel],
+            )  # fmt: skip
+            items.append(_labelled(img, f"{video.name}#{i + 1}", labels, picture))
+    return items
 
 
 def load_sources(sources: Sequence[LabelSource]) -> list[LabelledImage]:
@@ -112,8 +165,11 @@ def load_sources(sources: Sequence[LabelSource]) -> list[LabelledImage]:
             continue
         if not p.exists():
             raise InputError(f"{p}: not found; expected an image or a folder of labelled images")
+        if p.suffix.lower() in _VIDEOS or src.format in VIDEO_FORMATS:
+            items.extend(_video_items(p, src))
+            continue
         if p.suffix.lower() not in _IMAGES:
-            raise InputError(f"{p}: not an image; expected one of {', '.join(_IMAGES)} or a folder")
+            raise InputError(f"{p}: not an image; expected one of {', '.join(_IMAGES)}, a video or a folder")
         labels = Path(src.labels) if src.labels else p.with_suffix(".txt")
         items.append(_item(p, labels, src))
     return items
