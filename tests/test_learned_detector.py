@@ -261,7 +261,9 @@ def test_a_video_with_mot_labels_gives_its_labelled_frames(labelled_video: Path)
     from dtdata.formats.detections import read_mot
 
     video, gt = labelled_video / "video.mp4", labelled_video / "gt.txt"
-    items = load_sources([LabelSource(str(video), str(gt), "mot", frames=3)])
+    from dtdata.video import decode
+
+    items = load_sources([LabelSource(str(video), str(gt), "mot", frames=3)], video=decode)
     rows = read_mot(gt)
     labelled = np.unique(rows.frame)
     assert [it.name for it in items] == [f"video.mp4#{i + 1}" for i in labelled[[0, len(labelled) // 2, -1]]]
@@ -275,9 +277,9 @@ def test_a_video_with_mot_labels_gives_its_labelled_frames(labelled_video: Path)
     late = labelled_video / "late.txt"
     late.write_text("99,1,10,10,20,10,1,1,1\n")
     with pytest.raises(InputError, match=r"late.txt: labels frame 99 .* video.mp4 has 15 frames"):
-        load_sources([LabelSource(str(video), str(late), "mot")])
+        load_sources([LabelSource(str(video), str(late), "mot")], video=decode)
     with pytest.raises(InputError, match=r"video.mp4: a video needs its label file"):
-        load_sources([LabelSource(str(video), None, "mot")])
+        load_sources([LabelSource(str(video), None, "mot")], video=decode)
 
 
 def test_train_detector_takes_a_labelled_video(labelled_video: Path, tmp_path: Path) -> None:

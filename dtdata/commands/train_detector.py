@@ -99,9 +99,10 @@ def train_detector(
         raise UsageError("--out: required without a config file; name the ONNX file to write")
     check_output_file(Path(cfg.out), "--out")
     from dtdata.detect.learned.data import load_sources
+    from dtdata.video import decode
 
-    train_items = load_sources(cfg.images)
-    val_items = load_sources(cfg.val_images)
+    train_items = load_sources(cfg.images, video=decode)
+    val_items = load_sources(cfg.val_images, video=decode)
     if not train_items and cfg.synthetic_share < 1.0:
         cfg = dataclasses.replace(cfg, synthetic_share=1.0)
     try:

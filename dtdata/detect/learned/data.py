@@ -21,9 +21,10 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -106,17 +107,27 @@ def _labelled(img: np.ndarray, name: str, labels: Path, rows) -> LabelledImage: 
     return LabelledImage(image=img, boxes=boxes, classes=classes, name=name, ignore=ignore)
 
 
-def _video_items(video: Path, src: LabelSource) -> list[LabelledImage]:
+class VideoReader(Protocol):
+    """What reads a labelled video (:mod:`dtdata.video.decode` is one): its size and frame count, and
+    its frames ``first`` to ``stop - 1`` as ``(index, BGR image)``."""
+
+    def probe(self, path: Path) -> Any: ...  # with width, height and num_frames
+
+    def iter_frames(self, path: Path, first: int, stop: int) -> Iterator[tuple[int, np.ndarray]]: ...
+
+
+def _video_items(video: Path, src: LabelSource, reader: VideoReader | None) -> list[LabelledImage]:
     """``src.frames`` labelled frames of a video, spread evenly over its labelled frames."""
     from dtdata.formats.detections import read_boxes
-    from dtdata.video.decode import iter_frames, probe
 
+    if reader is None:
+        raise InputError(f"{video}: a video source needs a video reader (load_sources(..., video=dtdata.video.decode))")
     if src.format not in VIDEO_FORMATS:
         raise InputError(f"{video}: labels of a video are {' or '.join(VIDEO_FORMATS)}; got format {src.format!r}")
     if not src.labels:
         raise InputError(f"{video}: a video needs its label file (labels: a MOTChallenge txt or CVAT for video 1.1 XML)")
     labels = Path(src.labels)
-    info = probe(video)
+    info = reader.probe(video)
     names = {k + 1: n for k, n in enumerate(src.names)} if src.format == "mot" and src.names else None
     rows = read_boxes(labels, src.format, (info.width, info.height), names)
     if len(rows.frame) and (rows.labels == "unknown").all() and len(src.names) == 1:
@@ -133,7 +144,7 @@ def _video_items(video: Path, src: LabelSource) -> list[LabelledImage]:
     pick = np.unique(frames[np.linspace(0, len(frames) - 1, min(src.frames, len(frames))).round().astype(int)])
     wanted = set(pick.tolist())
     items = []
-    for i, img in iter_frames(video, int(pick[0]), int(pick[-1]) + 1):
+    for i, img in reader.iter_frames(video, int(pick[0]), int(pick[-1]) + 1):
         if i in wanted:
             sel = np.flatnonzero(rows.frame == i)
             picture = SimpleNamespace(
@@ -145,8 +156,8 @@ def _video_items(video: Path, src: LabelSource) -> list[LabelledImage]:
     return items
 
 
-def load_sources(sources: Sequence[LabelSource]) -> list[LabelledImage]:
-    """Read every source's images and labels.
+def load_sources(sources: Sequence[LabelSource], video: VideoReader | None = None) -> list[LabelledImage]:
+    """Read every source's images and labels; ``video`` reads the sources that are videos.
 
     Raises:
         InputError: A missing or unreadable image, a folder with no labelled
@@ -166,7 +177,7 @@ def load_sources(sources: Sequence[LabelSource]) -> list[LabelledImage]:
         if not p.exists():
             raise InputError(f"{p}: not found; expected an image or a folder of labelled images")
         if p.suffix.lower() in _VIDEOS or src.format in VIDEO_FORMATS:
-            items.extend(_video_items(p, src))
+            items.extend(_video_items(p, src, video))
             continue
         if p.suffix.lower() not in _IMAGES:
             raise InputError(f"{p}: not an image; expected one of {', '.join(_IMAGES)}, a video or a folder")
