@@ -74,20 +74,19 @@ def suppress(boxes: np.ndarray, scores: np.ndarray, overlap: float = 0.5) -> np.
     is dropped. Neighbours parked side by side keep both boxes.
     """
     order = np.argsort(-scores, kind="stable")
-    keep: list[int] = []
     if not len(order):
         return np.zeros(0, np.int64)
     rad = np.radians(boxes[:, 4])
     u = np.stack([np.cos(rad), np.sin(rad)], axis=1)
+    # inside[i, j]: the centre of box i lies in the inner part of box j.
+    d = boxes[:, None, :2] - boxes[None, :, :2]
+    along = np.abs(d[..., 0] * u[None, :, 0] + d[..., 1] * u[None, :, 1])
+    across = np.abs(-d[..., 0] * u[None, :, 1] + d[..., 1] * u[None, :, 0])
+    inside = (along < overlap * boxes[None, :, 2] / 2 + 1e-9) & (across < overlap * boxes[None, :, 3] / 2 + 1e-9)
+    kept = np.zeros(len(boxes), bool)
+    keep: list[int] = []
     for i in order:
-        ok = True
-        for j in keep:
-            d = boxes[i, :2] - boxes[j, :2]
-            along = abs(d @ u[j])
-            across = abs(d[0] * -u[j, 1] + d[1] * u[j, 0])
-            if along < overlap * boxes[j, 2] / 2 + 1e-9 and across < overlap * boxes[j, 3] / 2 + 1e-9:
-                ok = False
-                break
-        if ok:
+        if not (inside[i] & kept).any():
+            kept[i] = True
             keep.append(int(i))
     return np.array(keep, np.int64)
