@@ -5,6 +5,7 @@ of the real DRIFT test frame."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -291,3 +292,36 @@ def test_train_detector_takes_a_labelled_video(labelled_video: Path, tmp_path: P
     r = CliRunner().invoke(main, ["train-detector", str(tmp_path / "train.yaml"), "--out", str(out), *args])
     assert r.exit_code == 0, r.output
     assert "training on 4 labelled images" in r.output and out.is_file()
+
+
+def test_bad_inputs_of_detect_and_train_detector_are_one_line_errors_and_write_nothing(tmp_path: Path) -> None:
+    """An unreadable image or video, a corrupt model, an empty label folder and a class the model does
+    not know: exit 1, one line naming the file and what was expected, and no output file."""
+    pytest.importorskip("onnxruntime")
+    img = tmp_path / "scene.png"
+    cv2.imwrite(str(img), render_scene(np.random.default_rng(3), 96, 24.0)[0])
+    (tmp_path / "broken.jpg").write_text("not a picture")
+    (tmp_path / "clip.mp4").write_bytes(b"\x00" * 2048)
+    (tmp_path / "junk.onnx").write_bytes(b"not a model")
+    (tmp_path / "empty").mkdir()
+    labelled = tmp_path / "labelled"
+    labelled.mkdir()
+    cv2.imwrite(str(labelled / "a.png"), render_scene(np.random.default_rng(4), 96, 24.0)[0])
+    (labelled / "a.txt").write_text("0 0.1 0.1 0.3 0.1 0.3 0.2 0.1 0.2\n")
+    out = tmp_path / "p.txt"
+    model = tmp_path / "m.onnx"
+    cases = [
+        (["detect", str(tmp_path / "broken.jpg"), "--out", str(out)], r"broken\.jpg: cannot read the image; expected"),
+        (["detect", str(tmp_path / "clip.mp4"), "--out", str(out)], r"clip\.mp4: "),
+        (["detect", str(img), "--out", str(out), "--model", str(tmp_path / "junk.onnx")], r"junk\.onnx: not a readable ONNX model"),
+        (["train-detector", "--out", str(model), "--images", str(tmp_path / "empty")], r"empty: no labelled images; expected"),
+        (["train-detector", "--out", str(model), "--images", str(labelled), "--names", "tractor"],
+         r"a\.txt: class 'tractor' is not one the model knows; expected one of: car"),
+    ]  # fmt: skip
+    for args, message in cases:
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 1, (args, r.output)
+        errors = [ln for ln in r.output.splitlines() if ln.startswith("Error: ")]
+        assert len(errors) == 1 and re.search(message, errors[0]), (args, r.output)
+        assert "Traceback" not in r.output
+        assert not out.exists() and not model.exists(), args
