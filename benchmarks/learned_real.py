@@ -4,7 +4,8 @@ Reads ../shared/data/drift (DRIFT dataset, AIxMobility Lab, CC BY 4.0):
 
 - ``frame/A_frame_0027`` (the test frame, never trained on): precision and
   recall at IoU 0.5, axis-aligned and oriented, class-agnostic; the
-  per-class confusion table; recall on the vehicles that have no box at
+  per-class confusion table; the centre, length and width errors of
+  the matched boxes in pixels; recall on the vehicles that have no box at
   IoU >= 0.5 in the training frame ``A_frame_0000`` (the ones the model
   cannot have memorised); headings within 10 degrees (modulo 180);
 - ``od_small.mp4``: the model's time per 4K frame and a decode-detect
@@ -74,9 +75,29 @@ def accuracy(det: LearnedDetector) -> dict:
     seen = iou_matrix(gt.boxes, train.boxes).max(axis=1) >= 0.5 if len(train) else np.zeros(len(gt), bool)
     m_new = evaluate_detections([_frame(d, gt, ignore=seen)], class_aware=False)["all"]
     out["new_vehicles"] = {"count": int((~seen).sum()), "recall": round(m_new.recall, 4)}
+    out["geometry"] = box_geometry(d, gt)
     out["confusion"] = confusion_table([fb], 0.5, "axis").to_dict()
     out["heading"] = heading_summary(heading_errors([fb], 0.5, "axis"), 10.0)
     return out
+
+
+def box_geometry(det, gt) -> dict:  # noqa: ANN001
+    """Centre, length and width errors (px) of the matched boxes (one to one, axis IoU >= 0.5)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from dtdata.boxes import iou_matrix
+
+    iou = iou_matrix(det.boxes, gt.boxes)
+    rows, cols = linear_sum_assignment(-iou)
+    ok = iou[rows, cols] >= 0.5
+    p, g = det.oriented[rows[ok]], gt.oriented[cols[ok]]
+    centre = np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
+    r = lambda a: round(float(a), 2)  # noqa: E731
+    return {
+        "matched": int(ok.sum()), "centre_px_median": r(np.median(centre)), "centre_px_p90": r(np.percentile(centre, 90)),
+        "length_px_median_error": r(np.median(p[:, 2] - g[:, 2])), "width_px_median_error": r(np.median(p[:, 3] - g[:, 3])),
+        "length_px_median_abs_error": r(np.median(np.abs(p[:, 2] - g[:, 2]))),
+    }  # fmt: skip
 
 
 def throughput(det: LearnedDetector, n: int) -> dict:
