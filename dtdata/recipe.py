@@ -173,6 +173,21 @@ class GCP:
 
 
 @dataclass(frozen=True)
+class Georeference:
+    """GCPs found by matching the reference frame to an orthophoto (``georeference:`` of a flight).
+
+    Attributes:
+        orthophoto: A GeoTIFF of the site, north up, in a projected map frame (metres).
+        min_inliers: Fewest feature matches on the ground plane to accept the match.
+        report: The match's figures once it has run (matches, inliers, RMS, coverage).
+    """
+
+    orthophoto: Path
+    min_inliers: int = 30
+    report: dict | None = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
 class LaneSpec:
     """Lanes declared for a flight, as written in the recipe.
 
@@ -241,6 +256,7 @@ class Flight:
     gcp_fit: str = "least-squares"
     gcp_ransac_m: float = 1.0
     gcp_max_rmse_m: float | None = None
+    georeference: Georeference | None = None
 
     @property
     def field_path(self) -> str:
@@ -417,7 +433,11 @@ def _flight_from(
     if start is not None and end is not None and end <= start:
         raise RecipeError(f"{where}.end: expected end > start ({start}), got {end}")
     gcps, geo, distances = _gcps_from(d, where)
-    if gcps or synthetic is None:
+    georeference = None
+    if "georeference" in d:
+        g = d["georeference"]
+        georeference = Georeference(orthophoto=base_dir / g["orthophoto"], min_inliers=int(g.get("min_inliers", 30)))
+    if gcps or (synthetic is None and georeference is None):
         if len(gcps) < 4:
             raise RecipeError(
                 f"{where}.gcps: expected at least 4 ground control points, got {len(gcps)}"
@@ -472,6 +492,7 @@ def _flight_from(
         gcp_fit=d.get("calibration", {}).get("fit", "least-squares"),
         gcp_ransac_m=float(d.get("calibration", {}).get("ransac_threshold_m", 1.0)),
         gcp_max_rmse_m=None if max_rmse is None else float(max_rmse),
+        georeference=georeference,
     )
 
 

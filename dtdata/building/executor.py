@@ -688,6 +688,7 @@ FILE_ROLES = {
     "detector.path": "detections file",
     "detector.model": "ONNX model",
     "tracker.reid_model": "re-identification model",
+    "georeference.orthophoto": "orthophoto",
 }
 
 
@@ -714,6 +715,10 @@ def check_inputs(recipe: Any) -> None:
                 raise InputError(f"{path}: {what} of {f.field_path}.{name} not found")
     # The GCPs of every flight with a video are fitted now, so a poor fit of a later flight
     # stops the build before an earlier one is built (a synthetic flight's come with its render).
+    from dtdata.stages.source import georeferenced
+
     for f in recipe.flights:
+        if f.id in sizes and f.video is not None and f.georeference is not None:
+            f = georeferenced(f, f.video)  # GCPs from the orthophoto
         if f.id in sizes and f.gcps:
             calibrate_flight(f, sizes[f.id], log_warnings=False)

@@ -27,10 +27,11 @@ OPTIONS = {"lanes_per_direction": "--lanes", "gcp_noise_px": "--gcp-noise", "red
 @click.option("--noise", type=click.FloatRange(0, 50), default=2.0, show_default=True, help="Sensor noise, grey levels (std dev).")
 @click.option("--gcp-noise", "gcp_noise_px", type=click.FloatRange(0, 20), default=0.0, show_default=True, help="Noise on GCP pixels (std dev, px).")
 @click.option("--red-light", type=(float, float), default=None, metavar="START END", help="Seconds of the clip during which a traffic light mid-view is red for +x traffic (stop-and-go).")
+@click.option("--orthophoto", "orthophoto", type=click.FloatRange(0.01, 2.0), default=None, metavar="M_PER_PX", help="Also write OUT/orthophoto.tif: a GeoTIFF of the empty ground at this pixel size (m), lit as at another time of day.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for video.mp4, truth.parquet, gt.txt, recipe.yaml; it must not hold such files unless synth wrote them.")
 @click.pass_context
 @handle_errors
-def synth(ctx: click.Context, resolution: str, out: Path, **options: Any) -> None:
+def synth(ctx: click.Context, resolution: str, out: Path, orthophoto: float | None, **options: Any) -> None:
     """Render a synthetic drone flight with exact ground truth.
 
     Writes OUT/video.mp4 (H.264), OUT/truth.parquet (per frame and vehicle,
@@ -59,7 +60,11 @@ def synth(ctx: click.Context, resolution: str, out: Path, **options: Any) -> Non
         raise UsageError(f"{option}: {reason}") from None
     quiet = ctx.obj["quiet"]
     printer = ProgressPrinter(not quiet)
-    res = render_flight(spec, out, progress=lambda d, t: printer("synth", "render", d, t))
+    res = render_flight(
+        spec, out, progress=lambda d, t: printer("synth", "render", d, t), orthophoto_m_per_px=orthophoto
+    )
     if not quiet:
         click.echo(f"{res.video}: {res.num_frames} frames at {res.fps:g} fps, {res.resolution[0]}x{res.resolution[1]}")
         click.echo(f"{res.recipe}: build it with `dtdata build {res.recipe}`")
+        if orthophoto is not None:
+            click.echo(f"{out / 'orthophoto.tif'}: the empty ground at {orthophoto:g} m a pixel, in the scene's metres")

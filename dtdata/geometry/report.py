@@ -310,6 +310,12 @@ def report_text(rep: dict[str, Any]) -> str:
             f"  camera: {cam['heightM']:.1f} m above the road{from_gcps}, pitch {cam['pitchDeg']:.1f} deg, "
             f"focal length {cam['focalPx']:.0f} px"
         )
+    ortho = rep.get("georeference")
+    if ortho and ortho.get("used"):
+        lines.append(
+            f"  GCPs from the orthophoto {Path(ortho['orthophoto']).name}: {ortho['inliers']} of {ortho['matches']} "
+            f"feature matches on the ground plane, {ortho['rmseM']:.3f} m RMS, covering {ortho['coverage']:.0%} of the frame"
+        )
     if rep.get("geo"):
         lines.append(
             f"  latitude/longitude GCPs; local origin {rep['geo']['latOrigin']:.7f}, "
@@ -481,6 +487,10 @@ def calibrate_flight(
     ] or None
     rep = calibration_report(flight.id, flight.field_path, cal, flight.roi, size, ids, geo, distances)
     rep["rejected"] = rejected
+    georef = getattr(flight, "georeference", None)
+    rep["georeference"] = None if georef is None else georef.report
+    if georef is not None and georef.report and not georef.report.get("used"):
+        rep["warnings"].append(f"{where}: gives both gcps and georeference; the gcps are used, the orthophoto is not")
     for r in rejected:
         name = f"gcps[{r['index']}]" + ("" if r["id"] is None else f" (id {r['id']})")
         rep["warnings"].append(

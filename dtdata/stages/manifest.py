@@ -65,6 +65,7 @@ def flight_manifest(
         "video": {"width": info.width, "height": info.height, "fps": info.fps, "frames": info.num_frames},
         "schemaVersions": {t: schema.schema_version(t) for t in schema.TABLES + schema.EXTRA_TABLES},
         "calibration": {
+            "georeference": None if flight.georeference is None else flight.georeference.report,
             "numGcps": int(len(cal.pixels)),
             "rmseM": cal.rmse_m,
             "residualsM": [round(float(r), 6) for r in cal.residuals_m],

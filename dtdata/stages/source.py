@@ -5,15 +5,20 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import shutil
 from pathlib import Path
 
 from dtdata.building.output import BuildFolder, write_json_atomic
+from dtdata.errors import InputError
 from dtdata.recipe import Flight
 from dtdata.resources import synth_version
 from dtdata.stages.common import Progress
 
-__all__ = ["resolve_video"]
+__all__ = ["resolve_video", "georeferenced"]
+
+log = logging.getLogger(__name__)
+_MATCHES: dict[tuple, tuple] = {}
 
 
 def resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tuple[Flight, Path, Path | None]:
@@ -26,7 +31,7 @@ def resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tu
     """
     if flight.synthetic is None:
         assert flight.video is not None
-        return flight, flight.video, flight.truth
+        return georeferenced(flight, flight.video), flight.video, flight.truth
     from dtdata.synth import render_flight
 
     spec = flight.synthetic
@@ -60,3 +65,58 @@ def resolve_video(flight: Flight, folder: BuildFolder, progress: Progress) -> tu
         flight = dataclasses.replace(flight, gcps=gcps)
     truth = flight.truth or cache / "truth.parquet"
     return flight, cache / "video.mp4", truth
+
+
+def georeferenced(flight: Flight, video: Path) -> Flight:
+    """The flight with GCPs from its orthophoto (``georeference:``), where it gives no ``gcps``.
+
+    The reference frame is matched to the orthophoto
+    (:func:`dtdata.geometry.orthophoto.match_orthophoto`; features inside
+    the region of interest where there is one), and the match's figures go
+    into ``flight.georeference.report`` for the calibration report and the
+    manifest. GCPs in the recipe win over the orthophoto (a warning says so).
+    A match is made once per process for the same video, orthophoto and settings.
+
+    Raises:
+        InputError: The orthophoto cannot be read, has no georeference, is in
+            longitude/latitude, or does not match the frame well enough.
+    """
+    g = flight.georeference
+    if g is None:
+        return flight
+    if flight.gcps:
+        if g.report is None:
+            log.warning("%s: has both gcps and georeference; the gcps are used and the orthophoto is not", flight.field_path)
+            flight = dataclasses.replace(flight, georeference=dataclasses.replace(g, report={"used": False}))
+        return flight
+    from dtdata.geometry.orthophoto import match_orthophoto, read_orthophoto
+    from dtdata.recipe import GCP
+    from dtdata.stages.frames import reference_image
+    from dtdata.video.decode import probe
+
+    stat = [(p, p.stat().st_size, p.stat().st_mtime_ns) for p in (Path(video), Path(g.orthophoto)) if p.exists()]
+    key = (tuple(stat), flight.reference_frame, flight.roi, g.min_inliers)
+    if key not in _MATCHES:
+        ortho = read_orthophoto(g.orthophoto)
+        if ortho.geographic:
+            raise InputError(
+                f"{g.orthophoto}: the orthophoto is in longitude/latitude; expected a projected map frame in "
+                f"metres (reproject it, e.g. to its UTM zone) for {flight.field_path}.georeference"
+            )
+        ref = reference_image(flight, video)
+        mask = None
+        if flight.roi is not None:
+            from dtdata.stages.frames import region_mask
+
+            mask = region_mask(flight, probe(video))
+        match = match_orthophoto(ref, ortho, mask=mask, min_inliers=g.min_inliers)
+        report = {"used": True, "orthophoto": str(Path(g.orthophoto).resolve()), "epsg": ortho.epsg,
+                  "orthophotoMetresPerPx": round(ortho.metres_per_px, 6), **match.report()}  # fmt: skip
+        gcps = tuple(GCP(pixel=p, world=w, id=f"ortho{k + 1}") for k, (p, w) in enumerate(match.gcps))
+        _MATCHES[key] = (gcps, report)
+        log.info(
+            "%s: %d GCPs from %s (%d inliers of %d matches, %.3f m RMS)",
+            flight.field_path, len(gcps), Path(g.orthophoto).name, match.inliers, match.matches, match.rmse_m,
+        )  # fmt: skip
+    gcps, report = _MATCHES[key]
+    return dataclasses.replace(flight, gcps=gcps, georeference=dataclasses.replace(g, report=report))

@@ -20,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from dtdata.synth.camera import Camera
@@ -126,6 +127,7 @@ def render_flight(
     progress: Callable[[int, int], None] | None = None,
     dataset_name: str | None = None,
     flight_id: str = "synth",
+    orthophoto_m_per_px: float | None = None,
 ) -> SynthResult:
     """Render a synthetic flight into ``out_dir``.
 
@@ -145,6 +147,10 @@ def render_flight(
         dataset_name: ``dataset.name`` in the recipe; default
             ``synth-<altitude>m-<view>-<density>-s<seed>``.
         flight_id: The flight id in the recipe.
+        orthophoto_m_per_px: Also write ``orthophoto.tif``, a GeoTIFF of the
+            empty ground (no vehicles) in the scene's metric frame at this
+            pixel size, in the light of another time of day
+            (:func:`write_ground_orthophoto`).
 
     Returns:
         Paths, GCPs, frame count and the reference camera.
@@ -163,7 +169,7 @@ def render_flight(
     out = Path(out_dir)
     created = _make_output_folder(out)
     try:
-        return _render_flight(spec, out, progress, dataset_name, flight_id, started)
+        return _render_flight(spec, out, progress, dataset_name, flight_id, started, orthophoto_m_per_px)
     except BaseException:
         # Interrupted or failed: a folder made for this render goes again (once empty).
         if created:
@@ -173,7 +179,7 @@ def render_flight(
 
 
 #: The files :func:`render_flight` writes.
-OUTPUT_FILES = ("video.mp4", "truth.parquet", "gt.txt", "recipe.yaml")
+OUTPUT_FILES = ("video.mp4", "truth.parquet", "gt.txt", "recipe.yaml", "orthophoto.tif")
 
 
 def _written_by_synth(out: Path) -> bool:
@@ -222,6 +228,7 @@ def _render_flight(
     dataset_name: str | None,
     flight_id: str,
     started: float,
+    orthophoto_m_per_px: float | None = None,
 ) -> SynthResult:
     seeds = np.random.SeedSequence(spec.seed).spawn(6)
     rng_camera, rng_road, rng_ground, rng_traffic, rng_noise, rng_gcp = (
@@ -259,6 +266,8 @@ def _render_flight(
     )
 
     final = {name: out / name for name in ("video.mp4", "truth.parquet", "gt.txt", "recipe.yaml")}
+    if orthophoto_m_per_px is not None:
+        final["orthophoto.tif"] = out / "orthophoto.tif"
     partial = {name: out / f".{name}.partial" for name in final}
     metadata = {
         "dtdata.synth.spec": json.dumps({**spec.to_dict(), "camera_pitch": spec.camera_pitch}),
@@ -293,6 +302,8 @@ def _render_flight(
                     progress(frame + 1, n)
                 if frame + 1 < n:
                     sim.run_steps(substeps)
+        if orthophoto_m_per_px is not None:
+            write_ground_orthophoto(partial["orthophoto.tif"], ground, orthophoto_m_per_px)
         name = dataset_name or spec.default_dataset_name()
         write_recipe(
             partial["recipe.yaml"], recipe_dict(name, flight_id, spec.altitude, spec.view, gcps)
@@ -322,3 +333,44 @@ def _render_flight(
         resolution=spec.resolution,
         camera=ref,
     )
+
+
+def write_ground_orthophoto(path: Path, ground, m_per_px: float) -> Path:  # noqa: ANN001
+    """The scene's empty ground as a GeoTIFF in its metric frame, ``m_per_px`` a pixel.
+
+    Each pixel comes from the finest ground level that covers it (the levels
+    of an oblique view reach further the coarser they are), and the picture
+    is lit as at another time of day (warmer, flatter light, a little haze),
+    so that matching it to the video is not matching a picture to itself.
+    """
+    from dtdata.geometry.orthophoto import write_orthophoto
+
+    levels = [lv for lv in ground.levels if lv.grid.width > 1]
+    x0 = min(lv.grid.x_min for lv in levels)
+    x1 = max(lv.grid.x_max for lv in levels)
+    y0 = min(lv.grid.y_min for lv in levels)
+    y1 = max(lv.grid.y_max for lv in levels)
+    w, h = int((x1 - x0) / m_per_px) + 1, int((y1 - y0) / m_per_px) + 1
+    if w * h > 100_000_000:
+        raise ValueError(f"orthophoto of {w}x{h} px at {m_per_px:g} m a pixel is too large; choose a larger pixel")
+    # Output pixel (c, r) has its centre at (x0 + c * m, y1 - r * m).
+    to_map = np.array([[m_per_px, 0.0, x0], [0.0, -m_per_px, y1]])
+    out = np.zeros((h, w, 3), np.uint8)
+    for lv in sorted(levels, key=lambda lv: lv.grid.px_per_m):  # coarsest first, finer ones on top
+        g = lv.grid
+        # Output pixel -> level pixel: c_l = (x - x_min) * s, r_l = (y_max - y) * s.
+        A = np.array([[m_per_px * g.px_per_m, 0.0, (x0 - g.x_min) * g.px_per_m],
+                      [0.0, m_per_px * g.px_per_m, (g.y_max - y1) * g.px_per_m]])  # fmt: skip
+        src = lv.image
+        if m_per_px * g.px_per_m > 1.5:  # shrink first, so the warp does not alias
+            k = m_per_px * g.px_per_m
+            small = cv2.resize(src, (max(1, round(g.width / k)), max(1, round(g.height / k))), interpolation=cv2.INTER_AREA)
+            sx, sy = small.shape[1] / g.width, small.shape[0] / g.height
+            A = np.array([[A[0, 0] * sx, 0.0, (A[0, 2] + 0.5) * sx - 0.5], [0.0, A[1, 1] * sy, (A[1, 2] + 0.5) * sy - 0.5]])
+            src = small
+        warped = cv2.warpAffine(src, A, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=(0, 0, 0))
+        inside = cv2.warpAffine(np.full(src.shape[:2], 255, np.uint8), A, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0
+        out[inside] = warped[inside]
+    lit = out.astype(np.float32) * np.array([0.86, 0.98, 1.08], np.float32)
+    lit = 255.0 * (lit / 255.0).clip(0, 1) ** 1.15 * 0.88 + 18.0
+    return write_orthophoto(path, lit.clip(0, 255).astype(np.uint8), to_map)

@@ -1,0 +1,101 @@
+"""GCPs from an orthophoto: GeoTIFFs read and written, the reference frame matched, and a recipe's
+``georeference:`` built against the exact truth of a synthetic flight and its orthophoto."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from dtdata.cli import main
+from dtdata.errors import InputError
+from dtdata.geometry.calibrate import fit_homography
+from dtdata.geometry.orthophoto import read_orthophoto, write_orthophoto
+from dtdata.synth import SynthSpec, render_flight
+
+pytest.importorskip("tifffile")
+
+
+def test_a_geotiff_keeps_its_georeference(tmp_path: Path) -> None:
+    img = np.random.default_rng(0).integers(0, 255, (40, 60, 3), np.uint8)
+    to_map = np.array([[0.25, 0.0, 500000.125], [0.0, -0.25, 5400000.875]])
+    write_orthophoto(tmp_path / "a.tif", img, to_map, epsg=32632)
+    o = read_orthophoto(tmp_path / "a.tif")
+    assert np.array_equal(o.image, img) and np.allclose(o.to_map, to_map) and o.epsg == 32632
+    assert o.metres_per_px == pytest.approx(0.25) and not o.geographic
+    assert np.allclose(o.map_of([[0, 0], [59, 39]]), [[500000.125, 5400000.875], [500014.875, 5399991.125]])
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "plain.tif", img)
+    with pytest.raises(InputError, match=r"plain\.tif: the TIFF has no georeference"):
+        read_orthophoto(tmp_path / "plain.tif")
+    (tmp_path / "text.tif").write_text("no picture")
+    with pytest.raises(InputError, match=r"text\.tif: not a readable TIFF"):
+        read_orthophoto(tmp_path / "text.tif")
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A 50 m oblique flight with its orthophoto, and the orthophoto of another road."""
+    root = tmp_path_factory.mktemp("ortho")
+    spec = SynthSpec(altitude=50, view="oblique", seconds=1, fps=5, resolution=(960, 540), seed=5)
+    render_flight(spec, root / "site", orthophoto_m_per_px=0.1)
+    render_flight(SynthSpec(seconds=0.2, fps=5, resolution=(320, 180), seed=9), root / "other", orthophoto_m_per_px=0.1)
+    return root / "site", root / "other"
+
+
+def _recipe(site: Path, ortho: Path, name: str, keep_gcps: bool = False) -> Path:
+    r = yaml.safe_load((site / "recipe.yaml").read_text())
+    f = r["flights"][0]
+    if not keep_gcps:
+        f.pop("gcps")
+    f["georeference"] = {"orthophoto": str(ortho)}
+    r["dataset"]["output"] = f"build-{name}"
+    path = site / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(r))
+    return path
+
+
+def test_gcps_from_the_orthophoto_calibrate_the_flight_within_ten_centimetres(flights: tuple[Path, Path]) -> None:
+    site, _ = flights
+    recipe = _recipe(site, site / "orthophoto.tif", "ortho")
+    r = CliRunner().invoke(main, ["calibrate", str(recipe), "--flight", "synth", "--json", str(site / "cal.json")])
+    assert r.exit_code == 0, r.output
+    assert "GCPs from the orthophoto orthophoto.tif" in r.output
+    rep = json.loads((site / "cal.json").read_text())
+    assert rep["georeference"]["used"] and rep["georeference"]["inliers"] >= 30 and rep["numGcps"] >= 12
+    exact = yaml.safe_load((site / "recipe.yaml").read_text())["flights"][0]["gcps"]
+    truth = fit_homography([g["pixel"] for g in exact], [g["world"] for g in exact])
+    found = fit_homography([g["pixel"] for g in rep["gcps"]], [g["world"] for g in rep["gcps"]])
+    # Over the lower two thirds of the oblique frame (the road the GCPs of the render cover).
+    grid = np.stack(np.meshgrid(np.linspace(0, 959, 16), np.linspace(180, 539, 8)), -1).reshape(-1, 2)
+    err = np.hypot(*(found.to_ground(grid) - truth.to_ground(grid)).T)
+    assert np.sqrt(np.mean(err**2)) <= 0.10, err.max()
+
+
+def test_a_build_with_georeference_records_the_match(flights: tuple[Path, Path]) -> None:
+    site, _ = flights
+    recipe = _recipe(site, site / "orthophoto.tif", "built")
+    r = CliRunner().invoke(main, ["-q", "build", str(recipe)])
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((site / "build-built" / "synth" / "manifest.json").read_text())
+    geo = manifest["calibration"]["georeference"]
+    assert geo["used"] and geo["orthophoto"] == str((site / "orthophoto.tif").resolve())
+    assert manifest["calibration"]["numGcps"] == geo["gcps"] >= 12
+
+
+def test_an_orthophoto_of_another_road_is_refused_and_gcps_win_over_one(flights: tuple[Path, Path]) -> None:
+    site, other = flights
+    recipe = _recipe(site, other / "orthophoto.tif", "wrong")
+    r = CliRunner().invoke(main, ["calibrate", str(recipe), "--flight", "synth"])
+    assert r.exit_code == 1, r.output
+    line = [ln for ln in r.output.splitlines() if ln.startswith("Error: ")][0]
+    assert "other/orthophoto.tif: " in line and ("match is poor" in line or "matches with the reference frame" in line)
+    both = _recipe(site, other / "orthophoto.tif", "both", keep_gcps=True)
+    r = CliRunner().invoke(main, ["calibrate", str(both), "--flight", "synth"])
+    assert r.exit_code == 0, r.output
+    assert "the gcps are used, the orthophoto is not" in r.output
