@@ -109,7 +109,10 @@ def georeferenced(flight: Flight, video: Path) -> Flight:
             from dtdata.stages.frames import region_mask
 
             mask = region_mask(flight, probe(video))
-        match = match_orthophoto(ref, ortho, mask=mask, min_inliers=g.min_inliers)
+        try:
+            match = match_orthophoto(ref, ortho, mask=mask, min_inliers=g.min_inliers)
+        except InputError as exc:
+            raise InputError(f"{exc} ({flight.field_path}.georeference)") from None
         report = {"used": True, "orthophoto": str(Path(g.orthophoto).resolve()), "epsg": ortho.epsg,
                   "orthophotoMetresPerPx": round(ortho.metres_per_px, 6), **match.report()}  # fmt: skip
         gcps = tuple(GCP(pixel=p, world=w, id=f"ortho{k + 1}") for k, (p, w) in enumerate(match.gcps))
