@@ -99,3 +99,22 @@ def test_an_orthophoto_of_another_road_is_refused_and_gcps_win_over_one(flights:
     r = CliRunner().invoke(main, ["calibrate", str(both), "--flight", "synth"])
     assert r.exit_code == 0, r.output
     assert "the gcps are used, the orthophoto is not" in r.output
+
+
+def test_a_large_orthophoto_is_matched_coarse_then_fine(flights: tuple[Path, Path]) -> None:
+    """An orthophoto over ``max_pixels``: a reduced copy finds the frame, the part around it gives GCPs
+    as good as those of the whole picture."""
+    from dtdata.geometry.orthophoto import match_orthophoto
+    from dtdata.video.decode import iter_frames
+
+    site, _ = flights
+    ortho = read_orthophoto(site / "orthophoto.tif")
+    ref = next(iter(iter_frames(site / "video.mp4", 0, 1)))[1]
+    exact = yaml.safe_load((site / "recipe.yaml").read_text())["flights"][0]["gcps"]
+    truth = fit_homography([g["pixel"] for g in exact], [g["world"] for g in exact])
+    grid = np.stack(np.meshgrid(np.linspace(0, 959, 16), np.linspace(180, 539, 8)), -1).reshape(-1, 2)
+    for max_pixels in (1e9, ortho.image.shape[0] * ortho.image.shape[1] / 4):
+        m = match_orthophoto(ref, ortho, max_pixels=max_pixels)
+        found = fit_homography([p for p, _ in m.gcps], [w for _, w in m.gcps])
+        err = np.hypot(*(found.to_ground(grid) - truth.to_ground(grid)).T)
+        assert np.sqrt(np.mean(err**2)) <= 0.10 and m.inliers >= 30, (max_pixels, m.report())

@@ -222,8 +222,15 @@ def match_orthophoto(
     min_coverage: float = 0.15,
     n_gcps: int = 24,
     features: int = 20000,
+    max_pixels: float = 16e6,
 ) -> OrthoMatch:
     """Find the reference frame in the orthophoto and turn the matches into GCPs.
+
+    An orthophoto of more than ``max_pixels`` pixels (a whole district at a
+    few centimetres) is matched in two steps: a copy reduced to that size
+    finds where the frame lies, and the part around it (the frame's
+    outline, grown by a quarter each way, at full resolution or reduced to
+    ``max_pixels``) gives the GCPs.
 
     Args:
         reference: The flight's reference frame, BGR.
@@ -233,11 +240,52 @@ def match_orthophoto(
         min_coverage: Smallest share of the frame the inliers' hull must cover.
         n_gcps: GCPs to pick, one per cell of a grid over the frame where it has inliers.
         features: SIFT features per picture at most.
+        max_pixels: Largest orthophoto matched in one step.
 
     Raises:
         InputError: Too few inliers, or inliers in too small a part of the frame;
             the message gives the figures.
     """
+    h_o, w_o = ortho.image.shape[:2]
+    if h_o * w_o <= max_pixels:
+        return _match(reference, ortho, mask, min_inliers, min_coverage, n_gcps, features)
+    small, small_to_full = _reduced(ortho, max_pixels)
+    coarse = _match(reference, small, mask, min_inliers, min_coverage, n_gcps, features)
+    h, w = reference.shape[:2]
+    corners = cv2.perspectiveTransform(np.float64([[0, 0], [w, 0], [w, h], [0, h]]).reshape(-1, 1, 2), coarse.homography)
+    full = corners.reshape(-1, 2) @ small_to_full[:, :2].T + small_to_full[:, 2]
+    lo, hi = full.min(0), full.max(0)
+    grow = 0.25 * (hi - lo)
+    x0, y0 = np.maximum(np.floor(lo - grow), 0).astype(int)
+    x1, y1 = np.minimum(np.ceil(hi + grow), [w_o, h_o]).astype(int)
+    shift = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0]])
+    part = Orthophoto(ortho.image[y0:y1, x0:x1], _compose(ortho.to_map, shift), ortho.epsg, ortho.geographic, ortho.path)
+    if part.image.shape[0] * part.image.shape[1] > max_pixels:
+        part, _ = _reduced(part, max_pixels)
+    return _match(reference, part, mask, min_inliers, min_coverage, n_gcps, features)
+
+
+def _reduced(ortho: Orthophoto, max_pixels: float) -> tuple[Orthophoto, np.ndarray]:
+    """The orthophoto reduced to ``max_pixels``, and the affine map of its pixels to the original's."""
+    h, w = ortho.image.shape[:2]
+    f = float(np.sqrt(max_pixels / (h * w)))
+    img = cv2.resize(ortho.image, (max(1, round(w * f)), max(1, round(h * f))), interpolation=cv2.INTER_AREA)
+    sx, sy = img.shape[1] / w, img.shape[0] / h
+    # Reduced pixel (c, r) is original pixel ((c + 0.5) / sx - 0.5, (r + 0.5) / sy - 0.5).
+    to_full = np.array([[1 / sx, 0.0, 0.5 / sx - 0.5], [0.0, 1 / sy, 0.5 / sy - 0.5]])
+    return Orthophoto(img, _compose(ortho.to_map, to_full), ortho.epsg, ortho.geographic, ortho.path), to_full
+
+
+def _compose(to_map: np.ndarray, affine: np.ndarray) -> np.ndarray:
+    """``to_map`` after ``affine`` (both 2x3)."""
+    a = np.vstack([to_map, [0.0, 0.0, 1.0]]) @ np.vstack([affine, [0.0, 0.0, 1.0]])
+    return a[:2]
+
+
+def _match(
+    reference: np.ndarray, ortho: Orthophoto, mask: np.ndarray | None, min_inliers: int,
+    min_coverage: float, n_gcps: int, features: int,
+) -> OrthoMatch:  # fmt: skip
     where = str(ortho.path) if ortho.path else "orthophoto"
     sift = cv2.SIFT_create(nfeatures=features)
     kr, dr = sift.detectAndCompute(_grey(reference), mask)
