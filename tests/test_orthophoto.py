@@ -118,3 +118,36 @@ def test_a_large_orthophoto_is_matched_coarse_then_fine(flights: tuple[Path, Pat
         found = fit_homography([p for p, _ in m.gcps], [w for _, w in m.gcps])
         err = np.hypot(*(found.to_ground(grid) - truth.to_ground(grid)).T)
         assert np.sqrt(np.mean(err**2)) <= 0.10 and m.inliers >= 30, (max_pixels, m.report())
+
+
+def test_a_longitude_latitude_orthophoto_gives_latitude_longitude_gcps(flights: tuple[Path, Path]) -> None:
+    """The flight's orthophoto re-labelled in WGS84 degrees around a place: the GCPs come out as
+    latitude/longitude (a local frame around them, as for lat/lon GCPs in a recipe), and they put the
+    frame's pixels where the exact calibration does, within ten centimetres."""
+    from dtdata.geometry.gcps import GeoFrame
+
+    site, _ = flights
+    metric = read_orthophoto(site / "orthophoto.tif")
+    place = GeoFrame(48.137, 11.575)
+    lat_e, lon_e = place.to_geo(np.array([[100.0, 0.0]]))
+    lat_n, lon_n = place.to_geo(np.array([[0.0, 100.0]]))
+    lat_0, lon_0 = place.to_geo(np.array([[0.0, 0.0]]))
+    deg = np.array([[(lon_e[0] - lon_0[0]) / 100, 0.0, lon_0[0]], [0.0, (lat_n[0] - lat_0[0]) / 100, lat_0[0]]])
+    to_deg = deg[:, :2] @ metric.to_map  # metres -> degrees, after pixels -> metres
+    to_deg[:, 2] += deg[:, 2]
+    write_orthophoto(site / "degrees.tif", metric.image, to_deg, geographic=True)
+    o = read_orthophoto(site / "degrees.tif")
+    assert o.geographic and o.epsg == 4326 and o.metres_per_px == pytest.approx(0.1, rel=0.05)
+    recipe = _recipe(site, site / "degrees.tif", "degrees")
+    r = CliRunner().invoke(main, ["calibrate", str(recipe), "--flight", "synth", "--json", str(site / "deg.json")])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((site / "deg.json").read_text())
+    assert rep["geo"] is not None and rep["georeference"]["rmseM"] < 0.1
+    local = GeoFrame(rep["geo"]["latOrigin"], rep["geo"]["lonOrigin"])
+    exact = yaml.safe_load((site / "recipe.yaml").read_text())["flights"][0]["gcps"]
+    truth = fit_homography([g["pixel"] for g in exact], [g["world"] for g in exact])
+    found = fit_homography([g["pixel"] for g in rep["gcps"]], [g["world"] for g in rep["gcps"]])
+    grid = np.stack(np.meshgrid(np.linspace(0, 959, 16), np.linspace(180, 539, 8)), -1).reshape(-1, 2)
+    lat_t, lon_t = place.to_geo(truth.to_ground(grid))
+    err = place.to_local(*local.to_geo(found.to_ground(grid))) - place.to_local(lat_t, lon_t)
+    assert np.sqrt(np.mean(np.sum(err**2, axis=1))) <= 0.10

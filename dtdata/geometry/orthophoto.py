@@ -44,6 +44,8 @@ _PROJECTED_CRS = 3072
 _GEOGRAPHIC_CRS = 2048
 _USER_DEFINED = 32767
 
+#: Metres of a degree of latitude (mean; for pixel sizes in messages and figures).
+_METRES_PER_DEGREE = 111_320.0
 #: Lowe's ratio for a SIFT match to count.
 RATIO = 0.75
 #: MAGSAC threshold, in orthophoto pixels.
@@ -70,9 +72,14 @@ class Orthophoto:
 
     @property
     def metres_per_px(self) -> float:
-        """Mean size of a pixel in map units."""
+        """Mean size of a pixel in metres (for a longitude/latitude map, at the picture's centre)."""
         a = self.to_map
-        return float(np.sqrt(abs(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])))
+        size = float(np.sqrt(abs(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])))
+        if not self.geographic:
+            return size
+        h, w = self.image.shape[:2]
+        lat = float(self.map_of([[(w - 1) / 2, (h - 1) / 2]])[0, 1])
+        return size * _METRES_PER_DEGREE * float(np.sqrt(np.cos(np.radians(lat))))
 
     def map_of(self, px: np.ndarray) -> np.ndarray:
         """Map coordinates of (N, 2) pixel centres."""
@@ -181,11 +188,14 @@ def read_orthophoto(path: str | Path) -> Orthophoto:
     return Orthophoto(image, a, None if epsg in (None, _USER_DEFINED) else epsg, geographic, path)
 
 
-def write_orthophoto(path: str | Path, image: np.ndarray, to_map: np.ndarray, epsg: int | None = None) -> Path:
+def write_orthophoto(
+    path: str | Path, image: np.ndarray, to_map: np.ndarray, epsg: int | None = None, geographic: bool = False
+) -> Path:
     """Write a BGR picture as a GeoTIFF (PixelIsArea, pixel scale and tie point; north up).
 
-    ``to_map`` maps pixel centres to map coordinates and must be north-up
-    (no rotation). The file is written whole or not at all.
+    ``to_map`` maps pixel centres to map coordinates (longitude, latitude in
+    degrees where ``geographic``, with ``epsg`` 4326 by default) and must be
+    north-up (no rotation). The file is written whole or not at all.
     """
     tifffile = _tifffile()
     a = np.asarray(to_map, np.float64)
@@ -193,7 +203,10 @@ def write_orthophoto(path: str | Path, image: np.ndarray, to_map: np.ndarray, ep
         raise ValueError("write_orthophoto: expected a north-up georeference (x right, y up, no rotation)")
     sx, sy = a[0, 0], -a[1, 1]
     corner_x, corner_y = a[0, 2] - 0.5 * sx, a[1, 2] + 0.5 * sy
-    keys = [1, 1, 0, 3, _MODEL_TYPE, 0, 1, 1, _RASTER_TYPE, 0, 1, 1, _PROJECTED_CRS, 0, 1, epsg or _USER_DEFINED]
+    if geographic:
+        keys = [1, 1, 0, 3, _MODEL_TYPE, 0, 1, 2, _RASTER_TYPE, 0, 1, 1, _GEOGRAPHIC_CRS, 0, 1, epsg or 4326]
+    else:
+        keys = [1, 1, 0, 3, _MODEL_TYPE, 0, 1, 1, _RASTER_TYPE, 0, 1, 1, _PROJECTED_CRS, 0, 1, epsg or _USER_DEFINED]
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     tifffile.imwrite(

@@ -9,6 +9,8 @@ import logging
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from dtdata.building.output import BuildFolder, write_json_atomic
 from dtdata.errors import InputError
 from dtdata.recipe import Flight
@@ -98,10 +100,10 @@ def georeferenced(flight: Flight, video: Path) -> Flight:
     key = (tuple(stat), flight.reference_frame, flight.roi, g.min_inliers)
     if key not in _MATCHES:
         ortho = read_orthophoto(g.orthophoto)
-        if ortho.geographic:
+        if ortho.geographic and ortho.epsg not in (None, 4326, 4258, 4269):
             raise InputError(
-                f"{g.orthophoto}: the orthophoto is in longitude/latitude; expected a projected map frame in "
-                f"metres (reproject it, e.g. to its UTM zone) for {flight.field_path}.georeference"
+                f"{g.orthophoto}: the orthophoto is in longitude/latitude of EPSG:{ortho.epsg}; expected WGS84 "
+                f"(EPSG:4326) or a projected map frame in metres for {flight.field_path}.georeference (reproject it)"
             )
         ref = reference_image(flight, video)
         mask = None
@@ -115,11 +117,26 @@ def georeferenced(flight: Flight, video: Path) -> Flight:
             raise InputError(f"{exc} ({flight.field_path}.georeference)") from None
         report = {"used": True, "orthophoto": str(Path(g.orthophoto).resolve()), "epsg": ortho.epsg,
                   "orthophotoMetresPerPx": round(ortho.metres_per_px, 6), **match.report()}  # fmt: skip
-        gcps = tuple(GCP(pixel=p, world=w, id=f"ortho{k + 1}") for k, (p, w) in enumerate(match.gcps))
-        _MATCHES[key] = (gcps, report)
+        geo = None
+        if ortho.geographic:
+            # Longitude/latitude GCPs, as in a recipe: a local metric frame around them (GeoFrame).
+            from dtdata.geometry.gcps import GeoFrame
+
+            lon = np.array([w[0] for _, w in match.gcps])
+            lat = np.array([w[1] for _, w in match.gcps])
+            geo = GeoFrame.around(lat, lon)
+            local = geo.to_local(lat, lon)
+            gcps = tuple(
+                GCP(pixel=p, world=(float(x), float(y)), id=f"ortho{k + 1}", lat=float(la), lon=float(lo))
+                for k, (p, (x, y), la, lo) in enumerate(zip([p for p, _ in match.gcps], local, lat, lon, strict=True))
+            )
+        else:
+            gcps = tuple(GCP(pixel=p, world=w, id=f"ortho{k + 1}") for k, (p, w) in enumerate(match.gcps))
+        _MATCHES[key] = (gcps, report, geo)
         log.info(
             "%s: %d GCPs from %s (%d inliers of %d matches, %.3f m RMS)",
             flight.field_path, len(gcps), Path(g.orthophoto).name, match.inliers, match.matches, match.rmse_m,
         )  # fmt: skip
-    gcps, report = _MATCHES[key]
-    return dataclasses.replace(flight, gcps=gcps, georeference=dataclasses.replace(g, report=report))
+    gcps, report, geo = _MATCHES[key]
+    flight = dataclasses.replace(flight, gcps=gcps, georeference=dataclasses.replace(g, report=report))
+    return flight if geo is None else dataclasses.replace(flight, geo=geo)
