@@ -177,7 +177,7 @@ class Georeference:
     """GCPs found by matching the reference frame to an orthophoto (``georeference:`` of a flight).
 
     Attributes:
-        orthophoto: A GeoTIFF of the site, north up, in a projected map frame (metres).
+        orthophoto: A GeoTIFF of the site, north up, in a projected map frame (metres) or WGS84 degrees.
         min_inliers: Fewest feature matches on the ground plane to accept the match.
         report: The match's figures once it has run (matches, inliers, RMS, coverage).
     """

@@ -81,7 +81,7 @@ def georeferenced(flight: Flight, video: Path) -> Flight:
 
     Raises:
         InputError: The orthophoto cannot be read, has no georeference, is in
-            longitude/latitude, or does not match the frame well enough.
+            longitude/latitude of another datum than WGS84, or does not match the frame well enough.
     """
     g = flight.georeference
     if g is None:
