@@ -10,8 +10,8 @@ Reads ../shared/data/drift (DRIFT dataset, AIxMobility Lab, CC BY 4.0):
   cannot have memorised); headings within 10 degrees (modulo 180);
 - ``od_small.mp4``: the model's time per 4K frame and a decode-detect
   pass side by side with decoding alone (``--throughput N`` frames);
-- ``sites/Site[B-I].jpg`` (``--sites DIR``): the detections drawn on each
-  of the eight sites, for looking at (no labels).
+- ``sites/Site[B-I].jpg`` (``--sites DIR``): the detections drawn on the
+  eight sites, one sheet ``DIR/learned_sites.jpg``, for looking at (no labels).
 
 The scale comes from the cars' length in pixels: 54 px in these frames
 (``--car-px``), as the build takes it from the ground sampling distance.
@@ -132,15 +132,14 @@ def sites(det: LearnedDetector, out: Path) -> dict:
         pic = img.copy()
         for c in oriented_to_corners(d.oriented):
             cv2.polylines(pic, [np.round(c).astype(np.int32)], True, (0, 0, 255), 3, cv2.LINE_AA)
-        small = cv2.resize(pic, (960, 540), interpolation=cv2.INTER_AREA)
-        cv2.putText(small, f"{path.stem}: {len(d)}", (12, 36), cv2.FONT_HERSHEY_SIMPLEX, 1.1, (255, 255, 255), 3, cv2.LINE_AA)
+        small = cv2.resize(pic, (720, 405), interpolation=cv2.INTER_AREA)
+        cv2.putText(small, f"{path.stem}: {len(d)}", (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2, cv2.LINE_AA)
         tiles.append(small)
-        cv2.imwrite(str(out / f"learned_{path.stem}.jpg"), cv2.resize(pic, (1920, 1080), interpolation=cv2.INTER_AREA), [cv2.IMWRITE_JPEG_QUALITY, 80])
     if tiles:
         rows = [np.hstack(tiles[i : i + 2]) for i in range(0, len(tiles) - 1, 2)]
         sheet = np.vstack(rows)
-        cv2.putText(sheet, "DRIFT dataset, AIxMobility Lab (CC BY 4.0)", (12, sheet.shape[0] - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA)
-        cv2.imwrite(str(out / "learned_sites.jpg"), sheet, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        cv2.putText(sheet, "DRIFT dataset, AIxMobility Lab (CC BY 4.0)", (10, sheet.shape[0] - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+        cv2.imwrite(str(out / "learned_sites.jpg"), sheet, [cv2.IMWRITE_JPEG_QUALITY, 75])
     return counts
 
 
