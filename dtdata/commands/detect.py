@@ -81,12 +81,13 @@ def detect(
     rows: list[str] = []
     files: dict[str, str] = {}
 
-    estimate = [gsd is None and scale is None]
+    estimate = gsd is None and scale is None
 
     def emit(index: int, frame) -> int:  # noqa: ANN001
-        if estimate[0]:
+        nonlocal estimate
+        if estimate:
             # No ground size given: the scale comes from the cars of the first frame.
-            estimate[0] = False
+            estimate = False
             det.scale, length, n = det.estimate_scale(frame)
             if n:
                 log.info("scale %.3g: the median of %d cars is %.1f px long (the model runs at %.1f px)", det.scale, n, length, det.car_px)

@@ -23,7 +23,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -96,7 +96,7 @@ class OrthoMatch:
         homography: (3, 3) reference pixel to orthophoto pixel.
         matches: Matches that passed the ratio test.
         inliers: Matches that fit the homography.
-        rmse_m: RMS distance, in map units, between each inlier's orthophoto
+        rmse_m: RMS distance, in metres, between each inlier's orthophoto
             position and where the homography puts it.
         coverage: Share of the reference frame's area inside the inliers' convex hull.
     """
@@ -107,7 +107,6 @@ class OrthoMatch:
     inliers: int
     rmse_m: float
     coverage: float
-    notes: list[str] = field(default_factory=list)
 
     def report(self) -> dict:
         """The figures, for a report or a manifest."""

@@ -96,10 +96,13 @@ def georeferenced(flight: Flight, video: Path) -> Flight:
     from dtdata.stages.frames import reference_image
     from dtdata.video.decode import probe
 
-    stat = [(p, p.stat().st_size, p.stat().st_mtime_ns) for p in (Path(video), Path(g.orthophoto)) if p.exists()]
-    key = (tuple(stat), flight.reference_frame, flight.roi, g.min_inliers)
+    files = tuple((p, p.stat().st_size, p.stat().st_mtime_ns) for p in (Path(video), Path(g.orthophoto)) if p.exists())
+    key = (files, flight.reference_frame, flight.roi, g.min_inliers)
     if key not in _MATCHES:
-        ortho = read_orthophoto(g.orthophoto)
+        try:
+            ortho = read_orthophoto(g.orthophoto)
+        except InputError as exc:
+            raise InputError(f"{exc} ({flight.field_path}.georeference)") from None
         if ortho.geographic and ortho.epsg not in (None, 4326, 4258, 4269):
             raise InputError(
                 f"{g.orthophoto}: the orthophoto is in longitude/latitude of EPSG:{ortho.epsg}; expected WGS84 "
