@@ -10,6 +10,10 @@ Reads ../shared/data/drift (DRIFT dataset, AIxMobility Lab, CC BY 4.0):
   cannot have memorised); headings within 10 degrees (modulo 180);
 - ``od_small.mp4``: the model's time per 4K frame and a decode-detect
   pass side by side with decoding alone (``--throughput N`` frames);
+- ``od_small.mp4`` again (``--parts N``): the milliseconds of a frame
+  spent resizing, in the network and decoding the heads; (``--build DIR``)
+  a whole build with ``detector: learned`` (GCPs of a plain 0.083 m/px
+  scale) beside decoding the file, with its tracks and stage times;
 - ``sites/Site[B-I].jpg`` (``--sites DIR``): the detections drawn on the
   eight sites, one sheet ``DIR/learned_sites.jpg``, for looking at (no labels).
 
@@ -18,6 +22,7 @@ The scale comes from the cars' length in pixels: 54 px in these frames
 
     python benchmarks/learned_real.py
     python benchmarks/learned_real.py --throughput 20 --sites docs/img
+    python benchmarks/learned_real.py --parts 10 --build /tmp/od-learned
 """
 
 from __future__ import annotations
@@ -121,6 +126,67 @@ def throughput(det: LearnedDetector, n: int) -> dict:
     }  # fmt: skip
 
 
+#: Six GCPs of a plain scale for od_small.mp4: 0.083 m a pixel, so a 4.5 m car is 54 px long as in DRIFT's frames.
+OD_GCPS = [
+    {"pixel": [200, 200], "world": [0.0, 0.0]}, {"pixel": [3600, 200], "world": [283.3, 0.0]},
+    {"pixel": [3600, 1900], "world": [283.3, -141.7]}, {"pixel": [200, 1900], "world": [0.0, -141.7]},
+    {"pixel": [1900, 1050], "world": [141.7, -70.8]}, {"pixel": [1000, 1500], "world": [66.7, -108.3]},
+]  # fmt: skip
+
+
+def parts(det: LearnedDetector, n: int) -> dict:
+    """Milliseconds a 4K frame of od_small.mp4 spends resized and converted to the input, in the network, and on the heads."""
+    from dtdata.detect.learned.decode import decode_heads, suppress
+    from dtdata.video.decode import iter_frames
+
+    t = {"resize_and_convert": 0.0, "network": 0.0, "heads": 0.0}
+    for _, frame in iter_frames(DRIFT / "od_small.mp4", 0, n):
+        h, w = frame.shape[:2]
+        t0 = time.perf_counter()
+        img = cv2.resize(frame, (round(w * det.scale), round(h * det.scale)), interpolation=cv2.INTER_AREA)
+        img = cv2.copyMakeBorder(img, 0, -img.shape[0] % 16, 0, -img.shape[1] % 16, cv2.BORDER_CONSTANT)
+        blob = np.ascontiguousarray(img[..., ::-1].transpose(2, 0, 1)[None], np.float32) / 255.0
+        t1 = time.perf_counter()
+        heads = det.session.run(None, {det.input_name: blob})[0][0]
+        t2 = time.perf_counter()
+        b, sc, _ = decode_heads(heads, len(det.classes), det.stride, det.score_threshold)
+        suppress(b, sc)
+        t3 = time.perf_counter()
+        t["resize_and_convert"] += t1 - t0
+        t["network"] += t2 - t1
+        t["heads"] += t3 - t2
+    return {k: round(v / n * 1000, 1) for k, v in t.items()}
+
+
+def build(work: Path) -> dict:
+    """od_small.mp4 built with detector learned (GCPs :data:`OD_GCPS`) beside decoding it, in one run."""
+    import subprocess
+
+    import pandas as pd
+    import yaml
+
+    from dtdata.video.decode import iter_frames
+
+    video = DRIFT / "od_small.mp4"
+    flight = {"id": "od_small", "video": str(video), "altitude": 250, "view": "top-down",
+              "detector": {"name": "learned"}, "gcps": OD_GCPS}  # fmt: skip
+    recipe = work / "recipe.yaml"
+    recipe.write_text(yaml.safe_dump({"dataset": {"name": "drift-learned", "output": "build"}, "flights": [flight]}))
+    t0 = time.perf_counter()
+    n = sum(1 for _ in iter_frames(video, 0, None))
+    decode = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "dtdata.cli", "-q", "build", str(recipe), "--force"], check=True)
+    seconds = time.perf_counter() - t0
+    rec = work / "build" / "od_small"
+    meta = pd.read_parquet(rec / "tracksMeta.parquet")
+    timings = json.loads((rec / "manifest.json").read_text())["timings"]
+    return {
+        "frames": n, "decode_s": round(decode, 1), "build_s": round(seconds, 1), "ratio": round(seconds / decode, 2),
+        "tracks": len(meta), "stationary": int(meta.stationary.sum()), "timings": timings,
+    }  # fmt: skip
+
+
 def sites(det: LearnedDetector, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     counts = {}
@@ -150,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--throughput", type=int, default=0, help="time this many frames of od_small.mp4")
     ap.add_argument("--sites", type=Path, default=None, help="draw the eight sites' detections into this folder")
+    ap.add_argument("--parts", type=int, default=0, help="time resizing, network and heads over this many frames")
+    ap.add_argument("--build", type=Path, default=None, help="build od_small.mp4 with detector learned in this folder")
     args = ap.parse_args(argv)
     if not DRIFT.is_dir():
         print(f"{DRIFT} is absent: the DRIFT frames are needed", file=sys.stderr)
@@ -159,8 +227,13 @@ def main(argv: list[str] | None = None) -> int:
     result = {"model": str(det.path), "accuracy": accuracy(det)}
     if args.throughput:
         result["throughput"] = throughput(det, args.throughput)
+    if args.parts:
+        result["parts_ms"] = parts(det, args.parts)
     if args.sites is not None:
         result["sites"] = sites(det, args.sites)
+    if args.build is not None:
+        args.build.mkdir(parents=True, exist_ok=True)
+        result["build"] = build(args.build)
     print(json.dumps(result, indent=1))
     return 0
 
