@@ -109,7 +109,8 @@ def train_detector(
         from dtdata.detect.learned.train import train
     except ImportError as exc:
         raise MissingDependencyError(
-            f"train-detector needs torch ({exc.name or exc}); install it with: pip install 'dtdata[train]'"
+            f"train-detector needs torch{'' if exc.name == 'torch' else f' ({exc.name or exc} is missing)'}; "
+            "install it with: pip install 'dtdata[train]'"
         ) from None
     n_real = sum(len(i.boxes) for i in train_items)
     click.echo(
