@@ -78,15 +78,17 @@ def suppress(boxes: np.ndarray, scores: np.ndarray, overlap: float = 0.5) -> np.
         return np.zeros(0, np.int64)
     rad = np.radians(boxes[:, 4])
     u = np.stack([np.cos(rad), np.sin(rad)], axis=1)
-    # inside[i, j]: the centre of box i lies in the inner part of box j.
-    d = boxes[:, None, :2] - boxes[None, :, :2]
-    along = np.abs(d[..., 0] * u[None, :, 0] + d[..., 1] * u[None, :, 1])
-    across = np.abs(-d[..., 0] * u[None, :, 1] + d[..., 1] * u[None, :, 0])
-    inside = (along < overlap * boxes[None, :, 2] / 2 + 1e-9) & (across < overlap * boxes[None, :, 3] / 2 + 1e-9)
-    kept = np.zeros(len(boxes), bool)
-    keep: list[int] = []
+    half_len = overlap * boxes[:, 2] / 2 + 1e-9
+    half_wid = overlap * boxes[:, 3] / 2 + 1e-9
+    # Each candidate is tested against the boxes kept so far, all at once (memory grows with them only).
+    keep = np.zeros(len(order), np.int64)
+    k = 0
     for i in order:
-        if not (inside[i] & kept).any():
-            kept[i] = True
-            keep.append(int(i))
-    return np.array(keep, np.int64)
+        j = keep[:k]
+        d = boxes[i, :2] - boxes[j, :2]
+        along = np.abs(d[:, 0] * u[j, 0] + d[:, 1] * u[j, 1])
+        across = np.abs(-d[:, 0] * u[j, 1] + d[:, 1] * u[j, 0])
+        if not ((along < half_len[j]) & (across < half_wid[j])).any():
+            keep[k] = i
+            k += 1
+    return keep[:k]
