@@ -65,7 +65,7 @@ def test_lanes_and_preceding_vehicles_match_the_truth(built: Path) -> None:
 
 
 def test_an_unused_lane_is_read_from_the_lane_lines_of_the_reference_frame(built: Path) -> None:
-    from dtdata.dataset.lanes import infer_lanes
+    from dtdata.dataset.lane_inference import infer_lanes
     from dtdata.geometry.calibrate import Calibration
     from dtdata.stages.tables import picture_sampler
     from dtdata.video.decode import iter_frames

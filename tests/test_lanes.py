@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dtdata.dataset.lane_inference import infer_lanes
 from dtdata.dataset.lanes import (
     Lane,
     LaneMap,
-    infer_lanes,
     lane_map_for,
     lane_sequence,
     lanes_from_markings,
@@ -102,7 +102,7 @@ def test_an_unused_inner_lane_is_found_from_the_dashed_line_beside_it() -> None:
     assert centres == pytest.approx([-10.25, -6.75, -3.25, 3.25, 6.75, 10.25], abs=0.1)
     assert [ln.id for ln in lanes.lanes] == [1, 2, 3, 4, 5, 6]
     assert lanes.direction_x(4) < -0.99  # the added lane runs with its carriageway
-    assert len(lanes.warnings) == 1 and "lateral offset 3.2" in lanes.warnings[0] and "no vehicle" in lanes.warnings[0]
+    assert len(lanes.warnings) == 1 and ", 3.3) m" in lanes.warnings[0] and "no vehicle" in lanes.warnings[0]
     # An unused outer lane is found the same way (numbering is unchanged by it).
     xy, v = _road_rows(rng, {-6.75: 1, -3.25: 1, 3.25: -1, 6.75: -1, 10.25: -1})
     lanes = infer_lanes(xy, v, _painted_road(_EDGES, _DIVIDERS))
@@ -198,3 +198,101 @@ def test_declared_lanes_that_miss_the_road_are_reported() -> None:
     xy = np.c_[np.linspace(0, 100, 50), np.full(50, 20.0)]
     lane_map = lane_map_for(recipe.flights[0].lanes, lambda p: p, xy, np.zeros_like(xy), "flights[0].lanes")
     assert any("outside every declared lane" in w for w in lane_map.warnings)
+
+
+def _curved_road(radius: float, seed: int, seed_changes_lane: bool = False) -> tuple[np.ndarray, ...]:
+    """Rows of a 3+3-lane road curving left on a circle of ``radius`` centred at (0, radius).
+
+    Lane centres at offsets -10.25, -6.75, -3.25 (towards +x at the origin,
+    laneIndex 1 to 3) and 3.25, 6.75, 10.25 (the other way, 4 to 6), 240 m
+    of the arc in view, a quarter of the vehicles changing lane (quintic, 4 s).
+    With ``seed_changes_lane`` the vehicle that gets furthest changes lane.
+
+    Returns:
+        xy, velocities, track ids and the true lane of each row.
+    """
+    rng = np.random.default_rng(seed)
+    centre = {k: (-1.0 if k <= 3 else 1.0) * (1.5 + ((3 - k + 0.5) if k <= 3 else (k - 3.5)) * 3.5) for k in range(1, 7)}
+    t = np.arange(0, 8, 1 / 25)
+    xy, v, tid, truth = [], [], [], []
+    for i in range(60):
+        lane = int(rng.integers(1, 7))
+        direction = 1 if lane <= 3 else -1
+        start = -160.0 if (seed_changes_lane and i == 0) else rng.uniform(-170, 120)
+        speed = 40.0 if (seed_changes_lane and i == 0) else rng.uniform(20, 30)
+        s = direction * (start + speed * t)
+        n = np.full(len(t), centre[lane])
+        lanes = np.full(len(t), lane)
+        other = lane + (1 if lane in (1, 2, 4, 5) else -1)
+        if (seed_changes_lane and i == 0) or rng.random() < 0.25:
+            u = np.clip((t - rng.uniform(1, 3)) / 4.0, 0, 1)
+            n = centre[lane] + (centre[other] - centre[lane]) * u**3 * (10 - 15 * u + 6 * u * u)
+            lanes = np.where(np.abs(n - centre[other]) < 1.75, other, lane)
+        n = n + rng.normal(0, 0.05)
+        phi, rho = s / radius, radius - n
+        p = np.c_[rho * np.sin(phi), radius - rho * np.cos(phi)]
+        seen = np.abs(s) < 120
+        if seen.sum() < 10:
+            continue
+        xy.append(p[seen])
+        v.append(np.gradient(p, t, axis=0)[seen])
+        tid.append(np.full(seen.sum(), i))
+        truth.append(lanes[seen])
+    return tuple(np.concatenate(a) for a in (xy, v, tid, truth))
+
+
+@pytest.mark.parametrize(("radius", "seed_changes_lane"), [(150.0, False), (150.0, True), (600.0, True)])
+def test_lanes_follow_a_curved_road_and_are_numbered_across_it(radius: float, seed_changes_lane: bool) -> None:
+    xy, v, tid, truth = _curved_road(radius, 3, seed_changes_lane)
+    lanes = infer_lanes(xy, v, track=tid)
+    assert lanes.ids == [1, 2, 3, 4, 5, 6] and not lanes.warnings
+    raw, _, _ = lanes.locate(xy)
+    assert np.mean(raw == truth) >= 0.995
+    # Each centre line lies on its true arc: radius - offset from the circle's centre.
+    for ln, offset in zip(lanes.lanes, (-10.25, -6.75, -3.25, 3.25, 6.75, 10.25), strict=True):
+        r = np.hypot(ln.centerline[:, 0], ln.centerline[:, 1] - radius)
+        assert np.abs(r - (radius - offset)).max() < 0.25, (ln.id, np.abs(r - (radius - offset)).max())
+        assert ln.width == pytest.approx(3.5, abs=0.1)
+    # Lanes 1-3 run towards +x at the origin, 4-6 the other way.
+    assert lanes.direction_x(1) > 0 and lanes.direction_x(4) < 0
+
+
+def test_lanes_end_where_vehicles_stop_driving_and_a_crossing_road_gets_its_own() -> None:
+    rng = np.random.default_rng(4)
+    xy, v, tid = [], [], []
+    # A 2+2-lane road along x seen from x = -80 to 80; a 1+1-lane road along y crossing it.
+    for i in range(40):
+        lane = int(rng.integers(0, 4))
+        direction = 1 if lane < 2 else -1
+        x = np.arange(-80, 80, 1.5)[:: direction]
+        xy.append(np.c_[x, np.full(len(x), (-5.25, -1.75, 1.75, 5.25)[lane] + rng.normal(0, 0.1))])
+        v.append(np.c_[np.full(len(x), 15.0 * direction), np.zeros(len(x))])
+        tid.append(np.full(len(x), i))
+    for i in range(25):
+        lane = int(rng.integers(0, 2))
+        y = np.arange(-60, 60, 1.5)[:: 1 if lane == 0 else -1]
+        xy.append(np.c_[np.full(len(y), (1.75, -1.75)[lane] + rng.normal(0, 0.1)), y])
+        v.append(np.c_[np.zeros(len(y)), np.full(len(y), 15.0 if lane == 0 else -15.0)])
+        tid.append(np.full(len(y), 100 + i))
+    xy, v, tid = (np.concatenate(a) for a in (xy, v, tid))
+    lanes = infer_lanes(xy, v, track=tid)
+    assert len(lanes.lanes) == 6
+    along_x = [ln for ln in lanes.lanes if abs(lanes.direction_x(ln.id)) > 0.99]
+    assert [round(float(ln.centerline[:, 1].mean()), 1) for ln in along_x] == pytest.approx([-5.25, -1.75, 1.75, 5.25], abs=0.15)
+    # Beyond where anyone drove (x = 100 on road A, y = -90 on road B) and off both roads: no lane.
+    raw, _, _ = lanes.locate(np.array([[100.0, -1.75], [1.75, -90.0], [40.0, 30.0], [-60.0, -1.75]]))
+    assert raw[:3].tolist() == [0, 0, 0] and raw[3] == 2
+
+
+def test_projection_through_the_vertex_tree_matches_every_segment() -> None:
+    from dtdata.dataset.lanes import project_onto_line
+
+    rng = np.random.default_rng(5)
+    phi = np.linspace(0, 1.2, 120)
+    line = np.c_[200 * np.sin(phi), 200 - 200 * np.cos(phi)]
+    lane = Lane(1, line, 3.5)
+    pts = line[rng.integers(0, 120, 500)] + rng.normal(0, 6, (500, 2))
+    fast = lane.project(pts)
+    slow = project_onto_line(line, pts)
+    for a, b in zip(fast, slow, strict=True):
+        assert a == pytest.approx(b, abs=1e-9)

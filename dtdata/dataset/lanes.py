@@ -4,7 +4,8 @@ A lane is a centre line on the ground (metres), ordered in its driving
 direction, and a width. Every row of a recording gets
 
 - ``laneId``: the lane whose centre line is nearest, among the lanes the
-  footprint centre lies inside (``|offset| <= width / 2``), after hysteresis;
+  footprint centre lies inside (``|offset| <= width / 2``, and no further
+  than the lane's ``reach`` beyond its ends), after hysteresis;
 - ``distanceAlong``: the arc length of the nearest point on that lane's
   centre line, from its first point;
 - ``laneOffset``: the signed distance from that centre line, positive to the
@@ -16,17 +17,9 @@ frames in a row, so a vehicle driving on a marking does not change lanes
 every frame. The recorded ``laneId`` switches at the frame where the centre
 crossed into the new lane for good.
 
-Inferred lanes assume a straight road section: the road axis is the main
-direction of travel, and each direction's lanes are a regular lattice of
-lateral positions fitted to its vehicles (lanes of one carriageway share a
-width). A lane that no vehicle used is found from the picture when the
-build gives one (the reference frame): beyond the outermost used lane of a
-carriageway, a dashed line about half a lane width out marks another lane,
-and a solid line or none ends the carriageway (:func:`complete_from_markings`).
-Without a picture, or on a road whose lane lines are not dashed, an unused
-lane at the edge of a carriageway is left out, which shifts the numbering;
-declare lanes (centre lines or markings) when numbers must be stable across
-recordings, and for curved roads.
+Declared lanes reach without end past their first and last points; lanes
+inferred from the trajectories (:mod:`dtdata.dataset.lane_inference`) end a
+little beyond where vehicles drove them, so a row elsewhere gets no lane.
 
 Example:
     >>> import numpy as np
@@ -38,35 +31,24 @@ Example:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from dtdata.errors import RecipeError
 
-__all__ = ["Lane", "LaneMap", "complete_from_markings", "infer_lanes", "lanes_from_markings", "lane_sequence"]
+__all__ = ["Lane", "LaneMap", "lanes_from_markings", "lane_sequence", "project_onto_line"]
 
 #: Grey level of the reference picture at ground points (N, 2) in metres: (N,) values, NaN outside it.
 PictureSampler = Callable[[np.ndarray], np.ndarray]
 
-# A lane must hold at least this share of its direction's steady rows (and 5 rows) to count.
-_MIN_LANE_SHARE = 0.01
-# Rows moving sideways slower than this (m/s) count as holding their lane.
-_STEADY_LATERAL_SPEED = 0.2
-# Lane lines in the picture (complete_from_markings): sampled every
-# _MARK_STEP_M along the road; a line is dashed when _DASHED_SHARE to
-# _SOLID_SHARE of its samples are marked, in dashes of at most _MAX_DASH_M;
-# an added lane's centre must be unmarked within _MARK_REACH_M; markings
-# must stand _MIN_MARK_CONTRAST grey levels above the road; at most
-# _MAX_ADDED_LANES unused lanes are added on each side of a carriageway.
-_MARK_STEP_M = 0.25
-_MARK_REACH_M = 0.3
-_SOLID_SHARE = 0.6
-_DASHED_SHARE = 0.12
-_MAX_DASH_M = 12.0
-_MIN_MARK_CONTRAST = 40.0
-_MAX_ADDED_LANES = 3
+# Lines of more segments than this are projected through a k-d tree of their vertices.
+_BRUTE_FORCE_SEGMENTS = 16
+# Rows projected at a time (bounds the memory of the (rows, segments) arrays).
+_PROJECT_CHUNK = 20_000
 
 
 @dataclass(frozen=True)
@@ -78,11 +60,15 @@ class Lane:
         centerline: (M, 2) ground points in metres, M >= 2, ordered in the
             driving direction.
         width: Lane width in metres.
+        reach: How far (m) beyond the centre line's first and last points a
+            point still lies in the lane; infinite (the default) extends the
+            first and last segments without end.
     """
 
     id: int
     centerline: np.ndarray
     width: float
+    reach: float = math.inf
 
     def __post_init__(self) -> None:
         c = np.asarray(self.centerline, dtype=np.float64)
@@ -93,7 +79,20 @@ class Lane:
             raise ValueError(f"lane {self.id}: centre line repeats a point")
         if not self.width > 0:
             raise ValueError(f"lane {self.id}: width must be positive, got {self.width}")
+        if not self.reach >= 0:
+            raise ValueError(f"lane {self.id}: reach must be zero or more, got {self.reach}")
         object.__setattr__(self, "centerline", c)
+
+    @property
+    def length(self) -> float:
+        """Arc length of the centre line, m."""
+        return float(np.hypot(*np.diff(self.centerline, axis=0).T).sum())
+
+    @cached_property
+    def _tree(self):  # noqa: ANN202 - scipy's cKDTree, built on first use
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.centerline)
 
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest point on the centre line for each of ``xy`` (N, 2).
@@ -102,28 +101,64 @@ class Lane:
             ``along`` (arc length, m), ``offset`` (signed, left positive, m)
             and ``tangent`` (N, 2) unit direction of the lane there.
         """
-        c = self.centerline
-        a, b = c[:-1], c[1:]
-        d = b - a
-        seg_len = np.hypot(d[:, 0], d[:, 1])
-        start = np.r_[0.0, np.cumsum(seg_len)[:-1]]
-        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        rel = p[:, None, :] - a[None]
-        t = (rel * d[None]).sum(-1) / seg_len**2
+        tree = self._tree if len(self.centerline) - 1 > _BRUTE_FORCE_SEGMENTS else None
+        return project_onto_line(self.centerline, xy, tree)
+
+    def contains_along(self, along: np.ndarray) -> np.ndarray:
+        """Whether arc lengths ``along`` lie within the lane's ends and its reach."""
+        a = np.asarray(along, dtype=np.float64)
+        return (a >= -self.reach) & (a <= self.length + self.reach)
+
+
+def project_onto_line(line: np.ndarray, xy: np.ndarray, tree=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: ANN001
+    """Nearest point on a polyline (first and last segments extended without end).
+
+    Args:
+        line: (M, 2) points, M >= 2, no point repeated.
+        xy: (N, 2) points to project.
+        tree: A ``scipy.spatial.cKDTree`` of ``line``; with it, each point is
+            tested against the segments next to its 4 nearest vertices
+            instead of every segment (lines sampled densely along a road).
+
+    Returns:
+        ``along`` (arc length from the first point, m), ``offset`` (signed,
+        left of the line's direction positive, m) and ``tangent`` (N, 2).
+    """
+    a, b = line[:-1], line[1:]
+    d = b - a
+    seg_len = np.hypot(d[:, 0], d[:, 1])
+    start = np.r_[0.0, np.cumsum(seg_len)[:-1]]
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    n_seg = len(a)
+    along = np.empty(len(p))
+    offset = np.empty(len(p))
+    tangent = np.empty((len(p), 2))
+    for c0 in range(0, len(p), _PROJECT_CHUNK):
+        q = p[c0 : c0 + _PROJECT_CHUNK]
+        if tree is None:
+            cand = np.broadcast_to(np.arange(n_seg), (len(q), n_seg))
+        else:
+            _, near_v = tree.query(q, k=min(4, len(line)))
+            near_v = np.asarray(near_v).reshape(len(q), -1)
+            cand = np.clip(np.concatenate([near_v - 1, near_v], axis=1), 0, n_seg - 1)
+        rel = q[:, None, :] - a[cand]
+        t = (rel * d[cand]).sum(-1) / seg_len[cand] ** 2
         # The first and last segments extend beyond the ends, so points just
         # past the centre line's ends still get a sensible position.
-        lo = np.where(np.arange(len(a)) == 0, -np.inf, 0.0)
-        hi = np.where(np.arange(len(a)) == len(a) - 1, np.inf, 1.0)
+        lo = np.where(cand == 0, -np.inf, 0.0)
+        hi = np.where(cand == n_seg - 1, np.inf, 1.0)
         t = np.clip(t, lo, hi)
-        near = a[None] + t[..., None] * d[None]
-        dist = np.hypot(*(p[:, None, :] - near).transpose(2, 0, 1))
-        k = np.argmin(dist, axis=1)
-        rows = np.arange(len(p))
+        near = a[cand] + t[..., None] * d[cand]
+        dist = np.hypot(*(q[:, None, :] - near).transpose(2, 0, 1))
+        j = np.argmin(dist, axis=1)
+        rows = np.arange(len(q))
+        k = cand[rows, j]
         tan = d[k] / seg_len[k, None]
-        along = start[k] + t[rows, k] * seg_len[k]
-        rel_k = p - near[rows, k]
-        offset = tan[:, 0] * rel_k[:, 1] - tan[:, 1] * rel_k[:, 0]
-        return along, offset, tan
+        rel_k = q - near[rows, j]
+        along[c0 : c0 + len(q)] = start[k] + t[rows, j] * seg_len[k]
+        offset[c0 : c0 + len(q)] = tan[:, 0] * rel_k[:, 1] - tan[:, 1] * rel_k[:, 0]
+        tangent[c0 : c0 + len(q)] = tan
+    return along, offset, tangent
 
 
 @dataclass(frozen=True)
@@ -178,7 +213,8 @@ class LaneMap:
         if not self.lanes:
             return lane, a, o
         half = np.array([ln.width / 2 for ln in self.lanes])
-        score = np.where(np.abs(offset) <= half[None], np.abs(offset), np.inf)
+        within = np.stack([ln.contains_along(along[:, k]) for k, ln in enumerate(self.lanes)], 1)
+        score = np.where((np.abs(offset) <= half[None]) & within, np.abs(offset), np.inf)
         k = np.argmin(score, axis=1)
         inside = np.isfinite(score[np.arange(n), k])
         ids = np.array(self.ids)
@@ -272,208 +308,6 @@ def _resample(line: np.ndarray, n: int, where: str) -> np.ndarray:
     return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], 1)
 
 
-def infer_lanes(xy: np.ndarray, vxy: np.ndarray, picture: PictureSampler | None = None) -> LaneMap:
-    """Lanes of a straight road section from the trajectories on it.
-
-    Args:
-        xy: (N, 2) ground positions of all rows (m).
-        vxy: (N, 2) their velocities (m/s).
-        picture: Grey levels of the reference picture at ground points; with
-            it, unused lanes at the edges of a carriageway are found from
-            their lane lines (:func:`complete_from_markings`).
-
-    Returns:
-        A map of straight lanes, numbered in order of increasing lateral
-        position across the road axis (the axis points along +x, or +y for
-        a road along y): on a road along x, lane 1 has the smallest y.
-    """
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    vxy = np.asarray(vxy, dtype=np.float64).reshape(-1, 2)
-    moving = np.hypot(vxy[:, 0], vxy[:, 1]) > 2.0
-    if moving.sum() < 10:
-        return LaneMap([], "inferred", ["too few moving vehicles to infer lanes"])
-    v = vxy[moving]
-    # Axis of travel: main direction of the velocities, sign-free.
-    m = np.einsum("ni,nj->ij", v, v) / len(v)
-    w, vec = np.linalg.eigh(m)
-    axis = vec[:, int(np.argmax(w))]
-    # Then the median direction near it, which lane changes do not tilt.
-    theta0 = np.arctan2(axis[1], axis[0])
-    dev = (np.arctan2(v[:, 1], v[:, 0]) - theta0 + np.pi / 2) % np.pi - np.pi / 2
-    theta = theta0 + float(np.median(dev))
-    axis = np.array([np.cos(theta), np.sin(theta)])
-    if axis[0] < -1e-9 or (abs(axis[0]) <= 1e-9 and axis[1] < 0):
-        axis = -axis
-    normal = np.array([-axis[1], axis[0]])
-    s = xy @ axis
-    d = xy @ normal
-    sign = np.sign(vxy @ axis)
-    smin, smax = float(s.min()) - 5.0, float(s.max()) + 5.0
-    carriageways: list[tuple[np.ndarray, float, int]] = []  # (lateral centres, width, direction)
-    warnings: list[str] = []
-    for direction in (+1, -1):
-        sel = moving & (sign == direction)
-        if sel.sum() < 10:
-            continue
-        # Rows of vehicles holding their lane; lane changes blur the clusters.
-        steady = sel & (np.abs(vxy @ normal) < _STEADY_LATERAL_SPEED)
-        centres, width = _lane_lattice(d[steady] if steady.sum() >= 10 else d[sel], d[sel])
-        if len(centres):
-            carriageways.append((centres, width, direction))
-    if picture is not None and carriageways:
-        carriageways, notes = complete_from_markings(
-            carriageways, axis, normal, (float(s.min()), float(s.max())), picture
-        )
-        warnings.extend(notes)
-    found = sorted((float(c), w, direction) for centres, w, direction in carriageways for c in centres)
-    lanes = []
-    for i, (c, width, direction) in enumerate(found, start=1):
-        p0 = axis * smin + normal * c
-        p1 = axis * smax + normal * c
-        line = np.stack([p0, p1]) if direction > 0 else np.stack([p1, p0])
-        lanes.append(Lane(i, line, width))
-    if not lanes:
-        warnings.append("no lanes could be inferred from the trajectories")
-    return LaneMap(lanes, "inferred", warnings)
-
-
-def complete_from_markings(
-    carriageways: list[tuple[np.ndarray, float, int]],
-    axis: np.ndarray,
-    normal: np.ndarray,
-    span: tuple[float, float],
-    picture: PictureSampler,
-) -> tuple[list[tuple[np.ndarray, float, int]], list[str]]:
-    """Add the lanes no vehicle used at the edges of each carriageway, from the lane lines.
-
-    Lane centres are lateral offsets along ``normal`` (ground metres from the
-    origin); ``span`` is the stretch along ``axis`` that the trajectories
-    cover, sampled every ``_MARK_STEP_M``. A sample is marked when it is
-    brighter than halfway between the road (the grey at the used lanes'
-    centres) and the lane lines (the 95th percentile of the brightest grey
-    across the used lanes' boundaries). Beyond the outermost used lane on
-    either side of a carriageway, the line is looked for between 0.3 and
-    0.7 lane widths out (where the most samples are marked), so that a lane
-    width from the traffic a little off still finds it. A dashed line
-    (marked on ``_DASHED_SHARE`` to ``_SOLID_SHARE`` of the samples, in at
-    least two dashes, none longer than ``_MAX_DASH_M``) means another lane,
-    centred half a lane width past the line; it is added when its centre is
-    unmarked road in the picture and no other lane is within 0.75 lane
-    widths. Anything else (a solid line, even one with a gap; no line; the
-    picture's edge) ends the carriageway. Nothing is added when the lines
-    stand less than ``_MIN_MARK_CONTRAST`` above the road.
-
-    Returns:
-        The carriageways with their added lanes, and one note per added
-        lane (lateral offset and direction) for the lane map's messages.
-    """
-    s = np.arange(span[0], span[1] + 1e-9, _MARK_STEP_M)
-    if len(s) < 4:
-        return carriageways, []
-
-    def grey(offsets: np.ndarray) -> np.ndarray:
-        """(len(offsets), len(s)) grey levels along lines at these lateral offsets."""
-        pts = axis[None, None, :] * s[None, :, None] + normal[None, None, :] * offsets[:, None, None]
-        return np.asarray(picture(pts.reshape(-1, 2)), np.float64).reshape(len(offsets), len(s))
-
-    def window(edge: float, side: float, w: float) -> tuple[np.ndarray, np.ndarray]:
-        """Lateral offsets 0.3 to 0.7 lane widths beyond ``edge`` and their grey levels."""
-        offsets = edge + side * np.arange(0.3 * w, 0.7 * w + 1e-9, 0.05)
-        return offsets, grey(offsets)
-
-    centres_all = np.concatenate([c for c, _, _ in carriageways])
-    at_centres = grey(centres_all)
-    brightest = []
-    for centres, w, _ in carriageways:
-        for c in centres:
-            for side in (-1.0, 1.0):
-                g = window(float(c), side, w)[1]
-                seen = np.isfinite(g).all(axis=0)
-                brightest.append(g[:, seen].max(axis=0))
-    lines = np.concatenate(brightest)
-    if not np.isfinite(at_centres).any() or not len(lines):
-        return carriageways, []
-    road, bright = float(np.nanmedian(at_centres)), float(np.percentile(lines, 95))
-    if bright - road < _MIN_MARK_CONTRAST:
-        return carriageways, []
-    level = road + 0.5 * (bright - road)
-
-    def line_beyond(edge: float, side: float, w: float) -> tuple[float, str]:
-        """Position and kind (``dashed``, ``other``) of the lane line beyond ``edge``."""
-        offsets, g = window(edge, side, w)
-        seen = np.isfinite(g).all(axis=0)
-        if seen.mean() < 0.5:
-            return float("nan"), "other"
-        marked = g[:, seen] > level
-        k = int(np.argmax(marked.mean(axis=1)))
-        # The line's samples: marked within 0.1 m of where most are.
-        on = marked[max(0, k - 2) : k + 3].any(axis=0)
-        edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
-        runs = (edges[1::2] - edges[::2]) * _MARK_STEP_M
-        dashes = runs[runs >= 1.0]
-        dashed = _DASHED_SHARE <= on.mean() < _SOLID_SHARE and len(dashes) >= 2 and runs.max() <= _MAX_DASH_M
-        return float(offsets[k]), "dashed" if dashed else "other"
-
-    def unmarked(c: float) -> bool:
-        g = grey(c + np.arange(-_MARK_REACH_M, _MARK_REACH_M + 1e-9, 0.05))
-        seen = np.isfinite(g).all(axis=0)
-        return bool(seen.mean() >= 0.5 and np.mean(g[:, seen].max(axis=0) > level) < _DASHED_SHARE)
-
-    out: list[tuple[np.ndarray, float, int]] = []
-    notes: list[str] = []
-    taken = list(centres_all)
-    for centres, w, direction in carriageways:
-        added: list[float] = []
-        for side in (-1.0, 1.0):
-            edge = float(centres.min() if side < 0 else centres.max())
-            for _ in range(_MAX_ADDED_LANES):
-                at, kind = line_beyond(edge, side, w)
-                if kind != "dashed":
-                    break  # a solid line, no line, or off the picture: the carriageway ends
-                cand = at + side * w / 2
-                if not unmarked(cand) or min(abs(cand - t) for t in taken) < 0.75 * w:
-                    break
-                added.append(cand)
-                taken.append(cand)
-                edge = cand
-        for c in sorted(added):
-            notes.append(
-                f"lane at lateral offset {c:.2f} m (direction {'+' if direction > 0 else '-'}) added from the "
-                "lane lines in the picture: no vehicle used it"
-            )
-        out.append((np.sort(np.r_[centres, added]), w, direction))
-    return out, notes
-
-
-def _lane_lattice(d: np.ndarray, d_all: np.ndarray) -> tuple[np.ndarray, float]:
-    """Lane centres of one direction as a regular lattice ``c0 + k w`` fitted to lateral positions.
-
-    Lanes of one carriageway share a width, so the lateral positions of its
-    vehicles cluster at a regular spacing. The spacing ``w`` (2.6 to 4.5 m)
-    and phase ``c0`` are the ones that concentrate ``d mod w`` most (the
-    length of the mean of ``exp(2 pi i d / w)``); lanes are the lattice
-    points between the outermost ones that ``d_all`` occupies, so an empty
-    lane between two used ones still gets its number. Spacing and phase come
-    from ``d`` (rows of vehicles holding their lane); a single cluster there
-    gives the spacing 3.5 m.
-    """
-    d = np.asarray(d, dtype=np.float64)
-    widths = np.arange(2.6, 4.5001, 0.01)
-    z = np.exp(2j * np.pi * d[None, :] / widths[:, None]).mean(axis=1)
-    k = int(np.argmax(np.abs(z)))
-    # One cluster concentrates equally well at every spacing.
-    w = float(widths[k]) if np.ptp(np.abs(z)) > 0.05 else 3.5
-    z[k] = np.exp(2j * np.pi * d / w).mean()
-    c0 = float(np.angle(z[k]) / (2 * np.pi) * w)
-    idx = np.round((np.asarray(d_all, dtype=np.float64) - c0) / w).astype(np.int64)
-    counts = np.bincount(idx - idx.min())
-    used = np.flatnonzero(counts >= max(_MIN_LANE_SHARE * len(idx), 5)) + idx.min()
-    if len(used) == 0:
-        return np.array([]), w
-    centres = c0 + w * np.arange(used.min(), used.max() + 1)
-    return centres, w
-
-
 def lane_sequence(
     raw_lane: np.ndarray, offset_in: dict[int, np.ndarray], half_width: dict[int, float], margin_m: float, min_frames: int
 ) -> tuple[np.ndarray, int]:
@@ -518,7 +352,13 @@ def lane_sequence(
 
 
 def lane_map_for(  # noqa: ANN001
-    spec, to_ground, xy: np.ndarray, vxy: np.ndarray, where: str = "lanes", picture: PictureSampler | None = None
+    spec,
+    to_ground,
+    xy: np.ndarray,
+    vxy: np.ndarray,
+    where: str = "lanes",
+    picture: PictureSampler | None = None,
+    track: np.ndarray | None = None,
 ) -> LaneMap:
     """The lanes of a recording: declared ones mapped to the ground, else inferred.
 
@@ -528,10 +368,14 @@ def lane_map_for(  # noqa: ANN001
         xy, vxy: Ground positions and velocities of all rows, for inference.
         where: Field path for error messages.
         picture: Grey levels of the reference picture at ground points, for
-            inference (see :func:`infer_lanes`).
+            inference (see :func:`dtdata.dataset.lane_inference.infer_lanes`).
+        track: Track id of each row (rows of a track in time order), for
+            inference along curved roads.
     """
     if spec is None:
-        return infer_lanes(xy, vxy, picture)
+        from dtdata.dataset.lane_inference import infer_lanes
+
+        return infer_lanes(xy, vxy, picture, track)
 
     def ground(points) -> np.ndarray:  # noqa: ANN001
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)

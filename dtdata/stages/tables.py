@@ -102,7 +102,8 @@ def lanes_and_neighbours(
     driving = ~tracks["trackId"].isin(standing).to_numpy()
     xy = tracks[["xCenter", "yCenter"]].to_numpy(np.float64)[driving]
     vxy = tracks[["xVelocity", "yVelocity"]].to_numpy(np.float64)[driving]
-    lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes", picture)
+    track = tracks["trackId"].to_numpy()[driving]
+    lane_map = lane_map_for(flight.lanes, cal.to_ground, xy, vxy, f"{flight.field_path}.lanes", picture, track)
     for w in lane_map.warnings:
         log.warning("%s: %s", flight.id, w)
     lengths = {t.track_id: t.length for t in inputs}
@@ -128,6 +129,7 @@ def lanes_manifest(lane_map: LaneMap) -> dict[str, Any]:
         "warnings": list(lane_map.warnings),
         "lanes": [
             {"id": ln.id, "width": ln.width, "centerline": np.round(ln.centerline, 3).tolist()}
+            | ({} if np.isinf(ln.reach) else {"reach": ln.reach})
             for ln in lane_map.lanes
         ],
     }
