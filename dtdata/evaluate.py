@@ -144,7 +144,9 @@ def evaluate_kinematics(
         ``speedErrorMedianKmh``, ``speedErrorP95Kmh``, ``speedBiasKmh``,
         ``speedRmseKmh``, ``accelerationRmse`` (m/s², norm of the vector
         error), ``headingErrorMedianDeg``, ``laneIdAccuracy`` (share of
-        matched rows whose laneId equals the true lane number),
+        matched rows whose laneId equals the true lane number; a null
+        laneId counts as wrong), ``laneIdCoverage`` (share of matched rows
+        with a laneId),
         ``precedingIdAccuracy`` (share of matched rows whose precedingId is
         the true preceding vehicle among the fully visible ones, both
         "none" counting as agreement).
@@ -191,9 +193,11 @@ def evaluate_kinematics(
     m_long = m[keep]
     matched_truth, matched_pred = matched_truth[keep], matched_pred[keep]
     lane_acc = float("nan")
+    lane_cov = float("nan")
     prec_acc = float("nan")
     if "laneIndex" in full.columns and len(matched_pred):
         lane_acc = float(np.mean(matched_pred["laneId"].fillna(-1).to_numpy() == matched_truth["laneIndex"].to_numpy()))
+        lane_cov = float(matched_pred["laneId"].notna().mean())
         true_prec = truth_preceding(full)
         to_truth = {
             (int(f), int(t)): int(g)
@@ -232,5 +236,6 @@ def evaluate_kinematics(
         "headingErrorMedianDeg": q(head_err, 50),
         "matchedRows": int(len(matched_pred)),
         "laneIdAccuracy": lane_acc,
+        "laneIdCoverage": lane_cov,
         "precedingIdAccuracy": prec_acc,
     }

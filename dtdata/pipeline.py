@@ -47,6 +47,7 @@ from dtdata.building.output import (
     remove_created,
     write_json_atomic,
 )
+from dtdata.dataset.lane_maps import write_lanes_geojson
 from dtdata.dataset.tables import tracks_meta_table, tracks_table
 from dtdata.errors import InputError, OutputError, SchemaError
 from dtdata.geometry.ground import camera_from_calibration
@@ -346,6 +347,8 @@ def _build_flight(
         frames = pd.DataFrame(transforms_table(transforms, info.fps, first))
         pq.write_table(schema.to_arrow("frames", frames), staging / "frames.parquet")
         write_calibration(cal, cal_report, staging, ref_image, flight.roi)
+        if lane_map.lanes:
+            write_lanes_geojson(lane_map, staging / "lanes.geojson", flight.geo)
         report = validate_recording(staging)
         if not report.ok:
             raise SchemaError(f"{flight.field_path}: built tables break their schema:\n{report.to_text(limit=10)}")

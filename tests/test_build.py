@@ -62,6 +62,13 @@ def test_lanes_and_preceding_vehicles_match_the_truth(built: Path) -> None:
     assert has_prec.any() and (tracks.loc[has_prec, "dhw"].notna()).all()
     manifest = json.loads((built / "f1" / "manifest.json").read_text())
     assert manifest["lanes"]["source"] == "inferred" and len(manifest["lanes"]["lanes"]) == 6
+    # lanes.geojson holds the same lanes, in the tracks' ground metres (no lat/lon GCPs here).
+    from dtdata.dataset.lane_maps import read_lanes_geojson
+
+    geojson = json.loads((built / "f1" / "lanes.geojson").read_text())
+    assert geojson["dtdataCoordinates"] == "local-metres" and len(geojson["features"]) == 6
+    for ln, entry in zip(read_lanes_geojson(built / "f1" / "lanes.geojson").lanes, manifest["lanes"]["lanes"], strict=True):
+        assert ln.id == entry["id"] and ln.centerline == pytest.approx(np.array(entry["centerline"]), abs=1e-3)
 
 
 def test_an_unused_lane_is_read_from_the_lane_lines_of_the_reference_frame(built: Path) -> None:

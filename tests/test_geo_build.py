@@ -54,6 +54,13 @@ def test_lat_lon_gcps_give_lat_lon_columns(tmp_path: Path, res: SynthResult) -> 
     assert np.hypot(tracks.xCenter, tracks.yCenter).max() < 60.0
     assert np.abs(east - tracks.xCenter).max() < 1e-3 and np.abs(north - tracks.yCenter).max() < 1e-3
     assert dtdata.validate(out.recordings[0].folder).ok
+    # lanes.geojson is in WGS84 longitude/latitude, each vertex the lane's ground point on the globe.
+    lanes = json.loads((out.recordings[0].folder / "lanes.geojson").read_text())
+    assert lanes["dtdataCoordinates"] == "wgs84" and lanes["features"]
+    for feature in lanes["features"]:
+        lon_lat = np.array(feature["geometry"]["coordinates"])
+        ground = np.c_[feature["properties"]["x"], feature["properties"]["y"]]
+        np.testing.assert_allclose(flight.geo.to_local(lon_lat[:, 1], lon_lat[:, 0]), ground, atol=2e-3)
 
 
 def test_a_lens_model_runs_through_the_build(tmp_path: Path, res: SynthResult) -> None:
