@@ -27,6 +27,8 @@ OPTIONS = {"lanes_per_direction": "--lanes", "gcp_noise_px": "--gcp-noise", "red
 @click.option("--noise", type=click.FloatRange(0, 50), default=2.0, show_default=True, help="Sensor noise, grey levels (std dev).")
 @click.option("--gcp-noise", "gcp_noise_px", type=click.FloatRange(0, 20), default=0.0, show_default=True, help="Noise on GCP pixels (std dev, px).")
 @click.option("--red-light", type=(float, float), default=None, metavar="START END", help="Seconds of the clip during which a traffic light mid-view is red for +x traffic (stop-and-go).")
+@click.option("--road", type=click.Choice(["straight", "curved"]), default="straight", show_default=True, help="A straight road along x, or one that turns left (towards +y) on a circle of --radius.")
+@click.option("--radius", type=float, default=None, metavar="R", help="Radius of the curved road's centre line in metres, 100 to 3000 (with --road curved).")
 @click.option("--orthophoto", "orthophoto", type=click.FloatRange(0.01, 2.0), default=None, metavar="M_PER_PX", help="Also write OUT/orthophoto.tif: a GeoTIFF of the empty ground at this pixel size (m), lit as at another time of day.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for video.mp4, truth.parquet, gt.txt, recipe.yaml; it must not hold such files unless synth wrote them.")
 @click.pass_context
@@ -40,7 +42,7 @@ def synth(ctx: click.Context, resolution: str, out: Path, orthophoto: float | No
     """
     from dtdata.errors import UsageError
     from dtdata.synth import SynthSpec, render_flight
-    from dtdata.synth.spec import MAX_RESOLUTION, MIN_SIDE_PX, SpecError
+    from dtdata.synth.spec import MAX_RESOLUTION, MIN_SIDE_PX, RADIUS_RANGE, SpecError
 
     try:
         w, h = (int(x) for x in resolution.lower().split("x"))
@@ -57,6 +59,14 @@ def synth(ctx: click.Context, resolution: str, out: Path, orthophoto: float | No
         elif exc.field == "red_light":
             start, end = options["red_light"]
             reason = f"expected START END seconds with START before END, got {start:g} {end:g}"
+        elif exc.field == "radius":
+            lo, hi = RADIUS_RANGE
+            if options["radius"] is None:
+                reason = f"required with --road curved: the radius in metres, {lo:g} to {hi:g}"
+            elif options["road"] == "straight":
+                reason = f"only with --road curved, got --radius {options['radius']:g} for a straight road"
+            else:
+                reason = f"expected metres from {lo:g} to {hi:g}, got {options['radius']:g}"
         raise UsageError(f"{option}: {reason}") from None
     quiet = ctx.obj["quiet"]
     printer = ProgressPrinter(not quiet)

@@ -1,11 +1,13 @@
 """Synthetic drone flights with exact ground truth.
 
-:func:`render_flight` renders a hovering-drone clip of a straight two-way
-road with simulated traffic (IDM car following, MOBIL lane changes), and
-writes the video, the exact per-frame truth, MOTChallenge boxes and a
-recipe whose GCPs are road-marking corners. See :mod:`dtdata.synth.render`
-for the ground frame and camera conventions, :mod:`dtdata.synth.truth` for
-the truth columns and :mod:`dtdata.synth.vehicles` for the class ids.
+:func:`render_flight` renders a hovering-drone clip of a two-way road,
+straight or curved, with simulated traffic (IDM car following, MOBIL lane
+changes), and writes the video, the exact per-frame truth, MOTChallenge
+boxes and a recipe whose GCPs are road-marking corners. See
+:mod:`dtdata.synth.render` for the ground frame and camera conventions,
+:mod:`dtdata.synth.shape` for the curved road's coordinates and true lanes,
+:mod:`dtdata.synth.truth` for the truth columns and
+:mod:`dtdata.synth.vehicles` for the class ids.
 
 Example:
     >>> import tempfile

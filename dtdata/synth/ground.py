@@ -10,7 +10,9 @@ oblique view do not alias. Per frame, each band is one
 
 The texture is computed from world coordinates (value noise whose finer
 octaves are left out at coarser levels), so the levels agree with each
-other.
+other. A curved road is painted per pixel from the pixel's road
+coordinates (:mod:`dtdata.synth.shape`), anti-aliased by the overlap of
+the pixel's extent across and along the road with each stripe.
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ import numpy as np
 
 from dtdata.synth.camera import Camera
 from dtdata.synth.raster import Grid, ValueNoise
-from dtdata.synth.road import BARRIER_HALF_WIDTH, RoadLayout
+from dtdata.synth.road import BARRIER_HALF_WIDTH, MarkingLine, RoadLayout, interval_coverage
 from dtdata.synth.scenery import Scenery, create_scenery
+from dtdata.synth.shape import RoadShape
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +37,8 @@ OVERSAMPLE = 1.25
 MAX_LEVELS = 7
 LEVEL_PIXEL_BUDGET = 48_000_000
 STRIP_ROWS = 1024
+_CURVE_ROWS = 64
+"""Rows of a level whose curved road is painted at a time (bounds the memory)."""
 _OCTAVES = (40.0, 10.0, 2.5, 0.6, 0.15, 0.04)
 _FINE_AMPLITUDE = {0.6: 0.05, 0.15: 0.05, 0.04: 0.04}
 
@@ -203,6 +208,7 @@ def build_ground(
     cameras: Sequence[Camera],
     altitude: float,
     rng: np.random.Generator,
+    shape: RoadShape | None = None,
 ) -> GroundRenderer:
     """Render the orthophoto levels that cover every view along the camera path.
 
@@ -211,6 +217,7 @@ def build_ground(
         cameras: The reference camera first, then cameras sampled along the clip.
         altitude: Reference camera height, which sets how far the ground reaches.
         rng: Source of the texture and scenery.
+        shape: The road's centre line; ``None`` or straight: along x.
 
     Returns:
         A renderer for per-frame ground images.
@@ -255,7 +262,9 @@ def build_ground(
             max(g.y_max for g in users) + 1.0,
         )
         noises[cell] = ValueNoise(rng, cell, ext)
-    scenery = create_scenery(rng, union, road.paved_half_width + 1.5)
+    curved = shape if shape is not None and not shape.straight else None
+    clear = None if curved is None else curved.rect_clear
+    scenery = create_scenery(rng, union, road.paved_half_width + 1.5, clear)
     levels: list[GroundLevel] = []
     for k in range(max(grids) + 1):
         if k not in grids:
@@ -265,23 +274,31 @@ def build_ground(
         log.debug(
             "ground level %d: %dx%d px at %.2f px/m", k, grid.width, grid.height, grid.px_per_m
         )
-        levels.append(GroundLevel(grid, _render_level(grid, road, scenery, noises)))
+        levels.append(GroundLevel(grid, _render_level(grid, road, scenery, noises, curved)))
     return GroundRenderer(levels, bands, ref.resolution, blend)
 
 
 def _render_level(
-    grid: Grid, road: RoadLayout, scenery: Scenery, noises: dict[float, ValueNoise]
+    grid: Grid,
+    road: RoadLayout,
+    scenery: Scenery,
+    noises: dict[float, ValueNoise],
+    curved: RoadShape | None = None,
 ) -> np.ndarray:
     image = np.empty((grid.height, grid.width, 3), dtype=np.uint8)
     for r0 in range(0, grid.height, STRIP_ROWS):
         rows = min(STRIP_ROWS, grid.height - r0)
         strip = Grid(grid.x_min, grid.y_max - r0 / grid.px_per_m, grid.px_per_m, grid.width, rows)
-        image[r0 : r0 + rows] = _render_strip(strip, road, scenery, noises)
+        image[r0 : r0 + rows] = _render_strip(strip, road, scenery, noises, curved)
     return image
 
 
 def _render_strip(
-    grid: Grid, road: RoadLayout, scenery: Scenery, noises: dict[float, ValueNoise]
+    grid: Grid,
+    road: RoadLayout,
+    scenery: Scenery,
+    noises: dict[float, ValueNoise],
+    curved: RoadShape | None = None,
 ) -> np.ndarray:
     usable = {c: n for c, n in noises.items() if c * grid.px_per_m >= 2.0 or c >= 10.0}
     low = 0.7 * usable[40.0].sample(grid) + 0.5 * usable[10.0].sample(grid)
@@ -294,11 +311,99 @@ def _render_strip(
     img = GRASS * (1.0 - t) + DRY_GRASS * t
     img *= (1.0 + 0.08 * mid + 1.2 * fine)[..., None]
     scenery.draw(img, grid)
-    x0, x1 = grid.x_min - 1.0, grid.x_max + 1.0
-    half = road.paved_half_width
-    grid.blend_rect(img, x0, x1, -half, half, ASPHALT)
-    grid.blend_rect(img, x0, x1, -BARRIER_HALF_WIDTH, BARRIER_HALF_WIDTH, CONCRETE)
-    for m in road.markings(x0, x1):
-        grid.blend_rect(img, m.x0, m.x1, m.y0, m.y1, PAINT)
+    if curved is not None:
+        _draw_curved_road(img, grid, road, curved)
+    else:
+        x0, x1 = grid.x_min - 1.0, grid.x_max + 1.0
+        half = road.paved_half_width
+        grid.blend_rect(img, x0, x1, -half, half, ASPHALT)
+        grid.blend_rect(img, x0, x1, -BARRIER_HALF_WIDTH, BARRIER_HALF_WIDTH, CONCRETE)
+        for m in road.markings(x0, x1):
+            grid.blend_rect(img, m.x0, m.x1, m.y0, m.y1, PAINT)
     img *= (1.0 + 0.04 * mid + fine)[..., None]
     return np.clip(img + 0.5, 0.0, 255.0).astype(np.uint8)
+
+
+def _draw_curved_road(img: np.ndarray, grid: Grid, road: RoadLayout, shape: RoadShape) -> None:
+    """Paint asphalt, barrier and markings of a curved road into a float32 strip, anti-aliased.
+
+    Each pixel near the road is taken to (s, n); a feature covering
+    ``[a, b]`` in n covers the pixel's ``[n - h, n + h]`` by the overlap
+    (``h`` half a pixel), and along the road the pixel spans ``h * R / rho``
+    of s, where ``rho`` is its distance from the circle's centre.
+    """
+    R = float(shape.radius)  # type: ignore[arg-type]
+    h = 0.5 / grid.px_per_m
+    band = road.paved_half_width + 2.0 * h
+    lines = road.marking_lines()
+    for r0 in range(0, grid.height, _CURVE_ROWS):
+        block = Grid(
+            grid.x_min,
+            grid.y_max - r0 / grid.px_per_m,
+            grid.px_per_m,
+            grid.width,
+            min(_CURVE_ROWS, grid.height - r0),
+        )
+        r, c = _annulus_pixels(block, R, band)
+        if r.size == 0:
+            continue
+        r += r0
+        x = grid.x_min + c / grid.px_per_m
+        dy = R - (grid.y_max - r / grid.px_per_m)
+        n = R - np.hypot(x, dy)
+        near = np.abs(n) < band
+        if np.any(near):
+            r, c, n = r[near], c[near], n[near]
+            s = R * np.arctan2(x[near], dy[near])
+            img[r, c] = _paint_road(img[r, c], road, lines, s, n, h, h * R / (R - n))
+
+
+def _paint_road(
+    px: np.ndarray,
+    road: RoadLayout,
+    lines: list[MarkingLine],
+    s: np.ndarray,
+    n: np.ndarray,
+    h: float,
+    hs: np.ndarray,
+) -> np.ndarray:
+    """Blend asphalt, barrier and marking lines into pixels (M, 3) at road coordinates (s, n)."""
+    half = road.paved_half_width
+    for a, colour in ((half, ASPHALT), (BARRIER_HALF_WIDTH, CONCRETE)):
+        px += (colour - px) * interval_coverage(n, -a, a, h).astype(np.float32)[:, None]
+    for line in lines:
+        near = np.abs(n - line.y) < line.width / 2.0 + h
+        if not np.any(near):
+            continue
+        cov = interval_coverage(n[near], line.y - line.width / 2.0, line.y + line.width / 2.0, h)
+        cov *= line.painted(s[near], hs[near])
+        sub = px[near]
+        sub += (PAINT - sub) * cov.astype(np.float32)[:, None]
+        px[near] = sub
+    return px
+
+
+def _annulus_pixels(grid: Grid, R: float, band: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the pixels whose centres may lie within ``band`` of the
+    circle of radius ``R`` about ``(0, R)`` (a superset by up to a pixel at each end
+    of a run), each pixel once."""
+    s = grid.px_per_m
+    dy = R - (grid.y_max - np.arange(grid.height) / s)
+    x_out = np.sqrt(np.maximum((R + band) ** 2 - dy * dy, 0.0))
+    x_in = np.sqrt(np.maximum((R - band) ** 2 - dy * dy, 0.0))
+
+    def columns(x: np.ndarray, rounding: np.ufunc) -> np.ndarray:
+        return np.clip(rounding((x - grid.x_min) * s), 0, grid.width).astype(np.int64)
+
+    # Per row, a run of columns at x > 0 and one at x < 0, [c0, c1) each; the
+    # left run stops where the right one starts, where the band reaches x = 0.
+    right = columns(x_in, np.floor), columns(x_out, np.ceil) + 1
+    left = columns(-x_out, np.floor), np.minimum(columns(-x_in, np.ceil) + 1, right[0])
+    rows, cols = [], []
+    for c0, c1 in (right, left):
+        count = np.where(x_out > 0, np.maximum(np.minimum(c1, grid.width) - c0, 0), 0)
+        r = np.repeat(np.arange(grid.height), count)
+        first = np.repeat(c0 - np.cumsum(count) + count, count)
+        rows.append(r)
+        cols.append(first + np.arange(r.size))
+    return np.concatenate(rows), np.concatenate(cols)

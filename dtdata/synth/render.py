@@ -6,6 +6,11 @@ camera's optical axis meets the road (straight below it for pitch 90).
 The camera looks across the road towards +y with image u along +x; an
 oblique camera stands back from the road along -y, at
 ``y = -altitude / tan(pitch)``. Traffic towards +x uses the y < 0 side.
+
+A curved road (``spec.road == "curved"``) leaves the origin heading +x and
+turns towards +y on a circle of ``spec.radius``; the road, the traffic and
+the ranges along the road are then in road coordinates (s, n) of
+:mod:`dtdata.synth.shape`, mapped to the ground frame for drawing and truth.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from dtdata.synth.motion import CameraPath
 from dtdata.synth.recipe_file import recipe_dict, write_recipe
 from dtdata.synth.road import RoadLayout
 from dtdata.synth.sensor import SensorNoise
+from dtdata.synth.shape import SEAM_GAP, RoadShape
 from dtdata.synth.spec import SynthSpec
 from dtdata.synth.traffic import TrafficSim
 from dtdata.synth.truth import TruthWriter
@@ -60,6 +66,8 @@ class SynthResult:
         fps: Frame rate.
         resolution: ``(width, height)``.
         camera: The reference (frame-0) camera.
+        road: The road's lanes and markings, in road coordinates.
+        shape: The road's centre line (straight, or curved with its radius).
     """
 
     out_dir: Path
@@ -72,6 +80,8 @@ class SynthResult:
     fps: float
     resolution: tuple[int, int]
     camera: Camera
+    road: RoadLayout
+    shape: RoadShape
 
 
 def reference_camera(spec: SynthSpec) -> tuple[Camera, tuple[float, float, float]]:
@@ -88,15 +98,26 @@ def _path_times(seconds: float) -> np.ndarray:
 
 
 def visible_road_range(
-    road: RoadLayout, cameras: list[Camera], max_distance: float
+    road: RoadLayout, cameras: list[Camera], max_distance: float, shape: RoadShape | None = None
 ) -> tuple[float, float]:
-    """x range of the road (and of vehicle tops over it) that any of ``cameras`` sees."""
+    """x range of the road (and of vehicle tops over it) that any of ``cameras`` sees.
+
+    On a curved road (``shape``) the range is in s, arc length along the
+    centre line, and lies within ``(-pi R, pi R)``.
+    """
     xs = np.arange(-max_distance, max_distance + 1.0, 1.0)
+    limits = None if shape is None else shape.s_limits
+    if limits is not None:
+        xs = xs[(xs > limits[0]) & (xs < limits[1])]
     ys = np.linspace(-road.paved_half_width, road.paved_half_width, 9)
     gx, gy = np.meshgrid(xs, ys)
-    pts = np.concatenate(
-        [np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, z)] for z in (0.0, _VEHICLE_TOP)]
-    )
+    if limits is not None:
+        wx, wy = shape.to_world(gx.ravel(), gy.ravel())  # type: ignore[union-attr]
+        ground = np.c_[wx, wy]
+    else:
+        ground = np.c_[gx.ravel(), gy.ravel()]
+    along = np.tile(gx.ravel(), 2)
+    pts = np.concatenate([np.c_[ground, np.full(gx.size, z)] for z in (0.0, _VEHICLE_TOP)])
     lo, hi = math.inf, -math.inf
     for cam in cameras:
         w, h = cam.resolution
@@ -111,9 +132,11 @@ def visible_road_range(
             & (px[:, 1] <= h - 0.5)
         )
         if np.any(seen):
-            lo, hi = min(lo, float(pts[seen, 0].min())), max(hi, float(pts[seen, 0].max()))
+            lo, hi = min(lo, float(along[seen].min())), max(hi, float(along[seen].max()))
     if not math.isfinite(lo):
         raise ValueError("the camera does not see the road")
+    if limits is not None:
+        return max(lo - 2.0, limits[0]), min(hi + 2.0, limits[1])
     return lo - 2.0, hi + 2.0
 
 
@@ -239,13 +262,16 @@ def _render_flight(
     path = CameraPath.create(ref, position, spec.camera_pitch, spec.jitter, rng_camera)
     cameras = [ref] + [path.camera_at(float(t)) for t in _path_times(spec.seconds)[1:]]
     far = far_distance(spec.altitude)
+    # On a curved road every range along the road below is in s (arc length), not x.
+    shape = RoadShape(spec.radius)
     ref_range = visible_road_range(
-        RoadLayout(spec.lanes_per_direction, (0.0, 0.0), (0.0, 0.0)), [ref], far
+        RoadLayout(spec.lanes_per_direction, (0.0, 0.0), (0.0, 0.0)), [ref], far, shape
     )
     road = RoadLayout.create(spec.lanes_per_direction, ref_range, rng_road)
-    x_visible = visible_road_range(road, cameras, far)
-    ground = build_ground(road, cameras, spec.altitude, rng_ground)
+    x_visible = visible_road_range(road, cameras, far, shape)
+    ground = build_ground(road, cameras, spec.altitude, rng_ground, shape)
     substeps = _substeps(spec.fps)
+    limits = shape.s_limits
     sim = TrafficSim(
         road,
         spec.density_per_km,
@@ -256,12 +282,19 @@ def _render_flight(
         red_light=None
         if spec.red_light is None
         else (0.5 * (ref_range[0] + ref_range[1]), *spec.red_light),
+        x_limits=None if limits is None else (limits[0] + SEAM_GAP, limits[1] - SEAM_GAP),
     )
+    if limits is not None and min(x_visible[0] - limits[0], limits[1] - x_visible[1]) < SEAM_GAP:
+        log.warning(
+            "the camera sees the far side of the %g m ring road, where vehicles enter and leave the traffic",
+            spec.radius,
+        )
     noise = SensorNoise(spec.resolution, spec.noise, rng_noise)
-    gcps = select_gcps(road, ref, ref_range, spec.gcp_noise_px, rng_gcp)
+    gcps = select_gcps(road, ref, ref_range, spec.gcp_noise_px, rng_gcp, shape=shape)
     log.debug(
-        "scene ready in %.2f s; road seen over x in [%.1f, %.1f] m",
+        "scene ready in %.2f s; road seen over %s in [%.1f, %.1f] m",
         _time.perf_counter() - started,
+        "x" if shape.straight else "s",
         *x_visible,
     )
 
@@ -273,14 +306,7 @@ def _render_flight(
         "dtdata.synth.spec": json.dumps({**spec.to_dict(), "camera_pitch": spec.camera_pitch}),
         "dtdata.synth.camera": json.dumps(ref.to_dict()),
         "dtdata.synth.mot_classes": json.dumps(MOT_CLASS_IDS),
-        "dtdata.synth.road": json.dumps(
-            {
-                "lanes_per_direction": road.lanes_per_direction,
-                "lane_width_m": 3.5,
-                "lanes_half_width_m": road.lanes_half_width,
-                "laneIndex": "1 to 2N in order of increasing y; traffic towards +x in lanes 1 to N",
-            }
-        ),
+        "dtdata.synth.road": json.dumps(_road_metadata(road, shape)),
     }
     n = spec.num_frames
     try:
@@ -291,13 +317,15 @@ def _render_flight(
             for frame in range(n):
                 t = frame / spec.fps
                 cam = path.camera_at(t)
-                state = sim.snapshot()
+                on_road = sim.snapshot()
+                state = shape.world_state(on_road)
                 boxes = project_vehicles(cam, state)
                 image = ground.render(cam)
                 draw_vehicles(image, cam, state, boxes)
                 noise.apply(image)
                 video.write(image)
-                truth.add(frame, t, state, boxes, ref, road)
+                lateral = None if shape.straight else on_road.y
+                truth.add(frame, t, state, boxes, ref, road, lateral=lateral)
                 if progress is not None:
                     progress(frame + 1, n)
                 if frame + 1 < n:
@@ -332,7 +360,26 @@ def _render_flight(
         fps=spec.fps,
         resolution=spec.resolution,
         camera=ref,
+        road=road,
+        shape=shape,
     )
+
+
+def _road_metadata(road: RoadLayout, shape: RoadShape) -> dict[str, object]:
+    """The ``dtdata.synth.road`` metadata of the truth table."""
+    meta: dict[str, object] = {
+        "lanes_per_direction": road.lanes_per_direction,
+        "lane_width_m": 3.5,
+        "lanes_half_width_m": road.lanes_half_width,
+        "laneIndex": "1 to 2N in order of increasing y; traffic towards +x in lanes 1 to N",
+    }
+    if not shape.straight:
+        meta["laneIndex"] = (
+            "1 to 2N in order of increasing n (offset to the left of the centre line); "
+            "traffic towards +s in lanes 1 to N"
+        )
+        meta.update({"shape": "curved", "radius_m": shape.radius})
+    return meta
 
 
 def write_ground_orthophoto(path: Path, ground, m_per_px: float) -> Path:  # noqa: ANN001

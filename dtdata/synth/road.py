@@ -1,4 +1,8 @@
-"""Geometry of the straight two-way road: lanes, markings and their corners.
+"""Geometry of the two-way road: lanes, markings and their corners.
+
+Everything here is in road coordinates: x along the road, y across it (the
+``s`` and ``n`` of :mod:`dtdata.synth.shape`, which bends them into a curve;
+on the straight road they are the world x and y).
 
 Cross-section (y across the road, metres; the centre line is y = 0):
 
@@ -45,6 +49,53 @@ class Rect:
     x1: float
     y0: float
     y1: float
+
+
+def interval_coverage(v: np.ndarray, a: float, b: float, h: np.ndarray | float) -> np.ndarray:
+    """The fraction of each pixel ``[v - h, v + h]`` that the interval ``[a, b]`` covers.
+
+    Example:
+        >>> interval_coverage(np.array([0.0, 1.0, 2.0]), 0.5, 10.0, 0.5).tolist()
+        [0.0, 1.0, 1.0]
+    """
+    h = np.asarray(h, np.float64)
+    return np.clip(np.minimum(b, v + h) - np.maximum(a, v - h), 0.0, 2.0 * h) / (2.0 * h)
+
+
+@dataclass(frozen=True)
+class MarkingLine:
+    """One white line along the road, for drawing it where x is arc length.
+
+    Attributes:
+        y: Centre of the line across the road, m.
+        width: Line width, m.
+        dash_phase: For a dashed line, an x where a dash starts (dashes of
+            ``DASH_LENGTH`` every ``DASH_LENGTH + DASH_GAP``); ``None`` for a solid line.
+        gap: For a solid line with a break, the break's ``(x0, x1)``.
+    """
+
+    y: float
+    width: float
+    dash_phase: float | None = None
+    gap: tuple[float, float] | None = None
+
+    def painted(self, x: np.ndarray, hx: np.ndarray | float) -> np.ndarray:
+        """The painted fraction of ``[x - hx, x + hx]`` along the line (exact for any ``hx > 0``)."""
+        x = np.asarray(x, np.float64)
+        if self.dash_phase is not None:
+            period = DASH_LENGTH + DASH_GAP
+
+            def paint_up_to(u: np.ndarray) -> np.ndarray:
+                # Painted length between the start of a dash (u = phase) and u.
+                k = np.floor((u - self.dash_phase) / period)
+                return k * DASH_LENGTH + np.minimum(u - self.dash_phase - k * period, DASH_LENGTH)
+
+            return np.clip(
+                (paint_up_to(x + hx) - paint_up_to(x - hx)) / (2.0 * np.asarray(hx)), 0.0, 1.0
+            )
+        if self.gap is not None:
+            return 1.0 - interval_coverage(x, self.gap[0], self.gap[1], hx)
+        return np.ones_like(x)
 
 
 @dataclass(frozen=True)
@@ -122,6 +173,18 @@ class RoadLayout:
             out.append((-y, self.dash_phase[0]))
             out.append((y, self.dash_phase[1]))
         return out
+
+    def marking_lines(self) -> list[MarkingLine]:
+        """Every marking line over the whole length of the road: the median edges,
+        the outer edge lines with their breaks, then the dashed lane lines."""
+        lines = [MarkingLine(sign * MEDIAN_HALF_WIDTH, SOLID_LINE_WIDTH) for sign in (-1.0, 1.0)]
+        for side, sign in enumerate((-1.0, 1.0)):
+            b0 = self.edge_breaks[side]
+            gap = (b0, b0 + EDGE_BREAK_LENGTH)
+            lines.append(MarkingLine(sign * self.lanes_half_width, SOLID_LINE_WIDTH, gap=gap))
+        for y, phase in self._dashed_lines():
+            lines.append(MarkingLine(y, DASH_LINE_WIDTH, dash_phase=phase))
+        return lines
 
     def markings(self, x_min: float, x_max: float) -> list[Rect]:
         """White marking rectangles that touch ``[x_min, x_max]``."""

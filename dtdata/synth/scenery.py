@@ -1,11 +1,13 @@
 """Static things beside the road: soil patches, buildings, parking lots, trees.
 
 They give a feature tracker static texture to lock on to. Everything is
-flat (drawn into the ground raster) and kept off the paved road.
+flat (drawn into the ground raster) and kept off the paved road, straight or
+curved.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -81,15 +83,28 @@ def _uniform_count(rng: np.random.Generator, area: float, per_m2: float) -> int:
     return int(rng.poisson(area * per_m2))
 
 
+#: ``clear(x0, x1, y0, y1, keep_out)``: whether a world rectangle keeps
+#: more than ``keep_out`` from a curved road's centre line.
+RectClear = Callable[[float, float, float, float, float], bool]
+
+
 def create_scenery(
-    rng: np.random.Generator, extent: tuple[float, float, float, float], keep_out: float
+    rng: np.random.Generator,
+    extent: tuple[float, float, float, float],
+    keep_out: float,
+    clear: RectClear | None = None,
 ) -> Scenery:
-    """Random static objects over ``extent`` with none closer than ``keep_out`` to y = 0.
+    """Random static objects over ``extent`` with none closer than ``keep_out`` to the road's centre line.
 
     Args:
         rng: Source of positions, sizes and colours.
         extent: ``(x_min, x_max, y_min, y_max)`` in metres.
-        keep_out: Objects keep ``|y| > keep_out`` (the paved road plus a verge).
+        keep_out: Objects keep more than this from the road's centre line
+            (``|y| > keep_out`` on the straight road): the paved road plus a verge.
+        clear: For a curved road: tells whether an object's footprint (a
+            tree's bounding square, a whole parking lot) keeps ``keep_out``
+            from the road; objects that do not are not placed. ``None``: the
+            straight road along y = 0.
     """
     x_min, x_max, y_min, y_max = extent
     area = max(x_max - x_min, 0.0) * max(y_max - y_min, 0.0)
@@ -103,12 +118,23 @@ def create_scenery(
                 return y
         return None
 
+    def random_xy(half_x: float, half_y: float) -> tuple[float, float] | None:
+        """A centre for a footprint of these half-sizes that keeps off the road."""
+        if clear is None:
+            y = random_y(half_y)
+            return None if y is None else (float(rng.uniform(x_min, x_max)), y)
+        for _ in range(8):
+            y, x = float(rng.uniform(y_min, y_max)), float(rng.uniform(x_min, x_max))
+            if clear(x - half_x, x + half_x, y - half_y, y + half_y, keep_out):
+                return x, y
+        return None
+
     for _ in range(_uniform_count(rng, area, 1 / 1500.0)):
         w, h = rng.uniform(4.0, 30.0, size=2)
-        y = random_y(h / 2)
-        if y is None:
+        xy = random_xy(w / 2, h / 2)
+        if xy is None:
             continue
-        x = float(rng.uniform(x_min, x_max))
+        x, y = xy
         col = _PATCH_COLOURS[rng.integers(len(_PATCH_COLOURS))] * rng.uniform(0.85, 1.15)
         patches.append(
             Patch(
@@ -131,6 +157,8 @@ def create_scenery(
         if yb < y_min or ya > y_max:
             continue
         x0 = float(rng.uniform(x_min, x_max))
+        if clear is not None and not clear(x0, x0 + lw, ya, yb, keep_out):
+            continue
         patches.append(Patch(x0, x0 + lw, ya, yb, (84.0, 86.0, 90.0), 1.0))
         stall = 2.6
         for row_y in (ya + 0.5, yb - 5.5):
@@ -152,10 +180,11 @@ def create_scenery(
                     )
     for _ in range(_uniform_count(rng, area, 1 / 6000.0)):
         w, h = rng.uniform(8.0, 25.0, size=2)
-        y = random_y(h / 2 + 6.0)
-        if y is None:
+        # Buildings keep 6 m more (a yard): across the straight road, every way from a curved one.
+        xy = random_xy(w / 2 + 6.0, h / 2 + 6.0)
+        if xy is None:
             continue
-        x = float(rng.uniform(x_min, x_max))
+        x, y = xy
         roof = _ROOF_COLOURS[rng.integers(len(_ROOF_COLOURS))] * rng.uniform(0.9, 1.1)
         patches.append(
             Patch(x - w / 2, x + w / 2, y - h / 2, y + h / 2, tuple((roof * 0.55).tolist()), 1.0)
@@ -182,10 +211,10 @@ def create_scenery(
         )
     for _ in range(_uniform_count(rng, area, 1 / 250.0)):
         r = float(rng.uniform(1.2, 4.0))
-        y = random_y(r)
-        if y is None:
+        xy = random_xy(r, r)
+        if xy is None:
             continue
-        x = float(rng.uniform(x_min, x_max))
+        x, y = xy
         col = np.array([40.0, 85.0, 50.0]) * rng.uniform(0.7, 1.2)
         trees.append(Tree(x, y, r, tuple(col.tolist())))
     return Scenery(tuple(patches), tuple(trees))

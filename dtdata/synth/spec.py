@@ -8,6 +8,9 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 VIEWS = ("top-down", "oblique")
+ROADS = ("straight", "curved")
+RADIUS_RANGE = (100.0, 3000.0)
+"""Radius of a curved road's centre line, metres."""
 DENSITY_PER_KM = {"light": 6.0, "moderate": 15.0, "dense": 30.0}
 """Target vehicles per km and lane for each density name."""
 MAX_RESOLUTION = (3840, 2160)
@@ -78,6 +81,19 @@ def _resolution(value: Any) -> tuple[int, int]:
     return int(w), int(h)
 
 
+def _radius(road: str, value: Any) -> float | None:
+    lo, hi = RADIUS_RANGE
+    if road == "straight":
+        if value is not None:
+            reason = f"must be None for a straight road (give road='curved'), got {value!r}"
+            raise SpecError("radius", reason)
+        return None
+    if value is None:
+        reason = f"must be given for a curved road: a number in [{lo:g}, {hi:g}] m, got None"
+        raise SpecError("radius", reason)
+    return _number("radius", value, lo, hi)
+
+
 def _red_light(value: Any) -> tuple[float, float] | None:
     if value is None:
         return None
@@ -122,6 +138,13 @@ class SynthSpec:
             traffic light in the middle of the view is red for traffic
             towards +x: vehicles queue at its stop line and drive off when it
             turns green (stop-and-go). ``None`` (default): no light.
+            On a curved road the light stands at the middle of the view
+            along the road and holds traffic towards +s.
+        road: ``"straight"`` (along x) or ``"curved"``: a road whose
+            centre line leaves the origin heading +x and turns left (towards
+            +y) on a circle of ``radius`` (:mod:`dtdata.synth.shape`).
+        radius: Radius of the curved road's centre line in metres, 100 to
+            3000; required for a curved road, ``None`` for a straight one.
 
     Example:
         >>> spec = SynthSpec(view="oblique", seconds=2.0, resolution=(640, 360))
@@ -143,6 +166,8 @@ class SynthSpec:
     gcp_noise_px: float = 0.0
     crf: int = 18
     red_light: tuple[float, float] | None = None
+    road: str = "straight"
+    radius: float | None = None
 
     def __post_init__(self) -> None:
         checked: dict[str, Any] = {
@@ -160,7 +185,9 @@ class SynthSpec:
             "gcp_noise_px": _number("gcp_noise_px", self.gcp_noise_px, 0.0, 20.0),
             "crf": _integer("crf", self.crf, 0, 51),
             "red_light": _red_light(self.red_light),
+            "road": _choice("road", self.road, ROADS),
         }
+        checked["radius"] = _radius(checked["road"], self.radius)
         if round(checked["seconds"] * checked["fps"]) < 1:
             raise SpecError(
                 "seconds", f"must give at least one frame at {checked['fps']:g} fps, got {self.seconds!r}"
@@ -184,13 +211,21 @@ class SynthSpec:
         return DENSITY_PER_KM[self.density]
 
     def default_dataset_name(self) -> str:
-        """The dataset name used when none is given, e.g. ``synth-50m-top-down-moderate-s0``."""
-        return f"synth-{self.altitude:g}m-{self.view}-{self.density}-s{self.seed}"
+        """The dataset name used when none is given, e.g. ``synth-50m-top-down-moderate-s0``
+        (``synth-50m-top-down-moderate-r500-s0`` on a curved road of radius 500 m)."""
+        curve = "" if self.radius is None else f"r{self.radius:g}-"
+        return f"synth-{self.altitude:g}m-{self.view}-{self.density}-{curve}s{self.seed}"
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as plain JSON-able values (resolution as a list)."""
+        """The fields as plain JSON-able values (resolution as a list).
+
+        ``red_light`` is left out when there is no light, and ``road`` and
+        ``radius`` for a straight road, so such specs keep their hashes.
+        """
         d = asdict(self)
         d["resolution"] = list(self.resolution)
+        if self.road == "straight":
+            del d["road"], d["radius"]
         if self.red_light is None:
             del d["red_light"]  # keeps hashes of specs without a light unchanged
         else:

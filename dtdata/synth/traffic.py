@@ -1,6 +1,8 @@
 """Two-way highway traffic: IDM car following and MOBIL lane changes.
 
-Each direction is simulated along its own driving coordinate ``xi = d * x``
+Positions are road coordinates (x along the road, y across it; the ``s`` and
+``n`` of :mod:`dtdata.synth.shape` on a curved road). Each direction is
+simulated along its own driving coordinate ``xi = d * x``
 (``d = +1`` for traffic towards +x, ``-1`` towards -x) on a stretch that
 reaches 150 m upstream and 60 m downstream of the part of the road that the
 camera ever sees. Vehicles enter at the upstream end, spaced to give the
@@ -116,7 +118,12 @@ def cosine_lane_change(
 
 @dataclass(frozen=True, eq=False)
 class TrafficState:
-    """All simulated vehicles at one instant (equal-length arrays, world frame).
+    """All simulated vehicles at one instant (equal-length arrays).
+
+    :meth:`TrafficSim.snapshot` gives them in road coordinates (x along the
+    road, y across it), which are the world's on the straight road;
+    :meth:`~dtdata.synth.shape.RoadShape.world_state` maps them to the world
+    of a curved road.
 
     Attributes:
         time: Simulation time, s (0 at the first frame).
@@ -175,6 +182,9 @@ class TrafficSim:
             ``x = x_stop`` m for traffic towards +x, red from ``t_start`` to
             ``t_end`` s (clip time). Vehicles that can still stop behind it
             (braking at most ``MAX_DECEL``) treat it as a standing obstacle.
+        x_limits: Optional ``(x_min, x_max)`` that the simulated stretch
+            (``x_visible`` with its margins) is cut to: a ring road's range
+            of arc length, so that the stretch does not wrap onto itself.
 
     Example:
         >>> import numpy as np
@@ -193,6 +203,7 @@ class TrafficSim:
         warm_up: float,
         rng: np.random.Generator,
         red_light: tuple[float, float, float] | None = None,
+        x_limits: tuple[float, float] | None = None,
     ):
         self.road = road
         self.n_lanes = road.lanes_per_direction
@@ -208,6 +219,10 @@ class TrafficSim:
         lo, hi = x_visible
         self.xi_start = {1: lo - UPSTREAM_MARGIN, -1: -(hi + UPSTREAM_MARGIN)}
         self.xi_end = {1: hi + DOWNSTREAM_MARGIN, -1: -lo + DOWNSTREAM_MARGIN}
+        if x_limits is not None:
+            x_min, x_max = x_limits
+            self.xi_start = {1: max(self.xi_start[1], x_min), -1: max(self.xi_start[-1], -x_max)}
+            self.xi_end = {1: min(self.xi_end[1], x_max), -1: min(self.xi_end[-1], -x_min)}
         self._warm_steps = int(round(warm_up / self.dt))
         self._step = 0
         self._next_uid = 1

@@ -12,11 +12,13 @@ trackId                   int32      1, 2, ... in order of first appearance
 class                     string     car, van, truck, bus or motorcycle
 xCenter, yCenter          float64    footprint centre on the road (z = 0), m
 heading                   float64    atan2(yVelocity, xVelocity), degrees in (-180, 180]
+                                     (standing: the direction of its lane)
 length, width, height     float64    box size, m
 xVelocity, yVelocity      float64    m/s, exact from the simulation
 speed                     float64    norm of the velocity, m/s
 xAcceleration, ...        float64    m/s², the acceleration applied from this instant
-laneIndex                 int32      lane containing the centre (1 to 2N, increasing y)
+laneIndex                 int32      lane containing the centre (1 to 2N, increasing y;
+                                     on a curved road increasing n, to the left)
 bboxLeft, bboxTop,        float64    axis-aligned box of the 8 projected corners in this
 bboxWidth, bboxHeight                frame's pixels, clipped to [0, w-1] x [0, h-1]
 visibility                float64    clipped box area / unclipped box area
@@ -24,8 +26,13 @@ uRef, vRef                float64    footprint centre projected with the frame-0
 ========================  =========  ==================================================
 
 The Parquet schema metadata holds the spec (``dtdata.synth.spec``), the
-reference camera (``dtdata.synth.camera``) and the MOT class ids
-(``dtdata.synth.mot_classes``) as JSON.
+reference camera (``dtdata.synth.camera``), the MOT class ids
+(``dtdata.synth.mot_classes``) and the road (``dtdata.synth.road``: lane
+count and widths; on a curved road also ``"shape": "curved"`` and
+``radius_m``) as JSON. Every column is in world coordinates; on a curved
+road only ``laneIndex`` comes from the road coordinates of
+:mod:`dtdata.synth.shape`, whose :func:`~dtdata.synth.shape.true_lanes`
+gives the lanes as world polylines.
 
 ``gt.txt`` lines are ``frame+1,trackId,bb_left,bb_top,bb_width,bb_height,1,cls,visibility``
 with the numeric classes of :data:`~dtdata.synth.vehicles.MOT_CLASS_IDS`.
@@ -117,8 +124,14 @@ class TruthWriter:
         boxes: VehicleBoxes,
         reference: Camera,
         road: RoadLayout,
+        lateral: np.ndarray | None = None,
     ) -> int:
-        """Add the rows of one frame; returns how many."""
+        """Add the rows of one frame; returns how many.
+
+        ``state`` is in world coordinates; ``lateral`` is each vehicle's
+        offset n across a curved road, which gives its ``laneIndex``
+        (default: ``state.y``, the straight road's).
+        """
         idx = np.flatnonzero(boxes.visible)
         idx = idx[np.argsort(state.uid[idx], kind="stable")]
         for uid in state.uid[idx]:
@@ -126,7 +139,7 @@ class TruthWriter:
         n = idx.size
         x, y = state.x[idx], state.y[idx]
         vx, vy = state.vx[idx], state.vy[idx]
-        heading = np.degrees(np.arctan2(vy, vx))
+        heading = np.degrees(state.heading[idx])
         heading = np.where(heading <= -180.0, heading + 360.0, heading)
         ref = reference.project(np.c_[x, y, np.zeros(n)]) if n else np.zeros((0, 2))
         clip = boxes.clipped[idx]
@@ -146,7 +159,9 @@ class TruthWriter:
             "speed": np.hypot(vx, vy),
             "xAcceleration": state.ax[idx],
             "yAcceleration": state.ay[idx],
-            "laneIndex": np.asarray(road.lane_index(y), np.int32).reshape(n),
+            "laneIndex": np.asarray(
+                road.lane_index(y if lateral is None else lateral[idx]), np.int32
+            ).reshape(n),
             "bboxLeft": clip[:, 0],
             "bboxTop": clip[:, 1],
             "bboxWidth": clip[:, 2] - clip[:, 0],
