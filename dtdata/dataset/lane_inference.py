@@ -109,6 +109,13 @@ class RoadFrame:
     def __post_init__(self) -> None:
         object.__setattr__(self, "line", np.asarray(self.line, dtype=np.float64))
         object.__setattr__(self, "_lane", Lane(0, self.line, 1.0))
+        # Segments, arc length at each point and the smoothed direction at each point, for to_world.
+        seg = np.diff(self.line, axis=0)
+        seg_len = np.hypot(*seg.T)
+        tan = seg / seg_len[:, None]
+        vt = np.r_[tan[:1], tan[:-1] + tan[1:], tan[-1:]]
+        vt /= np.hypot(*vt.T)[:, None]
+        object.__setattr__(self, "_geometry", (seg, seg_len, np.r_[0.0, np.cumsum(seg_len)], vt))
 
     @classmethod
     def straight(cls, axis: np.ndarray, s_lo: float, s_hi: float) -> RoadFrame:
@@ -128,10 +135,6 @@ class RoadFrame:
         t = np.linspace(0.0, arc[-1], int(arc[-1] // _LINE_STEP_M) + 1)
         return cls(np.stack([np.interp(t, arc, p[:, 0]), np.interp(t, arc, p[:, 1])], 1), s0)
 
-    @property
-    def length(self) -> float:
-        return self._lane.length
-
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``s``, ``d`` and the line's unit tangent (N, 2) at the nearest point of each of ``xy``."""
         along, d, tan = self._lane.project(xy)
@@ -145,12 +148,7 @@ class RoadFrame:
         a curved reference stay smooth.
         """
         c = self.line
-        seg = np.diff(c, axis=0)
-        seg_len = np.hypot(*seg.T)
-        arc = np.r_[0.0, np.cumsum(seg_len)]
-        tan = seg / seg_len[:, None]
-        vt = np.r_[tan[:1], tan[:-1] + tan[1:], tan[-1:]]
-        vt /= np.hypot(*vt.T)[:, None]
+        seg, seg_len, arc, vt = self._geometry
         a = np.asarray(s, dtype=np.float64).ravel() - self.s0
         k = np.clip(np.searchsorted(arc, a, side="right") - 1, 0, len(seg) - 1)
         t = (a - arc[k]) / seg_len[k]
